@@ -1,14 +1,454 @@
-"""Loader of the UE-ADL seated-reach database (being written; see issue 2)."""
+"""Loader of the UE-ADL seated-reach database (Huang, SFSU 2021; MIT licence).
+
+Layout of the folder (any number of subjects)::
+
+    participants.csv              Participant, Age, Gender, Height (m), Weight (kg),
+                                  HandednessScore, LUA, LLA, RUA, RLA (mm), ...
+    ADL001/ADL001_static.csv      static calibration trial (Vicon Trajectories CSV)
+    ADL001/ADL001FR1.csv          reach: task F(orward) or A(cross), hand L or R,
+    ...                           repetition 1-5
+
+Each reach becomes one :class:`~motionreg.Motion` whose markers are the
+joint centres of **both** upper-limb chains, in this order::
+
+    STRN, RSJC, REJC, RWJC, RFTP, LSJC, LEJC, LWJC, LFTP
+
+Derivation of the joint centres (``x`` is ``L`` or ``R``)
+---------------------------------------------------------
+The anatomical markers (xGTH, xLEP, xMEP, xSPR, xSPU) exist only in the
+static trial (they are empty in every reach). Their mean static positions
+are carried into each frame of a reach by the rigid transform of a marker
+cluster (Kabsch / SVD, :func:`motionreg.preprocess.carry_landmarks`; frames
+where fewer than 3 of a cluster's 4 markers are seen give NaN, then filled
+like any gap):
+
+- ``STRN``: the sternum marker, as recorded.
+- ``xSJC`` (shoulder): the greater-tuberosity marker xGTH carried by the
+  shoulder cluster xSHO1-4 (default ``shoulder_cluster="shoulder"``),
+  optionally moved medially by ``shoulder_offset`` metres (default 0: no
+  offset) along the static-trial line from xGTH to the other side's GTH.
+  The glenohumeral centre is fixed relative to the scapula, which the
+  shoulder cluster follows, whereas a point carried by the upper-arm
+  cluster would turn with the humerus about that centre. On the real data
+  (239 reaches) the default gives a within-motion SD of SJC-EJC of 2.3 mm
+  (right) and 3.0 mm (left), median over subjects; a 3 cm medial offset
+  roughly doubles it (4.8, 5.0 mm), and ``shoulder_cluster="upper_arm"``
+  makes SJC-EJC exactly rigid but raises the SD of STRN-SJC from 2.2-2.9
+  to 3.6-4.4 mm.
+- ``xEJC`` (elbow): midpoint of the epicondyles xLEP and xMEP carried by the
+  **upper-arm** cluster xUAR1-4 (default ``elbow_cluster="upper_arm"``).
+  The epicondyles are humeral landmarks, so the upper-arm cluster is their
+  own segment; the forearm cluster turns with pronation-supination about an
+  axis that misses the epicondyles, which moves the carried elbow (on the
+  real data ``"forearm"`` raises the within-motion SD of SJC-EJC from
+  2.3-3.0 to 4.2-6.6 mm, while making EJC-WJC exactly rigid). ``"forearm"`` and
+  ``"mean"`` (average of both estimates) are available.
+- ``xWJC`` (wrist): midpoint of the styloids xSPR and xSPU carried by the
+  forearm cluster xLAR1-4 (the styloids are forearm landmarks).
+- ``xFTP``: the fingertip marker, as recorded.
+
+Processing of each reach
+------------------------
+1. Read (:mod:`motionreg.io.vicon`, metres).
+2. Onset and offset from the moving hand's fingertip speed at ``threshold``
+   (3 %) of its peak (:func:`motionreg.preprocess.motion_bounds`); frames
+   outside are dropped and the times restart at 0 at onset (100 Hz kept).
+3. Joint centres as above.
+4. Gaps up to ``max_gap`` seconds are filled by cubic splines; a reach with
+   a longer gap (or no rest before/after its movement) is dropped, with its
+   reason logged on the ``"motionreg.datasets.ue_adl"`` logger and returned
+   when ``return_dropped=True``.
+
+Tables
+------
+Trials: ``trial`` (e.g. ``"ADL001FR1"``), ``subject``, ``task``
+(``"forward"``/``"across"``), ``hand`` (``"L"``/``"R"``), ``repetition``,
+``start_x/y/z`` and ``target_x/y/z`` (the moving fingertip at onset and
+offset, m), ``anchor_x/y/z`` (sternum at onset, m), ``duration_s``.
+Subjects: ``subject``, ``stature_m``, ``age``, ``sex`` (``"F"``/``"M"``),
+``weight_kg``, ``handedness_score``, ``upper_arm_length_L_m``,
+``forearm_length_L_m``, ``upper_arm_length_R_m``, ``forearm_length_R_m``.
+"""
 
 from __future__ import annotations
 
+import logging
 import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal, overload
 
-from ..motion import MotionDataset
+import numpy as np
+import pandas as pd
 
-__all__ = ["load_ue_adl"]
+from .._progress import track
+from ..errors import DatasetError, InsufficientDataError, SpecError
+from ..io import vicon
+from ..motion import Motion, MotionDataset
+from ..preprocess import carry_landmarks, fill_gaps, joint_centre, motion_bounds, static_reference
+
+__all__ = ["ARM_MARKERS", "JOINT_CENTRES", "load_ue_adl", "moving_arm"]
+
+logger = logging.getLogger("motionreg.datasets.ue_adl")
+
+#: Marker names of every loaded motion, in order.
+JOINT_CENTRES: tuple[str, ...] = (
+    "STRN", "RSJC", "REJC", "RWJC", "RFTP", "LSJC", "LEJC", "LWJC", "LFTP",
+)
+
+_TASKS = {"F": "forward", "A": "across"}
+_PARTICIPANT_COLUMNS = {
+    "Participant": "subject",
+    "Height": "stature_m",
+    "Age": "age",
+    "Gender": "sex",
+    "Weight": "weight_kg",
+    "HandednessScore": "handedness_score",
+}
+_LENGTH_COLUMNS = {
+    "LUA": "upper_arm_length_L_m",
+    "LLA": "forearm_length_L_m",
+    "RUA": "upper_arm_length_R_m",
+    "RLA": "forearm_length_R_m",
+}
 
 
-def load_ue_adl(path: str | os.PathLike[str]) -> MotionDataset:
-    """Load the UE-ADL reaches (not yet implemented)."""
-    raise NotImplementedError("load_ue_adl is being written")
+def _cluster(side: str, segment: str) -> list[str]:
+    return [f"{side}{segment}{i}" for i in range(1, 5)]
+
+
+def _read_participants(path: Path) -> pd.DataFrame:
+    file = path / "participants.csv"
+    if not file.exists():
+        raise DatasetError("the UE-ADL folder has no participants.csv", path=path)
+    raw = pd.read_csv(file, encoding="utf-8-sig", skipinitialspace=True)
+    raw.columns = [str(c).strip() for c in raw.columns]
+    need = [*_PARTICIPANT_COLUMNS, *_LENGTH_COLUMNS]
+    missing = [c for c in need if c not in raw.columns]
+    if missing:
+        raise DatasetError(
+            f"participants.csv lacks columns {missing}; it has {list(raw.columns)}",
+            path=file, line=1,
+        )
+    table = raw[list(_PARTICIPANT_COLUMNS)].rename(columns=_PARTICIPANT_COLUMNS)
+    table["subject"] = table["subject"].astype(str).str.strip()
+    table["sex"] = table["sex"].astype(str).str.strip().str.upper()
+    bad_sex = table.loc[~table["sex"].isin(["F", "M"]), "subject"].tolist()
+    if bad_sex:
+        raise DatasetError(
+            f"Gender must be F or M; subjects {bad_sex} have something else", path=file,
+            field="Gender",
+        )
+    for col in ("stature_m", "age", "weight_kg", "handedness_score"):
+        table[col] = pd.to_numeric(table[col], errors="raise").astype(np.float64)
+    for src, dst in _LENGTH_COLUMNS.items():
+        table[dst] = pd.to_numeric(raw[src], errors="raise").astype(np.float64) / 1000.0
+    return table
+
+
+def _subject_folders(path: Path) -> list[tuple[str, Path]]:
+    out = []
+    for d in sorted(p for p in path.iterdir() if p.is_dir()):
+        pattern = re.compile(rf"^{re.escape(d.name)}(_static|[FA][LR][1-9][0-9]*)\.csv$")
+        if any(pattern.match(f.name) for f in d.iterdir()):
+            out.append((d.name, d))
+    return out
+
+
+def _reach_files(subject: str, folder: Path) -> list[tuple[Path, str, str, int]]:
+    pattern = re.compile(rf"^{re.escape(subject)}(?P<task>[FA])(?P<hand>[LR])(?P<rep>[1-9][0-9]*)"
+                         r"\.csv$")
+    found = []
+    for f in folder.iterdir():
+        m = pattern.match(f.name)
+        if m:
+            found.append((f, _TASKS[m["task"]], m["hand"], int(m["rep"])))
+    order = {"forward": 0, "across": 1}
+    found.sort(key=lambda x: (order[x[1]], x[2], x[3]))
+    return found
+
+
+class _Static:
+    """Reference positions of one subject's static trial."""
+
+    def __init__(
+        self, static: Motion, shoulder_offset: float, elbow_cluster: str, shoulder_cluster: str
+    ) -> None:
+        self.source = static.metadata.get("source")
+        self.refs: dict[str, tuple[list[str], np.ndarray, np.ndarray]] = {}
+        for side in "RL":
+            other = "L" if side == "R" else "R"
+            sho, uar, lar = (_cluster(side, s) for s in ("SHO", "UAR", "LAR"))
+            gth = static_reference(static, [f"{side}GTH", f"{other}GTH"])
+            medial = gth[1] - gth[0]
+            sjc = gth[0] + shoulder_offset * medial / np.linalg.norm(medial)
+            carrier = sho if shoulder_cluster == "shoulder" else uar
+            self.refs[f"{side}SJC"] = (
+                carrier, static_reference(static, carrier), np.stack([sjc, sjc]),
+            )
+            epi = [f"{side}LEP", f"{side}MEP"]
+            sty = [f"{side}SPR", f"{side}SPU"]
+            if elbow_cluster in ("upper_arm", "mean"):
+                self.refs[f"{side}EJC:upper_arm"] = (
+                    uar, static_reference(static, uar), static_reference(static, epi),
+                )
+            if elbow_cluster in ("forearm", "mean"):
+                self.refs[f"{side}EJC:forearm"] = (
+                    lar, static_reference(static, lar), static_reference(static, epi),
+                )
+            self.refs[f"{side}WJC"] = (
+                lar, static_reference(static, lar), static_reference(static, sty),
+            )
+
+    def carry(self, motion: Motion) -> dict[str, np.ndarray]:
+        """Every landmark pair in the frames of ``motion``, each shape (n_frames, 2, 3).
+
+        All clusters go through one vectorised Kabsch call.
+        """
+        keys = list(self.refs)
+        idx = np.array([motion.indices(self.refs[k][0]) for k in keys])  # (n_keys, 4)
+        refs = np.stack([self.refs[k][1] for k in keys])  # (n_keys, 4, 3)
+        land = np.stack([self.refs[k][2] for k in keys])  # (n_keys, 2, 3)
+        carried = carry_landmarks(refs, land, motion.positions[:, idx])  # (n, n_keys, 2, 3)
+        return {k: carried[:, i] for i, k in enumerate(keys)}
+
+
+def _joint_centres(motion: Motion, static: _Static, elbow_cluster: str) -> np.ndarray:
+    """Positions of :data:`JOINT_CENTRES`, shape (n_frames, 9, 3), metres."""
+    carried = static.carry(motion)
+    cols = [motion.marker("STRN")]
+    for side in "RL":
+        cols.append(carried[f"{side}SJC"][:, 0])
+        if elbow_cluster == "mean":
+            epi = 0.5 * (carried[f"{side}EJC:upper_arm"] + carried[f"{side}EJC:forearm"])
+        else:
+            epi = carried[f"{side}EJC:{elbow_cluster}"]
+        cols.append(joint_centre(epi[:, 0], epi[:, 1]))
+        sty = carried[f"{side}WJC"]
+        cols.append(joint_centre(sty[:, 0], sty[:, 1]))
+        cols.append(motion.marker(f"{side}FTP"))
+    return np.stack(cols, axis=1)
+
+
+@overload
+def load_ue_adl(
+    path: str | os.PathLike[str],
+    *,
+    threshold: float = ...,
+    max_gap: float = ...,
+    smooth: int = ...,
+    subjects: Sequence[str] | None = ...,
+    elbow_cluster: Literal["upper_arm", "forearm", "mean"] = ...,
+    shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
+    shoulder_offset: float = ...,
+    progress: bool = ...,
+    return_dropped: Literal[False] = ...,
+) -> MotionDataset: ...
+
+
+@overload
+def load_ue_adl(
+    path: str | os.PathLike[str],
+    *,
+    threshold: float = ...,
+    max_gap: float = ...,
+    smooth: int = ...,
+    subjects: Sequence[str] | None = ...,
+    elbow_cluster: Literal["upper_arm", "forearm", "mean"] = ...,
+    shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
+    shoulder_offset: float = ...,
+    progress: bool = ...,
+    return_dropped: Literal[True],
+) -> tuple[MotionDataset, list[tuple[str, str]]]: ...
+
+
+def load_ue_adl(
+    path: str | os.PathLike[str],
+    *,
+    threshold: float = 0.03,
+    max_gap: float = 0.1,
+    smooth: int = 5,
+    subjects: Sequence[str] | None = None,
+    elbow_cluster: Literal["upper_arm", "forearm", "mean"] = "upper_arm",
+    shoulder_cluster: Literal["shoulder", "upper_arm"] = "shoulder",
+    shoulder_offset: float = 0.0,
+    progress: bool = True,
+    return_dropped: bool = False,
+) -> MotionDataset | tuple[MotionDataset, list[tuple[str, str]]]:
+    """Load the UE-ADL reaches as joint-centre motions (see the module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+        The folder holding ``participants.csv`` and one folder per subject.
+    threshold : float, default 0.03
+        Onset/offset at this fraction of the peak fingertip speed.
+    max_gap : float, default 0.1
+        Longest gap (s) filled by a cubic spline; reaches with longer gaps
+        are dropped.
+    smooth : int, default 5
+        Moving-average width (frames) of the fingertip path for its speed.
+    subjects : sequence of str, optional
+        Load only these subjects (default: every subject folder).
+    elbow_cluster : {"upper_arm", "forearm", "mean"}, default "upper_arm"
+        Cluster carrying the epicondyles.
+    shoulder_cluster : {"shoulder", "upper_arm"}, default "shoulder"
+        Cluster carrying the greater tuberosity.
+    shoulder_offset : float, default 0.0
+        Medial shift (m) of the shoulder centre from the greater tuberosity.
+    progress : bool, default True
+        Show a progress bar (on a terminal).
+    return_dropped : bool, default False
+        Also return the list of dropped reaches as ``(trial, reason)``.
+
+    Returns
+    -------
+    MotionDataset
+        Motions at 100 Hz with the 9 markers of :data:`JOINT_CENTRES`,
+        metres, times from 0 s at onset; trial and subject tables as in the
+        module docstring. With ``return_dropped``, ``(dataset, dropped)``.
+
+    Raises
+    ------
+    DatasetError
+        No participants.csv, a subject folder without a static trial or
+        without a row in participants.csv, or no reach at all.
+    FileFormatError
+        A trial file that does not follow the Vicon layout.
+    """
+    if shoulder_cluster not in ("shoulder", "upper_arm"):
+        raise SpecError(
+            f"shoulder_cluster must be 'shoulder' or 'upper_arm', got {shoulder_cluster!r}"
+        )
+    if elbow_cluster not in ("upper_arm", "forearm", "mean"):
+        raise SpecError(
+            f"elbow_cluster must be 'upper_arm', 'forearm' or 'mean', got {elbow_cluster!r}"
+        )
+    root = Path(path)
+    if not root.is_dir():
+        raise DatasetError("expected a UE-ADL folder (participants.csv + subject folders)",
+                           path=root)
+    participants = _read_participants(root)
+    folders = _subject_folders(root)
+    if subjects is not None:
+        wanted = [str(s) for s in subjects]
+        unknown = sorted(set(wanted) - {name for name, _ in folders})
+        if unknown:
+            raise DatasetError(f"no subject folders for {unknown}", path=root)
+        folders = [(n, d) for n, d in folders if n in wanted]
+    if not folders:
+        raise DatasetError("no subject folders (e.g. ADL001/ADL001FR1.csv) found", path=root)
+    listed = set(participants["subject"])
+    unlisted = [n for n, _ in folders if n not in listed]
+    if unlisted:
+        raise DatasetError(f"subjects {unlisted} have folders but no row in participants.csv",
+                           path=root / "participants.csv")
+
+    jobs: list[tuple[str, Path, tuple[Path, str, str, int]]] = []
+    for name, folder in folders:
+        static_file = folder / f"{name}_static.csv"
+        if not static_file.exists():
+            raise DatasetError(f"subject {name} has no static trial {static_file.name}",
+                               path=folder)
+        jobs.extend((name, static_file, r) for r in _reach_files(name, folder))
+    if not jobs:
+        raise DatasetError("no reach files ({subject}{F|A}{L|R}{n}.csv) found", path=root)
+
+    statics: dict[str, _Static] = {}
+    motions: list[Motion] = []
+    rows: list[dict[str, Any]] = []
+    dropped: list[tuple[str, str]] = []
+    for name, static_file, (file, task, hand, rep) in track(
+        jobs, "Loading UE-ADL reaches", enabled=progress
+    ):
+        if name not in statics:
+            statics[name] = _Static(
+                vicon.read(static_file), shoulder_offset, elbow_cluster, shoulder_cluster
+            )
+        trial = file.stem
+        raw = vicon.read(file)
+        try:
+            start, stop = motion_bounds(raw, f"{hand}FTP", threshold=threshold, smooth=smooth)
+            cut = raw.slice_frames(start, stop)
+            centres = Motion(
+                _joint_centres(cut, statics[name], elbow_cluster),
+                JOINT_CENTRES,
+                rate=raw.rate,
+                times=None if raw.rate else cut.times - cut.times[0],
+                name=trial,
+                metadata={
+                    "source": raw.metadata["source"],
+                    "static": statics[name].source,
+                    "subject": name,
+                    "onset_frame": start,
+                    "offset_frame": stop - 1,
+                    "threshold": threshold,
+                },
+            )
+            motion = fill_gaps(centres, max_gap=max_gap)
+        except InsufficientDataError as exc:
+            dropped.append((trial, str(exc)))
+            logger.warning("dropped reach %s: %s", trial, exc)
+            continue
+        tip = motion.marker(f"{hand}FTP")
+        strn = motion.marker("STRN")
+        rows.append(
+            {
+                "trial": trial, "subject": name, "task": task, "hand": hand,
+                "repetition": rep,
+                "start_x": tip[0, 0], "start_y": tip[0, 1], "start_z": tip[0, 2],
+                "target_x": tip[-1, 0], "target_y": tip[-1, 1], "target_z": tip[-1, 2],
+                "anchor_x": strn[0, 0], "anchor_y": strn[0, 1], "anchor_z": strn[0, 2],
+                "duration_s": motion.duration,
+            }
+        )
+        motions.append(motion)
+    if not motions:
+        raise DatasetError(
+            f"every reach was dropped ({len(dropped)}); first reason: {dropped[0][1]}",
+            path=root,
+        )
+    trials = pd.DataFrame(rows)
+    used = set(trials["subject"])
+    subj = participants[participants["subject"].isin(used)].reset_index(drop=True)
+    dataset = MotionDataset(motions, trials, subj)
+    return (dataset, dropped) if return_dropped else dataset
+
+
+#: Side-neutral names of the moving arm's chain (the built-in body "upper-limb").
+ARM_MARKERS: tuple[str, ...] = ("STRN", "SJC", "EJC", "WJC", "FTP")
+
+
+def moving_arm(dataset: MotionDataset, *, hand_column: str = "hand") -> MotionDataset:
+    """Each reach's moving arm under side-neutral names, for the ``upper-limb`` body.
+
+    A reach with ``hand == "R"`` keeps ``STRN, RSJC, REJC, RWJC, RFTP`` renamed
+    ``STRN, SJC, EJC, WJC, FTP``; with ``"L"`` the left-side markers. The
+    other arm is dropped. Coordinates are not mirrored: left and right reaches
+    stay in their own groups (the body groups by task and hand).
+
+    Parameters
+    ----------
+    dataset : MotionDataset
+        As returned by :func:`load_ue_adl` (a ``hand`` trial column of "L"/"R").
+
+    Raises
+    ------
+    DatasetError
+        A missing hand column or a value other than "L" or "R".
+    """
+    if hand_column not in dataset.trials.columns:
+        raise DatasetError(f"moving_arm needs a {hand_column!r} trial column; columns are "
+                           f"{list(dataset.trials.columns)}")
+    motions = []
+    for i, (m, hand) in enumerate(zip(dataset.motions, dataset.trials[hand_column],
+                                      strict=True)):
+        side = str(hand).upper()
+        if side not in ("L", "R"):
+            raise DatasetError(f"trial {dataset.trials['trial'].iloc[i]!r}: {hand_column} must "
+                               f"be 'L' or 'R', got {hand!r}")
+        names = ["STRN", f"{side}SJC", f"{side}EJC", f"{side}WJC", f"{side}FTP"]
+        arm = m.select(names)
+        motions.append(arm.replace(markers=list(ARM_MARKERS)))
+    return MotionDataset(motions, dataset.trials, dataset.subjects)
