@@ -1,0 +1,302 @@
+"""TRC files (OpenSim / Motion Analysis marker trajectories; read and write).
+
+The layout (tab-separated as written by OpenSim; comma-separated files exist
+in the wild and are read too, the separator being sniffed from line 1)::
+
+    PathFileType  4  (X/Y/Z)  walk.trc
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame ...
+    100       100         652        51          mm     100           1                  ...
+    Frame#  Time  ASISl        ASISr  ...
+                  X1  Y1  Z1   X2  Y2  Z2 ...
+    <blank line, optional>
+    1       0.00  733.7  80.98  191.9  651.7 ...
+
+Reading
+    Line 2 names the values of line 3; ``DataRate`` (Hz) and ``Units``
+    (``mm``, ``m``, ``cm``, ``in``) are required and lengths are converted to
+    metres. ``NumMarkers``, when present, must equal the number of markers of
+    line 4. Line 4 holds ``Frame#``, ``Time`` and each marker name followed by
+    two empty cells; line 5 the coordinate labels (three per marker). Every
+    later non-blank line is a frame: frame number, time in seconds, then
+    ``X Y Z`` per marker; an empty (or missing trailing) cell is a gap (NaN).
+    Frame times come from the ``Time`` column (from the frame numbers and
+    ``DataRate`` if that column is empty). When ``NumFrames`` disagrees with
+    the number of data rows, a :class:`UserWarning` gives both numbers and
+    the rows are kept as found.
+
+    ``metadata``: ``source``, ``format`` (``"trc"``), ``units``, and the
+    header values ``DataRate``, ``CameraRate``, ``NumFrames``, ... as found
+    (numbers converted).
+
+Writing
+    The standard tab-separated OpenSim layout above, lengths in ``units``
+    (default ``"mm"``), ``precision`` significant digits (default 10),
+    frames numbered from 1, times from the motion, gaps as empty cells.
+    ``DataRate`` is the motion's rate (or the mean rate of its frame times).
+"""
+
+from __future__ import annotations
+
+import io as _io
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import FileFormatError
+from ..motion import Motion
+from . import atomic_path, length_scale
+
+__all__ = ["read", "write"]
+
+_HEADER_KEYS = (
+    "DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units",
+    "OrigDataRate", "OrigDataStartFrame", "OrigNumFrames",
+)
+
+
+def _cells(line: str, delim: str) -> list[str]:
+    """Cells of a header line, trailing empty cells dropped."""
+    cells = [c.strip() for c in line.rstrip("\r\n").split(delim)]
+    while cells and cells[-1] == "":
+        cells.pop()
+    return cells
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
+    """Read a TRC file (see the module docstring).
+
+    Parameters
+    ----------
+    path : Path
+    units : str, optional
+        Override the ``Units`` of the header.
+
+    Returns
+    -------
+    Motion
+        ``positions`` shape (n_rows, n_markers, 3), metres; NaN gaps.
+
+    Raises
+    ------
+    FileFormatError
+        A broken header (naming the line) or a non-numeric cell (naming the
+        line and the marker).
+    """
+    path = Path(path)
+    text = path.read_text(encoding="utf-8-sig", errors="replace")
+    lines = text.splitlines()
+    if len(lines) < 5:
+        raise FileFormatError(
+            f"expected at least 5 header lines (PathFileType, keys, values, markers, "
+            f"coordinates), found {len(lines)} lines", path=path,
+        )
+    first = lines[0]
+    delim = "\t" if "\t" in first else ","
+    if not first.strip().lower().startswith("pathfiletype"):
+        raise FileFormatError(
+            f"expected line 1 to start with 'PathFileType', found {first[:40]!r}",
+            path=path, line=1,
+        )
+    keys = _cells(lines[1], delim)
+    values = _cells(lines[2], delim)
+    if "DataRate" not in keys:
+        raise FileFormatError(
+            f"expected the header keys {', '.join(_HEADER_KEYS)} on line 2, found "
+            f"{', '.join(keys)[:120]!r} (no 'DataRate')", path=path, line=2, field="DataRate",
+        )
+    if len(values) < len(keys):
+        raise FileFormatError(
+            f"line 2 names {len(keys)} header values but line 3 has {len(values)}",
+            path=path, line=3,
+        )
+    header: dict[str, Any] = {}
+    for k, v in zip(keys, values, strict=False):
+        num = _number(v)
+        header[k] = v if num is None else (int(num) if num.is_integer() and k != "DataRate"
+                                            else num)
+    rate = _number(values[keys.index("DataRate")])
+    if rate is None or not (rate > 0 and math.isfinite(rate)):
+        raise FileFormatError(
+            f"expected a positive DataRate in Hz, found {values[keys.index('DataRate')]!r}",
+            path=path, line=3, field="DataRate",
+        )
+    if units is None:
+        if "Units" not in keys:
+            raise FileFormatError(
+                "expected a 'Units' header value (mm, m, ...), found none; pass units=...",
+                path=path, line=2, field="Units",
+            )
+        unit = values[keys.index("Units")]
+    else:
+        unit = units
+    scale = length_scale(unit, path=path)
+
+    # line 4: Frame#, Time, marker names every third cell
+    name_cells = [c.strip() for c in lines[3].rstrip("\r\n").split(delim)]
+    if len(name_cells) < 2 or name_cells[0].lower().rstrip("#") != "frame":
+        raise FileFormatError(
+            f"expected line 4 to start with 'Frame#' and 'Time', found "
+            f"{lines[3][:40]!r}", path=path, line=4,
+        )
+    markers: list[str] = []
+    for j, cell in enumerate(name_cells[2:]):
+        if not cell:
+            continue
+        if j % 3:
+            raise FileFormatError(
+                f"expected each marker name followed by two empty cells (names in columns "
+                f"3, 6, 9, ...), found {cell!r} in column {j + 3}",
+                path=path, line=4, field=cell,
+            )
+        markers.append(cell)
+    n_markers = len(markers)
+    if n_markers == 0:
+        raise FileFormatError("expected marker names on line 4, found none", path=path, line=4)
+    declared = header.get("NumMarkers")
+    if isinstance(declared, int) and declared != n_markers:
+        raise FileFormatError(
+            f"the header says NumMarkers = {declared} but line 4 names {n_markers} markers",
+            path=path, line=4, field="NumMarkers",
+        )
+    coords = [c for c in _cells(lines[4], delim)[2:] if c]
+    if len(coords) != 3 * n_markers:
+        raise FileFormatError(
+            f"expected {3 * n_markers} coordinate labels (X1, Y1, Z1, ... for {n_markers} "
+            f"markers), found {len(coords)}", path=path, line=5,
+        )
+
+    # data rows
+    data_idx = [i for i in range(5, len(lines)) if lines[i].strip(delim + " \t\r\n")]
+    width = 2 + 3 * n_markers
+    if not data_idx:
+        raise FileFormatError("no data rows after the header", path=path, line=6)
+    body = "\n".join(lines[i] for i in data_idx)
+    max_cells = max(lines[i].count(delim) for i in data_idx) + 1
+    table = pd.read_csv(
+        _io.StringIO(body), sep=delim, header=None, names=range(max(max_cells, width)),
+        dtype=str, keep_default_na=False, na_filter=False, engine="c", quoting=3,
+    )
+    cells = table.to_numpy(dtype=object)
+    cells = np.where(pd.isna(cells), "", cells).astype(str)
+    cells = np.char.strip(cells)
+    if cells.shape[1] > width:
+        extra = cells[:, width:] != ""
+        if extra.any():
+            r, c = np.argwhere(extra)[0]
+            raise FileFormatError(
+                f"expected {width} cells (Frame#, Time and 3 x {n_markers} coordinates), "
+                f"found a value in column {width + c + 1}",
+                path=path, line=data_idx[r] + 1,
+            )
+        cells = cells[:, :width]
+    flat = pd.Series(cells.ravel())
+    numbers = pd.to_numeric(flat.where(flat != "", None), errors="coerce").to_numpy(
+        dtype=np.float64
+    )
+    bad = np.isnan(numbers) & (flat.to_numpy() != "") & (
+        ~flat.str.lower().isin(["nan", "-nan"]).to_numpy()
+    )
+    if bad.any():
+        first_bad = int(np.flatnonzero(bad)[0])
+        r, c = divmod(first_bad, width)
+        where = (("Frame#", "Time")[c] if c < 2
+                 else f"{markers[(c - 2) // 3]} {'XYZ'[(c - 2) % 3]}")
+        raise FileFormatError(
+            f"expected a number, found {cells[r, c]!r}",
+            path=path, line=data_idx[r] + 1, field=f"marker {where}" if c >= 2 else where,
+        )
+    data = numbers.reshape(cells.shape)
+    n_rows = data.shape[0]
+    num_frames = header.get("NumFrames")
+    if isinstance(num_frames, int) and num_frames != n_rows:
+        warnings.warn(
+            f"{path}: the header (line 3) says NumFrames = {num_frames} but {n_rows} data "
+            f"rows follow; keeping the {n_rows} rows found",
+            UserWarning, stacklevel=2,
+        )
+    times = data[:, 1]
+    if not np.all(np.isfinite(times)):
+        frames = data[:, 0]
+        if not np.all(np.isfinite(frames)):
+            r = int(np.flatnonzero(~np.isfinite(times))[0])
+            raise FileFormatError(
+                "expected a Time (or at least a Frame#) on every row, found neither",
+                path=path, line=data_idx[r] + 1, field="Time",
+            )
+        times = (frames - frames[0]) / rate
+    if n_rows > 1 and not np.all(np.diff(times) > 0):
+        r = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
+        raise FileFormatError(
+            f"expected strictly increasing times, found {times[r - 1]!r} then {times[r]!r}",
+            path=path, line=data_idx[r] + 1, field="Time",
+        )
+    positions = data[:, 2:].reshape(n_rows, n_markers, 3) * scale
+    positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
+    metadata = {"source": str(path), "format": "trc", "units": unit, **header}
+    try:
+        return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
+    except ValueError as exc:  # e.g. repeated marker names
+        raise FileFormatError(str(exc), path=path, line=4) from None
+
+
+def write(
+    motion: Motion, path: Path, *, units: str = "mm", precision: int = 10, **_: Any
+) -> None:
+    """Write ``motion`` as a tab-separated OpenSim TRC file (atomically).
+
+    Parameters
+    ----------
+    motion : Motion
+        Positions in metres.
+    path : Path
+    units : str, default "mm"
+        Length unit of the file.
+    precision : int, default 10
+        Significant digits of positions and times.
+    """
+    path = Path(path)
+    scale = length_scale(units, path=path)
+    for m in motion.markers:
+        if "\t" in m or "\n" in m:
+            raise FileFormatError(
+                f"marker names in a TRC file cannot hold tabs or newlines, found {m!r}",
+                path=path, field=m,
+            )
+    n, k = motion.n_frames, motion.n_markers
+    rate = motion.rate
+    if rate is None:
+        rate = float((n - 1) / (motion.times[-1] - motion.times[0])) if n > 1 else 1.0
+    rate_text = f"{rate:.10g}"
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+        "\t".join(_HEADER_KEYS),
+        "\t".join([rate_text, rate_text, str(n), str(k), units, rate_text, "1", str(n)]),
+        "\t".join(["Frame#", "Time", *(f"{m}\t\t" for m in motion.markers)]).rstrip("\t"),
+        "\t".join(["", "", *(f"{a}{j + 1}" for j in range(k) for a in "XYZ")]),
+        "",
+    ]
+    data = np.concatenate(
+        [
+            np.arange(1, n + 1, dtype=np.float64)[:, None],
+            motion.times[:, None],
+            motion.positions.reshape(n, 3 * k) / scale,
+        ],
+        axis=1,
+    )
+    buf = _io.StringIO()
+    np.savetxt(buf, data, delimiter="\t", fmt=["%d", f"%.{precision}g"]
+               + [f"%.{precision}g"] * (3 * k))
+    body = buf.getvalue().replace("nan", "")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n" + body, encoding="utf-8")

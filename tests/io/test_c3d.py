@@ -1,0 +1,266 @@
+"""C3D reading and writing (through ezc3d), corrupt and truncated files."""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import shared_path
+from motionreg import Motion
+from motionreg.errors import FileFormatError
+from motionreg.io import c3d as c3d_io
+from motionreg.io import read_motion, write_motion
+
+ezc3d = pytest.importorskip("ezc3d")
+
+# C3D stores float32: relative precision 2**-24, i.e. <= 6e-7 m for |x| <= 10 m.
+ATOL = 1e-6
+
+
+def _random_motion(rng: np.random.Generator, n_frames: int = 40, n_markers: int = 5,
+                   rate: float = 100.0, start_time: float = 0.0) -> Motion:
+    pos = rng.uniform(-3.0, 3.0, size=(n_frames, n_markers, 3))
+    gaps = rng.random((n_frames, n_markers)) < 0.1
+    pos[gaps] = np.nan
+    names = [f"M{j}" for j in range(n_markers - 1)] + ["subj:LABEL"]
+    return Motion(pos, names, rate=rate, start_time=start_time)
+
+
+def _real() -> Path:
+    return shared_path("pyomeca_boxlift", "markers_analogs.c3d")
+
+
+def test_real_file_facts() -> None:
+    path = _real()
+    m = read_motion(path)
+    assert m.n_markers == 51
+    assert m.n_frames == 580
+    assert m.rate == pytest.approx(100.0)
+    assert m.times[0] == 0.0 and m.times[-1] == pytest.approx(5.79)
+    md = m.metadata
+    assert md["units"] == "mm"
+    assert md["analog_channels"] == 38
+    assert md["analog_rate"] == pytest.approx(2000.0)
+    assert md["first_frame"] == 1
+    # independent reference: ezc3d's raw points, in mm, with invalid points where residual < 0
+    raw = ezc3d.c3d(str(path))
+    pts = raw["data"]["points"][:3].transpose(2, 1, 0) / 1000.0
+    invalid = raw["data"]["meta_points"]["residuals"][0].T < 0
+    assert invalid.any()
+    assert np.array_equal(np.isnan(m.positions).any(axis=2), invalid | np.isnan(pts).any(axis=2))
+    ok = ~np.isnan(m.positions)
+    assert np.allclose(m.positions[ok], pts[ok], rtol=0, atol=1e-12)
+    labels = [s.strip() for s in raw["parameters"]["POINT"]["LABELS"]["value"]]
+    assert list(m.markers) == labels
+    # metres: the subject's markers lie within a few metres of the origin
+    assert 0.05 < float(np.nanmedian(np.abs(m.positions))) < 3.0
+
+
+@pytest.mark.parametrize("units", ["mm", "m", "cm"])
+def test_round_trip(tmp_path: Path, units: str) -> None:
+    rng = np.random.default_rng(1)
+    m = _random_motion(rng, rate=250.0, start_time=0.2)
+    out = tmp_path / "rt.c3d"
+    write_motion(m, out, units=units)
+    back = read_motion(out)
+    assert back.markers == m.markers
+    assert back.rate == pytest.approx(250.0)
+    assert back.metadata["units"] == units
+    assert np.array_equal(np.isnan(back.positions), np.isnan(m.positions))
+    assert back.allclose(m, atol=ATOL)
+    assert np.nanmax(np.abs(back.positions - m.positions)) > 0  # float32 is not exact
+    assert sorted(os.listdir(tmp_path)) == ["rt.c3d"]  # no temporary file left
+
+
+def test_gaps_written_as_invalid_points(tmp_path: Path) -> None:
+    m = _random_motion(np.random.default_rng(2))
+    out = tmp_path / "gaps.c3d"
+    write_motion(m, out)
+    raw = ezc3d.c3d(str(out))
+    residuals = raw["data"]["meta_points"]["residuals"][0].T
+    gaps = np.isnan(m.positions).any(axis=2)
+    assert np.all(residuals[gaps] < 0)
+    assert np.all(residuals[~gaps] >= 0)
+    assert raw["parameters"]["POINT"]["UNITS"]["value"][0] == "mm"
+
+
+def test_real_round_trip(tmp_path: Path) -> None:
+    m = read_motion(_real())
+    out = tmp_path / "copy.c3d"
+    write_motion(m, out, units="mm")
+    back = read_motion(out)
+    assert back.allclose(m, atol=ATOL)
+
+
+def test_uneven_times_need_a_rate(tmp_path: Path) -> None:
+    m = Motion(np.zeros((3, 1, 3)), ["A"], times=[0.0, 0.1, 0.3])
+    with pytest.raises(FileFormatError, match="rate"):
+        write_motion(m, tmp_path / "x.c3d")
+    write_motion(m, tmp_path / "y.c3d", rate=10.0)
+    assert read_motion(tmp_path / "y.c3d").rate == pytest.approx(10.0)
+
+
+def test_bad_unit_keeps_existing_file(tmp_path: Path) -> None:
+    out = tmp_path / "keep.c3d"
+    out.write_bytes(b"old content")
+    with pytest.raises(FileFormatError, match="unit"):
+        write_motion(_random_motion(np.random.default_rng(3)), out, units="furlong")
+    assert out.read_bytes() == b"old content"
+    assert sorted(os.listdir(tmp_path)) == ["keep.c3d"]
+
+
+# ------------------------------------------------------------- corrupt files
+def _find_param(data: bytes, name: bytes, group: bytes | None = None,
+                is_group: bool = False) -> int:
+    """Byte index of the name-length byte of the entry ``name`` (a parameter of ``group``)."""
+    start = (data[0] - 1) * 512
+    gid = None
+    if group is not None:
+        gid = 256 - data[_find_param(data, group, is_group=True) + 1]  # groups: id < 0
+    i = data.index(name, start)
+    while True:
+        length_ok = data[i - 2] in (len(name), 256 - len(name))
+        kind_ok = (data[i - 1] >= 128) if is_group else (0 < data[i - 1] < 128)
+        if length_ok and kind_ok and (gid is None or data[i - 1] == gid):
+            return i - 2
+        i = data.index(name, i + 1)
+
+
+def _corruptions(src: bytes) -> dict[str, bytes]:
+    """Truncations and targeted garbles (some of which crash ezc3d 1.7.2 itself)."""
+    out: dict[str, bytes] = {}
+    n = len(src)
+    n_points, n_analog, first, last = struct.unpack("<4H", src[2:10])
+    data_start = struct.unpack("<H", src[16:18])[0]
+    # float32 data: 4 values per point plus the analog samples, per frame
+    end = (data_start - 1) * 512 + (last - first + 1) * (4 * n_points + n_analog) * 4
+    assert end <= n
+    for cut in sorted({0, 1, 10, 511, 512, 700, 1024, (data_start - 1) * 512 + 3,
+                       end // 2, end - 3, end - 1}):
+        if cut < n:
+            out[f"cut{cut}"] = src[:cut]
+    key = bytearray(src)
+    key[1] = 0x00
+    out["key"] = bytes(key)
+    proc = bytearray(src)
+    proc[(src[0] - 1) * 512 + 3] = 99
+    out["processor"] = bytes(proc)
+    # RATE's name-length byte made 85: ezc3d hangs or crashes on this
+    rate = bytearray(src)
+    rate[_find_param(src, b"RATE")] = 85
+    out["name_length"] = bytes(rate)
+    # a description length running over the next entry: ezc3d segfaults on this
+    i = _find_param(src, b"SCALE")
+    desc = bytearray(src)
+    n_dims = src[i + 2 + 5 + 3]
+    dims = src[i + 11 : i + 11 + n_dims]
+    data_bytes = 4 * int(np.prod(list(dims))) if n_dims else 4
+    desc[i + 11 + n_dims + data_bytes] = 218
+    out["description"] = bytes(desc)
+    if b"ROTATION" in src:  # ezc3d's rotation extension: a negative RATIO hangs ezc3d
+        i = _find_param(src, b"RATIO", group=b"ROTATION")
+        ratio = bytearray(src)
+        ratio[i + 11 : i + 13] = struct.pack("<h", -26880)  # int16 value after ndims=0
+        out["rotation_ratio"] = bytes(ratio)
+    # the header declaring many more frames than stored
+    frames = bytearray(src)
+    frames[8:10] = struct.pack("<H", 60000)
+    out["frames"] = bytes(frames)
+    return out
+
+
+_READER = """
+import json, sys, warnings
+from pathlib import Path
+from motionreg.errors import FileFormatError
+from motionreg.io import c3d
+warnings.simplefilter("ignore")
+result = {}
+for name in sys.argv[1:]:
+    try:
+        c3d.read(Path(name))
+        result[name] = "read"
+    except FileFormatError as exc:
+        result[name] = "FileFormatError" if name in str(exc) else "unnamed: " + str(exc)
+    except Exception as exc:
+        result[name] = f"{type(exc).__name__}: {exc}"
+print(json.dumps(result))
+"""
+
+
+def _read_in_subprocess(paths: list[Path]) -> dict[str, str]:
+    """Read files in a child interpreter, so that a segfault fails the test, not pytest."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _READER, *map(str, paths)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, f"reader crashed (exit {proc.returncode}): {proc.stderr[-500:]}"
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def _check_corruptions(tmp_path: Path, src: bytes, tag: str, n_random: int,
+                       extra: dict[str, bytes] | None = None) -> None:
+    files: list[Path] = []
+    for name, data in {**_corruptions(src), **(extra or {})}.items():
+        p = tmp_path / f"{tag}_{name}.c3d"
+        p.write_bytes(data)
+        files.append(p)
+    rng = np.random.default_rng(7)
+    random_files: list[Path] = []
+    limit = min(len(src), (src[0] - 1 + src[(src[0] - 1) * 512 + 2]) * 512)
+    for k in range(n_random):
+        data = bytearray(src)
+        for i in rng.integers(0, limit, size=int(rng.choice([1, 4, 16]))):
+            data[int(i)] = int(rng.integers(0, 256))
+        p = tmp_path / f"{tag}_random{k}.c3d"
+        p.write_bytes(bytes(data))
+        random_files.append(p)
+    result = _read_in_subprocess(files + random_files)
+    for p in files:
+        assert result[str(p)] == "FileFormatError", (p.name, result[str(p)])
+    for p in random_files:  # a harmless garble may read; anything else is a clean error
+        assert result[str(p)] in ("read", "FileFormatError"), (p.name, result[str(p)])
+
+
+def test_corrupt_own_file(tmp_path: Path) -> None:
+    own = tmp_path / "own.c3d"
+    write_motion(_random_motion(np.random.default_rng(4)), own)
+    _check_corruptions(tmp_path, own.read_bytes(), "own", n_random=30)
+
+
+def test_corrupt_real_file(tmp_path: Path) -> None:
+    src = _real().read_bytes()
+    # a missing ANALOG:SCALE in a file with analog data crashes ezc3d: caught first
+    data = bytearray(src)
+    i = _find_param(src, b"SCALE", group=b"ANALOG")
+    data[i + 3] = ord("Q")  # SCALE -> SQALE
+    _check_corruptions(tmp_path, src, "real", n_random=2, extra={"noscale": bytes(data)})
+
+
+def test_truncated_in_process(tmp_path: Path) -> None:
+    own = tmp_path / "own.c3d"
+    write_motion(_random_motion(np.random.default_rng(5)), own)
+    bad = tmp_path / "short.c3d"
+    src = own.read_bytes()
+    data_start = struct.unpack("<H", src[16:18])[0]
+    end = (data_start - 1) * 512 + 40 * 5 * 4 * 4  # 40 frames, 5 points, float32 x 4
+    bad.write_bytes(src[: end - 7])
+    with pytest.raises(FileFormatError, match="truncated") as err:
+        read_motion(bad)
+    assert str(bad) in str(err.value)
+    assert err.value.path == str(bad)
+
+
+def test_module_read_accepts_units_override(tmp_path: Path) -> None:
+    m = _random_motion(np.random.default_rng(6))
+    out = tmp_path / "u.c3d"
+    write_motion(m, out, units="m")
+    back = c3d_io.read(out, units="mm")  # the file says m; the caller insists on mm
+    assert np.allclose(back.positions, m.positions / 1000.0, atol=ATOL, equal_nan=True)

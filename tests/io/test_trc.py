@@ -1,0 +1,161 @@
+"""TRC reading and writing: real comma-separated file, round trips, broken headers."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import shared_path
+from motionreg import Motion
+from motionreg.errors import FileFormatError
+from motionreg.io import read_motion, write_motion
+
+
+def _motion(rng: np.random.Generator, n_frames: int = 30, n_markers: int = 4) -> Motion:
+    pos = rng.normal(0.0, 1.0, size=(n_frames, n_markers, 3))
+    pos[rng.random((n_frames, n_markers)) < 0.15] = np.nan
+    times = np.cumsum(rng.uniform(0.005, 0.02, size=n_frames))  # uneven times survive too
+    return Motion(pos, [f"MK{j}" for j in range(n_markers)], times=times)
+
+
+def _header(rate: str = "100", names: str = "A\t\t\tB", n_markers: str = "2",
+            coords: str = "\t\tX1\tY1\tZ1\tX2\tY2\tZ2") -> list[str]:
+    return [
+        "PathFileType\t4\t(X/Y/Z)\tx.trc",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+        "\tOrigNumFrames",
+        f"{rate}\t{rate}\t2\t{n_markers}\tmm\t100\t1\t2",
+        f"Frame#\tTime\t{names}",
+        coords,
+        "",
+    ]
+
+
+ROWS = ["1\t0.00\t1\t2\t3\t4\t5\t6", "2\t0.01\t7\t8\t9\t10\t11\t12"]
+
+
+def _write(tmp_path: Path, lines: list[str], name: str = "f.trc") -> Path:
+    p = tmp_path / name
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_real_file(pyomeca_dir: Path) -> None:
+    path = pyomeca_dir / "markers.trc"
+    with pytest.warns(UserWarning) as rec:
+        m = read_motion(path)
+    msg = str(rec[0].message)
+    assert "652" in msg and "93" in msg and str(path) in msg
+    assert m.n_frames == 93 and m.n_markers == 51
+    assert m.rate == pytest.approx(100.0)
+    assert m.markers[0] == "ASISl" and m.markers[-1] == "boite_arriere_gauche"
+    assert m.metadata["units"] == "mm"
+    # independent reference: the first and last data lines parsed by hand, mm -> m
+    lines = path.read_text().splitlines()
+    for lineno, frame in ((7, 0), (len(lines), 92)):
+        cells = lines[lineno - 1].split(",")
+        expect = np.array([float(c) if c else np.nan for c in cells[2 : 2 + 153]]) / 1000
+        assert np.allclose(m.positions[frame].ravel(), expect, rtol=0, atol=1e-12,
+                           equal_nan=True)
+        assert m.times[frame] == pytest.approx(float(cells[1]))
+
+
+def test_real_round_trip(tmp_path: Path) -> None:
+    path = shared_path("pyomeca_boxlift", "markers.trc")
+    with pytest.warns(UserWarning):
+        m = read_motion(path)
+    out = tmp_path / "copy.trc"
+    write_motion(m, out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # our own file is consistent: no warning
+        back = read_motion(out)
+    assert back.allclose(m, atol=1e-12)
+
+
+@pytest.mark.parametrize("units", ["mm", "m", "cm", "in"])
+def test_round_trip(tmp_path: Path, units: str) -> None:
+    m = _motion(np.random.default_rng(0))
+    out = tmp_path / "rt.trc"
+    write_motion(m, out, units=units)
+    back = read_motion(out)
+    assert back.metadata["units"] == units
+    assert back.markers == m.markers
+    assert np.array_equal(np.isnan(back.positions), np.isnan(m.positions))
+    # 10 significant digits: |x| < 5 m in inches loses at most 5e-8 in = 1.3e-9 m
+    assert back.allclose(m, atol=1e-8)
+    assert sorted(os.listdir(tmp_path)) == ["rt.trc"]
+    text = out.read_text().splitlines()
+    assert text[0].startswith("PathFileType\t4\t(X/Y/Z)\trt.trc")
+    assert text[3].split("\t")[:6] == ["Frame#", "Time", "MK0", "", "", "MK1"]
+
+
+def test_comma_separated_equals_tab_separated(tmp_path: Path) -> None:
+    m = _motion(np.random.default_rng(1))
+    tab = tmp_path / "tab.trc"
+    write_motion(m, tab)
+    comma = tmp_path / "comma.trc"
+    comma.write_text(tab.read_text().replace("\t", ","))
+    assert read_motion(comma).allclose(read_motion(tab), atol=0)
+
+
+def test_empty_and_missing_cells_are_gaps(tmp_path: Path) -> None:
+    p = _write(tmp_path, [*_header(), "1\t0.00\t1\t\t3\t4\t5\t6", "2\t0.01\t7\t8\t9"])
+    m = read_motion(p)
+    assert np.isnan(m.positions[0, 0]).all()  # one empty coordinate gaps the marker
+    assert np.isnan(m.positions[1, 1]).all()  # trailing cells absent
+    assert np.allclose(m.positions[0, 1], [0.004, 0.005, 0.006])
+    assert np.allclose(m.positions[1, 0], [0.007, 0.008, 0.009])
+
+
+def test_frame_count_mismatch_warns(tmp_path: Path) -> None:
+    p = _write(tmp_path, [*_header(), *ROWS, "3\t0.02\t1\t2\t3\t4\t5\t6"])
+    with pytest.warns(UserWarning, match=r"NumFrames = 2 but 3 data rows"):
+        m = read_motion(p)
+    assert m.n_frames == 3
+
+
+@pytest.mark.parametrize(
+    ("lines", "line", "what"),
+    [
+        ([_header()[0], *_header()[2:], *ROWS], 2, "DataRate"),  # DataRate line missing
+        ([*_header(rate="fast"), *ROWS], 3, "DataRate"),
+        ([*_header(rate="-5"), *ROWS], 3, "DataRate"),
+        ([*_header(names="A\t\tB"), *ROWS], 4, "column"),  # B not every third column
+        ([*_header(n_markers="3"), *ROWS], 4, "NumMarkers"),
+        ([*_header(coords="\t\tX1\tY1\tZ1\tX2"), *ROWS], 5, "coordinate"),
+        (["Version 1", *_header()[1:], *ROWS], 1, "PathFileType"),
+    ],
+)
+def test_broken_header(tmp_path: Path, lines: list[str], line: int, what: str) -> None:
+    p = _write(tmp_path, lines)
+    with pytest.raises(FileFormatError, match=what) as err:
+        read_motion(p)
+    assert err.value.line == line
+    assert f"{p}:{line}" in str(err.value)
+
+
+def test_non_numeric_cell_names_line_and_marker(tmp_path: Path) -> None:
+    p = _write(tmp_path, [*_header(), ROWS[0], "2\t0.01\t7\t8\t9\t10\toops\t12"])
+    with pytest.raises(FileFormatError, match="oops") as err:
+        read_motion(p)
+    assert err.value.line == 8
+    assert err.value.field is not None and "B" in err.value.field and "Y" in err.value.field
+    assert f"{p}:8" in str(err.value)
+
+
+def test_extra_values_in_a_row(tmp_path: Path) -> None:
+    p = _write(tmp_path, [*_header(), ROWS[0] + "\t99", ROWS[1]])
+    with pytest.raises(FileFormatError, match="expected 8 cells") as err:
+        read_motion(p)
+    assert err.value.line == 7
+
+
+def test_unknown_unit(tmp_path: Path) -> None:
+    lines = _header()
+    lines[2] = lines[2].replace("mm", "parsec")
+    with pytest.raises(FileFormatError, match="unknown length unit"):
+        read_motion(_write(tmp_path, [*lines, *ROWS]))
