@@ -1,43 +1,778 @@
-"""The ``motionreg`` command line: a thin layer over the library."""
+"""The ``motionreg`` command line: a thin layer over the library.
+
+Every command parses its options, calls library functions and writes files
+or stdout. Errors of the user's making (a missing file, a malformed option,
+a file that is not what it should be) end with exit code 2 and one line on
+stderr, ``motionreg <command>: error: ...``; ``--debug`` shows the traceback
+instead. Warnings (e.g. a predictor outside the training range) are one line
+each on stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import warnings
 from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
-from .errors import MotionRegError
+from ._progress import track
+from .errors import MotionRegError, SpecError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from .model import MotionModel
+    from .motion import Motion, MotionDataset
 
 __all__ = ["main"]
 
+_FMT = argparse.RawDescriptionHelpFormatter
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+
+class _UsageError(Exception):
+    """A malformed command line (raised instead of argparse's exit)."""
+
+    def __init__(self, prog: str, message: str) -> None:
+        super().__init__(message)
+        self.prog = prog
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(self.prog, message)
+
+
+# ------------------------------------------------------------------ helpers
+def _say(args: argparse.Namespace, msg: str) -> None:
+    """A progress message on stderr (not with --quiet)."""
+    if not args.quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not args.quiet
+
+
+def _parse_value(text: str) -> Any:
+    """``"1.55"`` -> 1.55, ``"3"`` -> 3.0, ``"F"`` -> ``"F"``."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _key_values(items: Sequence[str] | None, option: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, val = item.partition("=")
+        if not sep or not key.strip():
+            raise SpecError(f"{option} expects NAME=VALUE (e.g. {option} stature_m=1.55), "
+                            f"got {item!r}")
+        out[key.strip()] = _parse_value(val.strip())
+    return out
+
+
+def _parse_local(text: str | None) -> Any:
+    """``none`` | ``partition:COL:e1,e2`` | ``kernel:N`` -> a local-fit spec of MotionModel."""
+    from .model import KernelLocal, Partition
+
+    if text is None or text == "none":
+        return None
+    kind, _, rest = text.partition(":")
+    try:
+        if kind == "partition":
+            col, sep, edges = rest.partition(":")
+            if not sep or not col:
+                raise ValueError
+            return Partition(col, tuple(float(e) for e in edges.split(",") if e))
+        if kind == "kernel":
+            return KernelLocal(n_centres=int(rest))
+    except ValueError:
+        pass
+    raise SpecError(f"--local expects none, partition:COLUMN:EDGE1,EDGE2,... or kernel:N "
+                    f"(e.g. partition:target_z:0.8 or kernel:6), got {text!r}")
+
+
+def _detect_format(path: Path, fmt: str) -> str:
+    if fmt != "auto":
+        return fmt
+    if (path / "trials.csv").exists():
+        return "folder"
+    if (path / "participants.csv").exists():
+        return "ue-adl"
+    if not path.exists():
+        raise FileNotFoundError(f"no such dataset folder: {path}")
+    raise SpecError(f"{path}: cannot tell the dataset format (no trials.csv, no "
+                    "participants.csv); give --format folder or --format ue-adl")
+
+
+def _default_body(fmt: str) -> str:
+    return "upper-limb" if fmt == "ue-adl" else "box-lift-23"
+
+
+def _load_data(args: argparse.Namespace, path: str, body_name: str | None = None
+               ) -> tuple[MotionDataset, str]:
+    """Load a dataset (folder convention or UE-ADL) ready for the body; returns (data, body)."""
+    from .body import load_body
+
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"no such dataset folder: {p}")
+    fmt = _detect_format(p, args.format)
+    body_name = body_name or getattr(args, "body", None) or _default_body(fmt)
+    body = load_body(body_name)
+    _say(args, f"Loading {fmt} data from {p}")
+    if fmt == "ue-adl":
+        from .datasets import load_ue_adl
+
+        ds = load_ue_adl(p, max_gap=args.max_gap, progress=_progress(args),
+                         subjects=args.subjects or None)
+        if not set(body.markers) <= set(ds.marker_names()):
+            from .datasets import ue_adl
+
+            moving_arm = getattr(ue_adl, "moving_arm", None)
+            if moving_arm is None:
+                raise SpecError("this motionreg has no motionreg.datasets.ue_adl.moving_arm "
+                                f"to map the reaches onto the markers of body {body.name!r}")
+            ds = moving_arm(ds)
+    elif fmt == "folder":
+        import logging
+
+        from .datasets import load_dataset
+        from .preprocess import fill_gaps_dataset
+
+        ds = load_dataset(p, progress=_progress(args))
+        present = [m for m in body.markers if m in ds.marker_names()]
+        log = logging.getLogger("motionreg.preprocess")
+        old = log.level
+        log.setLevel(logging.ERROR)
+        try:
+            ds, dropped = fill_gaps_dataset(ds, max_gap=args.max_gap, markers=present)
+        finally:
+            log.setLevel(old)
+        if dropped:
+            _say(args, f"Dropped {len(dropped)} motion(s) with gaps longer than "
+                       f"{args.max_gap:g} s (first: {dropped[0][0]})")
+    else:
+        raise SpecError(f"--format must be folder, ue-adl or auto, got {fmt!r}")
+    return ds, body_name
+
+
+def _make_model(args: argparse.Namespace, body: str) -> MotionModel:
+    from .model import MotionModel
+
+    return MotionModel(body, formula=args.formula, n_basis=args.n_basis,
+                       robust="huber" if args.robust else None, local=_parse_local(args.local))
+
+
+def _load_model(path: str) -> MotionModel:
+    from .model import MotionModel
+
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"no such model file: {p}")
+    if p.is_dir():
+        raise SpecError(f"{p} is a folder; expected a model file written by motionreg fit")
+    return MotionModel.load(p)
+
+
+def _xyz(values: Sequence[float] | None) -> tuple[float, float, float] | None:
+    if values is None:
+        return None
+    return (float(values[0]), float(values[1]), float(values[2]))
+
+
+def _input_rows(args: argparse.Namespace) -> pd.DataFrame:
+    """Prediction inputs from --rows CSV or --set / --start / --target / --anchor."""
+    import pandas as pd
+
+    from .errors import FileFormatError
+
+    values = _key_values(args.set, "--set")
+    points = {k: _xyz(getattr(args, k)) for k in ("anchor", "start", "target")}
+    if args.rows:
+        p = Path(args.rows)
+        if not p.exists():
+            raise FileNotFoundError(f"no such rows file: {p}")
+        try:
+            table = pd.read_csv(p)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+            raise FileFormatError(f"cannot parse CSV rows: {exc}", path=p) from None
+        for k, v in values.items():  # --set gives a value to every row
+            table[k] = v
+        for k, pt in points.items():
+            if pt is not None:
+                for a, x in zip("xyz", pt, strict=True):
+                    table[f"{k}_{a}"] = x
+        return table
+    row: dict[str, Any] = dict(values)
+    for k, pt in points.items():
+        if pt is not None:
+            for a, x in zip("xyz", pt, strict=True):
+                row[f"{k}_{a}"] = x
+    if not row:
+        raise SpecError("nothing to predict: give --set NAME=VALUE, --start/--target/--anchor "
+                        "X Y Z, or --rows CSV")
+    return pd.DataFrame([row])
+
+
+def _auto_links(motion: Motion) -> list[tuple[str, str]]:
+    """Links for drawing: from the file (BVH hierarchy), a built-in body with these markers,
+    the synthetic box-lift skeleton, or none."""
+    meta = motion.metadata.get("links")
+    if meta:
+        return [(str(a), str(b)) for a, b in meta]
+    parents = motion.metadata.get("parents")
+    if isinstance(parents, dict) and parents:
+        return [(str(p), str(c)) for c, p in parents.items()
+                if p is not None and c in motion and p in motion]
+    from .body import builtin_bodies, load_body
+
+    names = set(motion.markers)
+    for b in builtin_bodies():
+        body = load_body(b)
+        if set(body.markers) <= names:
+            return list(body.draw_links)
+    from .synth import LINKS
+
+    if {m for pair in LINKS for m in pair} <= names:
+        return list(LINKS)
+    return []
+
+
+# ------------------------------------------------------------------ commands
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    n_sub, n_tgt = (6, 6) if args.quick else (args.subjects, args.targets)
+    res = run_demo(args.out, stature_m=args.stature, age=args.age, sex=args.sex,
+                   shelf=tuple(args.shelf), n_subjects=n_sub, n_targets=n_tgt, seed=args.seed,
+                   rate=args.rate, progress=_progress(args))
+    print(res.text)
+    return 0
+
+
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from .synth import write_box_lifts
+
+    n = 4 * args.subjects * args.targets * args.repeats
+    _say(args, f"Generating {n} synthetic box-lift motions")
+    out = write_box_lifts(
+        args.out_dir, format=args.motion_format, n_subjects=args.subjects,
+        n_targets=args.targets, n_repeats=args.repeats, seed=args.seed, noise_m=args.noise_m,
+        gap_fraction=args.gap_fraction, outlier_fraction=args.outlier_fraction, rate=args.rate,
+        box_width_m=args.box_width_m, progress=_progress(args))
+    print(f"wrote {n} motions ({args.subjects} subjects x {args.targets} targets x "
+          f"{args.repeats} repeat(s) x 4 phases) to {out}")
+    return 0
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    import time
+
+    _parse_local(args.local)  # check the options before loading data
+    ds, body = _load_data(args, args.data)
+    model = _make_model(args, body)
+    _say(args, f"Fitting MotionModel({body!r}) on {len(ds)} motions")
+    t0 = time.perf_counter()
+    model.fit(ds, progress=_progress(args))
+    secs = time.perf_counter() - t0
+    out = model.save(args.output)
+    groups = ", ".join("|".join(g) or "(all)" for g in model.groups_)
+    print(f"fitted MotionModel({body!r}) on {len(ds)} motions of "
+          f"{ds.subjects.shape[0]} subjects in {secs:.1f} s; groups: {groups}")
+    print(f"formula: {model.formula_}")
+    print(f"wrote {out}")
+    return 0
+
+
+def _output_paths(out: str, n: int, fmt: str | None, names: list[str]) -> list[Path]:
+    from .io import format_for
+
+    p = Path(out)
+    is_file = bool(p.suffix) and not p.is_dir()
+    if is_file:
+        format_for(p, fmt, reading=False)  # a clear error for an unknown extension
+        if n == 1:
+            return [p]
+        raise SpecError(f"-o {out} is a single file but {n} motions are predicted; give a "
+                        "folder (a path without extension)")
+    p.mkdir(parents=True, exist_ok=True)
+    suffix = "." + (fmt or "trc")
+    return [p / f"{name}{suffix}" for name in names]
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    model = _load_model(args.model)
+    rows = _input_rows(args)
+    if args.frames < 2:
+        raise SpecError(f"--frames must be at least 2, got {args.frames}")
+    motions = model.predict(rows, n_frames=args.frames)
+    if "name" in rows.columns:
+        names = [str(v) for v in rows["name"]]
+    elif "trial" in rows.columns:
+        names = [str(v) for v in rows["trial"]]
+    else:
+        groups = [c for c in model.body_.group_by if c in rows.columns]
+        names = ["_".join([f"predicted_{i:03d}", *(str(rows[c].iloc[i]) for c in groups)])
+                 for i in range(len(motions))]
+    if len(set(names)) != len(names):
+        names = [f"{nm}_{i:03d}" for i, nm in enumerate(names)]
+    paths = _output_paths(args.output, len(motions), args.out_format, names)
+    from .io import write_motion
+
+    fmt = args.out_format
+    for m, path, name in track(list(zip(motions, paths, names, strict=True)),
+                               "Writing motions", enabled=_progress(args)):
+        write_motion(m.replace(name=name), path, fmt if path.suffix[1:] != fmt else None)
+    if len(paths) == 1:
+        m = motions[0]
+        print(f"wrote {paths[0]} ({m.n_frames} frames, {m.n_markers} markers, "
+              f"{m.duration:.2f} s predicted)")
+    else:
+        print(f"wrote {len(paths)} motions to {paths[0].parent}")
+    return 0
+
+
+def _print_result(res: Any) -> None:
+    s = res.summary
+    print(f"{res.method} ({res.protocol}): {res.n_motions} motions; time-averaged error, cm")
+    print(f"{'marker':>14} {'median':>8} {'mean':>8} {'p90':>8}")
+    for m, r in s.iterrows():
+        print(f"{m!s:>14} {100 * r['median_error_m']:8.2f} {100 * r['mean_error_m']:8.2f} "
+              f"{100 * r['p90_error_m']:8.2f}")
+    print(f"endpoint error max: {res.endpoint_error_max_m:.2e} m; link length error max: "
+          f"{res.link_length_error_max_m:.2e} m")
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import cross_validate, evaluate_fitted, write_report
+
+    paths = args.paths
+    if len(paths) not in (1, 2):
+        raise SpecError(f"expected DATA (cross-validation) or MODEL DATA (a fitted model), "
+                        f"got {len(paths)} paths")
+    with warnings.catch_warnings():
+        from .errors import OutOfRangeWarning
+
+        warnings.simplefilter("ignore", OutOfRangeWarning)  # counted in the result's extra
+        if len(paths) == 2:
+            model = _load_model(paths[0])
+            ds, _ = _load_data(args, paths[1], model.body_.name)
+            _say(args, f"Evaluating {paths[0]} on {len(ds)} motions")
+            res = evaluate_fitted(model, ds, method="MotionModel")
+            label = f"MotionModel {Path(paths[0]).name}"
+        else:
+            if Path(paths[0]).is_file():
+                raise SpecError(f"{paths[0]} is a file: to score a fitted model give "
+                                "MODEL DATA; to cross-validate give a dataset folder")
+            _parse_local(args.local)  # check the options before the long run
+            ds, body = _load_data(args, paths[0])
+            _say(args, f"Cross-validating MotionModel({body!r}) by {args.cv} on {len(ds)} "
+                       "motions")
+            res = cross_validate(lambda: _make_model(args, body), ds, by=args.cv,
+                                 n_jobs=args.jobs, progress=_progress(args),
+                                 method="MotionModel")
+            label = "MotionModel"
+    if args.json:
+        print(res.to_json())
+    else:
+        _print_result(res)
+    if args.report:
+        rep = Path(args.report)
+        rep.mkdir(parents=True, exist_ok=True)
+        out = write_report({label: res}, rep / "report.md",
+                           title=f"motionreg evaluation ({res.protocol})",
+                           command="motionreg " + " ".join(args.argv))
+        print(f"wrote {out}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from .io import read_motion, write_motion
+
+    opts: dict[str, Any] = {}
+    if args.length_unit:
+        opts["length_unit"] = _parse_value(args.length_unit)  # "mm" or 0.05644 (m per unit)
+    m = read_motion(args.input, args.from_format, **opts)
+    wopts: dict[str, Any] = {}
+    if args.units:
+        wopts["units"] = args.units
+    if args.rate:
+        wopts["rate"] = args.rate
+    write_motion(m, args.output, args.to_format, **wopts)
+    rate = f"{m.rate:g} Hz" if m.rate else "uneven frame times"
+    print(f"wrote {args.output} ({m.n_frames} frames, {m.n_markers} markers, {rate})")
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from .io import read_motion
+    from .viz.viewer import write_viewer
+
+    opts: dict[str, Any] = {}
+    if args.length_unit:
+        opts["length_unit"] = _parse_value(args.length_unit)  # "mm" or 0.05644 (m per unit)
+    motions = [read_motion(f, **opts) for f in track(args.files, "Reading motions",
+                                                      enabled=_progress(args))]
+    if args.links == "auto":
+        links = _auto_links(motions[0])
+    elif args.links == "none":
+        links = []
+    else:
+        from .body import load_body
+
+        links = list(load_body(args.links).draw_links)
+    labels = args.label or [Path(f).name for f in args.files]
+    targets = [tuple(t) for t in args.target] if args.target else None
+    out = write_viewer(motions, args.output, links=links, labels=labels, targets=targets,
+                       title=args.title or ", ".join(Path(f).name for f in args.files),
+                       layout=args.layout)
+    print(f"wrote {out} ({len(motions)} motion(s), {len(links)} links)")
+    return 0
+
+
+def _cmd_plot_curves(args: argparse.Namespace) -> int:
+    from .body import load_body
+    from .viz.curves import plot_path_curves
+
+    ds, body_name = _load_data(args, args.data)
+    body = load_body(body_name)
+    marker = args.marker or body.primary
+    select = _key_values(args.select, "--select")
+    select = {k: (int(v) if isinstance(v, float) and v.is_integer() else v)
+              for k, v in select.items()}
+    plot_path_curves(ds, marker, args.param, select=select, color_by=args.color_by,
+                     up=body.up, forward=body.forward, title=args.title, path=args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_plot_beta(args: argparse.Namespace) -> int:
+    from .viz.curves import plot_beta
+
+    model = _load_model(args.model)
+    if args.list or not args.param:
+        for gk in sorted(model.submodels_):
+            sm = model.submodels_[gk][0]
+            print(f"group {gk}: terms {sm.reg.design_.column_names}")
+            print(f"  curves {sm.curve_names}")
+        if not args.param:
+            return 0 if args.list else _usage_missing("plot beta", "--param NAME")
+        return 0
+    if not args.output:
+        _usage_missing("plot beta", "-o/--output")
+    plot_beta(model, args.param, curve=args.curve, group=args.group, region=args.region,
+              alpha=args.alpha, path=args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_plot_mean(args: argparse.Namespace) -> int:
+    from .viz.curves import plot_mean_band
+
+    model = _load_model(args.model)
+    rows = _input_rows(args)
+    plot_mean_band(model, rows, curve=args.curve, alpha=args.alpha,
+                   prediction=args.prediction, path=args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _usage_missing(cmd: str, what: str) -> NoReturn:
+    raise _UsageError(f"motionreg {cmd}", f"the following arguments are required: {what}")
+
+
+# ------------------------------------------------------------------ parser
+def _data_options(p: argparse.ArgumentParser, *, body: bool = True) -> None:
+    p.add_argument("--format", default="auto", choices=["auto", "folder", "ue-adl"],
+                   help="dataset layout: a motionreg dataset folder (trials.csv, "
+                        "subjects.csv) or the UE-ADL database (default: detected)")
+    if body:
+        p.add_argument("--body", default=None,
+                       help="built-in body (box-lift-23, upper-limb) or a TOML file "
+                            "(default: box-lift-23 for folders, upper-limb for UE-ADL)")
+    p.add_argument("--max-gap", type=float, default=0.25, metavar="SECONDS",
+                   help="fill marker gaps up to this long, drop motions with longer ones "
+                        "(default 0.25)")
+    p.add_argument("--subjects", nargs="+", default=None, metavar="ID",
+                   help="UE-ADL: load only these subjects (e.g. ADL001 ADL002)")
+
+
+def _model_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--formula", default=None,
+                   help="model formula on subject/trial columns and the derived start_*, "
+                        "target_*, reach_distance (default: stature_m + start_x + start_y + "
+                        "start_z + target_x + target_y + target_z)")
+    p.add_argument("--n-basis", type=int, default=8, metavar="N",
+                   help="cubic B-splines per curve (default 8)")
+    p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=True,
+                   help="Huber-robust regression (default) or least squares (--no-robust)")
+    p.add_argument("--local", default=None, metavar="SPEC",
+                   help="local fits: none, partition:COLUMN:EDGE1,EDGE2 (e.g. "
+                        "partition:target_z:0.8) or kernel:N (N centres in target space)")
+
+
+def _point_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="an input column, e.g. --set stature_m=1.55 --set sex=F "
+                        "--set phase=to_shelf (repeat)")
+    for k, what in (("start", "the hand's start"), ("target", "the hand's target"),
+                    ("anchor", "the anchor (e.g. the fixed foot)")):
+        p.add_argument(f"--{k}", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                       help=f"{what}, metres")
+    p.add_argument("--rows", metavar="CSV",
+                   help="a CSV table of many rows of inputs (columns as --set; start_x, ...)")
+
+
+def _parser() -> _Parser:
+    parser = _Parser(
         prog="motionreg",
-        description="Predict human motion from who moves and what they do (Faraway 2003).",
+        description="Predict human motion from who moves and what they do (Faraway 2003): "
+                    "fit regression models of motion capture and predict whole-body motions "
+                    "that meet their endpoints exactly.",
+        epilog="Start with:  motionreg demo\nEach command has --help with an example.",
+        formatter_class=_FMT,
     )
     parser.add_argument("--version", action="version", version=f"motionreg {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress messages or bars")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def command(name: str, help: str, example: str) -> _Parser:
+        p: _Parser = sub.add_parser(name, help=help, description=help,
+                                    epilog=f"example:\n  {example}", formatter_class=_FMT)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks on errors")
+        p.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress messages or bars")
+        return p
+
+    p = command("demo", "Synthetic box lifts, a fitted model and a predicted lift, in a minute.",
+                "motionreg demo --stature 1.55 --age 60 --sex F --shelf 0.2 0.5 1.4 "
+                "--out motionreg-demo")
+    p.add_argument("--out", default="motionreg-demo", metavar="DIR",
+                   help="output folder (default ./motionreg-demo)")
+    p.add_argument("--stature", type=float, default=1.55, metavar="M",
+                   help="stature of the person, metres (default 1.55)")
+    p.add_argument("--age", type=float, default=60.0, help="age, years (default 60)")
+    p.add_argument("--sex", choices=["F", "M"], default="F", help="sex (default F)")
+    p.add_argument("--shelf", nargs=3, type=float, default=[0.2, 0.5, 1.4],
+                   metavar=("X", "Y", "Z"),
+                   help="shelf position, metres: X right, Y forward of the left foot, Z up "
+                        "(default 0.2 0.5 1.4)")
+    p.add_argument("--subjects", type=int, default=12, help="synthetic subjects (default 12)")
+    p.add_argument("--targets", type=int, default=12, help="synthetic shelves (default 12)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the data (default 0)")
+    p.add_argument("--rate", type=float, default=50.0,
+                   help="frame rate of the predicted lift, Hz (default 50)")
+    p.add_argument("--quick", action="store_true",
+                   help="a small data set (6 subjects x 6 shelves) for a fast check")
+    p.set_defaults(handler=_cmd_demo)
+
+    p = command("synth", "Generate the synthetic box-lift data set as a dataset folder.",
+                "motionreg synth lifts --subjects 20 --targets 30 --seed 0")
+    p.add_argument("out_dir", metavar="OUT_DIR", help="dataset folder to write")
+    p.add_argument("--subjects", type=int, default=20, help="subjects (default 20)")
+    p.add_argument("--targets", type=int, default=30, help="shelf targets (default 30)")
+    p.add_argument("--repeats", type=int, default=1, help="repeats of each lift (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--noise-m", type=float, default=0.005, metavar="M",
+                   help="marker noise SD, metres (default 0.005)")
+    p.add_argument("--gap-fraction", type=float, default=0.1,
+                   help="fraction of motions with a gap (default 0.1)")
+    p.add_argument("--outlier-fraction", type=float, default=0.01,
+                   help="fraction of outlier motions (default 0.01)")
+    p.add_argument("--rate", type=float, default=20.0, help="frame rate, Hz (default 20)")
+    p.add_argument("--box-width-m", type=float, default=0.30, metavar="M",
+                   help="grip distance while the box is held (default 0.30)")
+    p.add_argument("--motion-format", default="csv", choices=["csv", "c3d", "trc"],
+                   help="format of the motion files (default csv)")
+    p.set_defaults(handler=_cmd_synth)
+
+    p = command("fit", "Fit a MotionModel on a dataset and save it.",
+                "motionreg fit lifts -o lifts.model --body box-lift-23 --local kernel:6\n"
+                "  motionreg fit ../shared/data/ue_adl --format ue-adl -o reach.model")
+    p.add_argument("data", metavar="DATA", help="dataset folder")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
+    _data_options(p)
+    _model_options(p)
+    p.set_defaults(handler=_cmd_fit)
+
+    p = command("predict", "Predict motions from a fitted model and write motion files.",
+                "motionreg predict lifts.model --set stature_m=1.55 --set phase=to_shelf "
+                "--anchor 0 0 0 --start 0.25 0.3 0.9 --target 0.2 0.5 1.4 -o lift.trc")
+    p.add_argument("model", metavar="MODEL", help="model file (motionreg fit)")
+    _point_options(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT",
+                   help="a motion file (one row; format from the extension) or a folder "
+                        "(a path without extension; one file per row)")
+    p.add_argument("--format", dest="out_format", choices=["trc", "c3d", "csv"], default=None,
+                   help="file format (default: from the extension; trc in a folder)")
+    p.add_argument("--frames", type=int, default=50, metavar="N",
+                   help="frames per predicted motion (default 50)")
+    p.set_defaults(handler=_cmd_predict)
+
+    p = command("evaluate", "Cross-validate a model (DATA) or score a fitted one (MODEL DATA).",
+                "motionreg evaluate ../shared/data/ue_adl --format ue-adl --cv subject\n"
+                "  motionreg evaluate reach.model ../shared/data/ue_adl --format ue-adl --json")
+    p.add_argument("paths", nargs="+", metavar="[MODEL] DATA",
+                   help="a dataset folder, or a model file and a dataset folder")
+    _data_options(p)
+    _model_options(p)
+    p.add_argument("--cv", default="subject", metavar="COLUMN",
+                   help="hold out each value of this column (default subject)")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes for cross-validation (default 2)")
+    p.add_argument("--json", action="store_true",
+                   help="print the result as JSON (EvaluationResult.to_json) and nothing else")
+    p.add_argument("--report", metavar="DIR",
+                   help="write a markdown report with figures to this folder")
+    p.set_defaults(handler=_cmd_evaluate)
+
+    p = command("convert", "Convert a motion file between formats (c3d, trc, csv, vicon; "
+                "bvh read only).",
+                "motionreg convert trial.c3d trial.trc\n"
+                "  motionreg convert 115_02.bvh 115_02.c3d --length-unit 0.05644")
+    p.add_argument("input", metavar="IN", help="motion file to read")
+    p.add_argument("output", metavar="OUT", help="motion file to write")
+    p.add_argument("--from", dest="from_format", default=None,
+                   help="input format (default: from the extension)")
+    p.add_argument("--to", dest="to_format", default=None,
+                   help="output format (default: from the extension)")
+    p.add_argument("--length-unit", default=None,
+                   help="length unit of the input where the file does not say (BVH): a unit "
+                        "(mm, cm, in, ...) or metres per file unit (CMU: 0.05644)")
+    p.add_argument("--units", default=None, help="length unit written (c3d/trc; e.g. mm)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="frame rate to write (for motions with uneven frame times)")
+    p.set_defaults(handler=_cmd_convert)
+
+    p = command("view", "Write motion files into one interactive HTML stick-figure viewer.",
+                "motionreg view predicted.trc observed.c3d -o compare.html --links auto")
+    p.add_argument("files", nargs="+", metavar="FILE", help="motion files")
+    p.add_argument("-o", "--output", required=True, metavar="HTML", help="HTML file to write")
+    p.add_argument("--links", default="auto",
+                   help="auto (the BVH hierarchy, or a built-in body whose markers match), none, "
+                        "or a body name / TOML file (default auto)")
+    p.add_argument("--layout", choices=["overlay", "side-by-side"], default="overlay")
+    p.add_argument("--label", action="append", help="legend label per file (repeat)")
+    p.add_argument("--target", action="append", nargs=3, type=float,
+                   metavar=("X", "Y", "Z"), help="a target point to draw, metres (repeat)")
+    p.add_argument("--title", default=None)
+    p.add_argument("--length-unit", default=None,
+                   help="length unit of the inputs where the file does not say (BVH): a unit "
+                        "(mm, cm, in, ...) or metres per file unit (CMU: 0.05644)")
+    p.set_defaults(handler=_cmd_view)
+
+    p = command("plot", "Figures: path curves of a dataset, beta(t) and mean curves of a model.",
+                "motionreg plot curves lifts --param radial --select target=5 "
+                "--select phase=to_shelf -o fig1.png")
+    psub = p.add_subparsers(dest="plot_kind", metavar="KIND", parser_class=_Parser,
+                            required=True)
+
+    def plot_command(name: str, help: str, example: str) -> _Parser:
+        q: _Parser = psub.add_parser(name, help=help, description=help,
+                                     epilog=f"example:\n  {example}", formatter_class=_FMT)
+        q.add_argument("-o", "--output", required=name != "beta", metavar="PNG",
+                       help="figure file (png, pdf, svg)")
+        return q
+
+    q = plot_command("curves", "Path curves of many motions (Faraway 2003, Figure 1).",
+                     "motionreg plot curves lifts --param radial --select target=5 "
+                     "--select phase=to_shelf -o fig1.png")
+    q.add_argument("data", metavar="DATA", help="dataset folder")
+    _data_options(q)
+    q.add_argument("--param", default="radial",
+                   choices=["radial", "axial", "angle", "r", "v", "phi"],
+                   help="radial deviation, axial velocity or angle around the start-target "
+                        "axis (default radial)")
+    q.add_argument("--marker", default=None, help="marker (default the body's primary)")
+    q.add_argument("--select", action="append", metavar="COLUMN=VALUE",
+                   help="keep motions with this column value (repeat)")
+    q.add_argument("--color-by", default="subject", help="column giving the colours")
+    q.add_argument("--title", default=None)
+    q.set_defaults(handler=_cmd_plot_curves)
+
+    q = plot_command("beta", "A coefficient function beta(t) with its confidence band.",
+                     "motionreg plot beta lifts.model --param stature_m --curve RGRIP.r "
+                     "--group to_shelf -o beta.png")
+    q.add_argument("model", metavar="MODEL", help="model file")
+    q.add_argument("--param", action="append", metavar="NAME",
+                   help="design term, e.g. stature_m, Intercept (repeat for panels)")
+    q.add_argument("--curve", default=None,
+                   help="response curve, e.g. RGRIP.r (default the primary's radial "
+                        "deviation)")
+    q.add_argument("--group", default=None, help="group, e.g. to_shelf (default the first)")
+    q.add_argument("--region", type=int, default=0, help="local model index (default 0)")
+    q.add_argument("--alpha", type=float, default=0.05, help="1 - confidence (default 0.05)")
+    q.add_argument("--list", action="store_true", help="list groups, terms and curves")
+    q.set_defaults(handler=_cmd_plot_beta)
+
+    q = plot_command("mean", "Predicted mean curves with confidence or prediction bands.",
+                     "motionreg plot mean lifts.model --set stature_m=1.6 --set phase=to_shelf "
+                     "--anchor 0 0 0 --start 0.25 0.3 0.9 --target 0.2 0.5 1.4 -o mean.png")
+    q.add_argument("model", metavar="MODEL", help="model file")
+    _point_options(q)
+    q.add_argument("--curve", default=None, help="response curve (default RGRIP.r / FTP.r)")
+    q.add_argument("--alpha", type=float, default=0.05)
+    q.add_argument("--prediction", action="store_true",
+                   help="prediction band of a new curve instead of the mean's confidence band")
+    q.set_defaults(handler=_cmd_plot_mean)
     return parser
 
 
+def _showwarning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                 file: Any = None, line: str | None = None) -> None:
+    print(f"motionreg: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code (0 ok, 2 bad input, 130 interrupted)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 0
+    debug = "--debug" in argv
+    prog = "motionreg"
     try:
-        handler = getattr(args, "handler")  # noqa: B009
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
+        args.argv = argv
+        prog = f"motionreg {args.command}"
+        debug = args.debug
+        if not debug:
+            warnings.showwarning = _showwarning
+        import logging
+
+        logging.basicConfig(format="motionreg: %(message)s", stream=sys.stderr,
+                            level=logging.ERROR if args.quiet else logging.WARNING)
+        handler = args.handler
         return int(handler(args))
-    except MotionRegError as exc:
-        if args.debug:
+    except _UsageError as exc:
+        if debug:
             raise
-        print(f"motionreg: error: {exc}", file=sys.stderr)
+        print(f"{exc.prog}: error: {exc} (see {exc.prog} --help)", file=sys.stderr)
         return 2
+    except (MotionRegError, FileNotFoundError, PermissionError, IsADirectoryError,
+            NotADirectoryError) as exc:
+        if debug:
+            raise
+        msg = " ".join(str(exc).split())
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

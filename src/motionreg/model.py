@@ -1,0 +1,1182 @@
+"""The whole-body motion model: fit on a dataset, predict endpoint-exact motions.
+
+:class:`MotionModel` is where geometry meets regression. Fitting encodes
+every motion of a dataset into curves, following the body specification
+(:mod:`motionreg.body`):
+
+- the primary end effector's path as axial velocity, radial deviation and
+  the cosine and sine of the angle around the start-target axis
+  (:mod:`motionreg.trajectory`);
+- every closed chain in stretch pivot coordinates, stretch values as
+  ``logit(q)`` and pivot normals as three numbers (:mod:`motionreg.stretchpivot`);
+- Cartesian offsets, attachment directions, secondary paths and open-chain
+  segment directions;
+
+and regresses the B-spline coefficients of all of them on the predictors
+at once (:class:`motionreg.regression.FunctionalRegression`, Huber by
+default), separately for each group of the body's ``group_by`` columns
+(e.g. each lift phase) and, if asked, each local region of target space.
+Segment lengths are regressed on stature at the subject level; the real
+duration of a motion is a scalar response (its logarithm).
+
+Prediction takes what a user knows (the person's predictors, the group,
+the anchor position and the hand's start and target), predicts every curve
+and decodes them in the body's order: the hand meets its start and target
+exactly and every link has its predicted length exactly.
+
+Derived predictors
+------------------
+For both fitting and prediction the model adds these columns to the
+predictor table, overriding columns of the same name: ``start_x``,
+``start_y``, ``start_z``, ``target_x``, ``target_y``, ``target_z`` (the
+primary end effector's start and target minus the anchor's start, metres)
+and ``reach_distance`` (``|target - start|``, metres). Formulas may use
+them, and every subject and trial column.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io as _io
+import json
+import os
+import warnings
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from . import trajectory
+from ._progress import track
+from .basis import BSplineBasis
+from .body import BodySpec, ChainSpec, Step, body_from_dict, load_body
+from .design import Design
+from .errors import (
+    DatasetError,
+    InsufficientDataError,
+    ModelFileError,
+    NotFittedError,
+    OutOfRangeWarning,
+    PredictorError,
+    UnreachableTargetError,
+)
+from .io import atomic_path
+from .motion import Motion, MotionDataset
+from .regression import FunctionalRegression, fit_huber
+from .stretchpivot import Chain, expit, logit
+
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "KernelLocal", "MotionModel", "Partition"]
+
+FloatArray = NDArray[np.float64]
+
+#: Name and version written into every saved model file.
+FORMAT_NAME = "motionreg-model"
+FORMAT_VERSION = 1
+
+DEFAULT_FORMULA = (
+    "stature_m + start_x + start_y + start_z + target_x + target_y + target_z"
+)
+DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
+_TRAJ = ("v", "r", "cos", "sin")
+_XYZ = ("x", "y", "z")
+
+
+# ----------------------------------------------------------------- local fits
+@dataclass(frozen=True)
+class Partition:
+    """Separate models for regions of one predictor (e.g. shelf height).
+
+    Region ``k`` holds rows with ``edges[k-1] <= table[column] < edges[k]``
+    (open-ended at both extremes).
+    """
+
+    column: str
+    edges: tuple[float, ...]
+
+    def regions(self, values: FloatArray) -> NDArray[np.int64]:
+        return np.searchsorted(np.asarray(self.edges, dtype=float), values, side="right")
+
+    @property
+    def n_regions(self) -> int:
+        return len(self.edges) + 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "partition", "column": self.column, "edges": list(self.edges)}
+
+
+@dataclass(frozen=True)
+class KernelLocal:
+    """Kernel-weighted local fits blended smoothly over target space.
+
+    Models are fitted at ``n_centres`` centres in the space of ``columns``
+    (k-means of the training rows), each with Gaussian weights
+    ``exp(-d^2 / (2 h^2))`` of the distance ``d`` to its centre. A
+    prediction blends the centres' coefficients with the same normalised
+    weights at its own point, so predictions vary continuously with the
+    target (no border effects). ``bandwidth`` ``h`` in the columns' units
+    (metres for targets); default the median distance from a centre to its
+    nearest other centre.
+    """
+
+    columns: tuple[str, ...] = ("target_x", "target_y", "target_z")
+    n_centres: int = 6
+    bandwidth: float | None = None
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "kernel", "columns": list(self.columns), "n_centres": self.n_centres,
+                "bandwidth": self.bandwidth, "seed": self.seed}
+
+
+def _local_from_dict(d: Mapping[str, Any] | None) -> Partition | KernelLocal | None:
+    if d is None:
+        return None
+    if d.get("kind") == "partition":
+        return Partition(str(d["column"]), tuple(float(e) for e in d["edges"]))
+    if d.get("kind") == "kernel":
+        bw = d.get("bandwidth")
+        return KernelLocal(tuple(d["columns"]), int(d["n_centres"]),
+                           None if bw is None else float(bw), int(d.get("seed", 0)))
+    raise PredictorError(f"unknown local model kind {d.get('kind')!r}; expected 'partition' "
+                         "or 'kernel'")
+
+
+def _kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatArray:
+    d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+    logw = -d2 / (2.0 * h * h)
+    logw -= logw.max(axis=1, keepdims=True)
+    w = np.exp(logw)
+    return np.asarray(w / w.sum(axis=1, keepdims=True), dtype=np.float64)
+
+
+# ----------------------------------------------------------------- helpers
+def _key(link: tuple[str, str]) -> str:
+    a, b = sorted(link)
+    return f"{a}-{b}"
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(v / n, dtype=np.float64)
+
+
+def _group_key(body: BodySpec, row: Mapping[str, Any]) -> tuple[str, ...]:
+    return tuple(str(row[c]) for c in body.group_by)
+
+
+def _response_names(body: BodySpec, steps: Sequence[Step],
+                    chains: Mapping[str, Chain]) -> tuple[list[str], list[bool], list[str]]:
+    """Curve responses (with drop_ends flags) and scalar responses of one plan."""
+    curves: list[str] = []
+    drop: list[bool] = []
+    scalars: list[str] = ["log_duration"]
+    for s in steps:
+        if s.kind == "anchor":
+            if body.anchor_motion == "cartesian":
+                curves += [f"{body.anchor}.d{a}" for a in _XYZ]
+                drop += [False] * 3
+        elif s.kind in ("primary", "trajectory"):
+            m = body.primary if s.kind == "primary" else s.spec.marker
+            curves += [f"{m}.{c}" for c in _TRAJ]
+            drop += [True, True, False, False]
+            if s.kind == "trajectory":
+                scalars += [f"{m}.{end}_d{a}" for end in ("start", "end") for a in _XYZ]
+        elif s.kind == "cartesian":
+            curves += [f"{s.spec.marker}.{a}" for a in _XYZ]
+            drop += [False] * 3
+        elif s.kind == "attachment":
+            curves += [f"{s.spec.marker}.u{a}" for a in _XYZ]
+            drop += [False] * 3
+            if s.spec.length_column is None:
+                scalars.append(f"{s.spec.marker}.length")
+        elif s.kind == "chain":
+            ch = chains[s.spec.name]
+            curves += [f"{s.spec.name}:{p}" for p in ch.param_names]
+            drop += [False] * ch.n_params
+        elif s.kind == "open":
+            for b in s.spec.markers[1:]:
+                curves += [f"{b}.d{a}" for a in _XYZ]
+                drop += [False] * 3
+    return curves, drop, scalars
+
+
+# ----------------------------------------------------------------- sub-models
+@dataclass
+class _SubModel:
+    """The regressions of one group (and region): curves and scalars."""
+
+    curve_names: list[str]
+    scalar_names: list[str]
+    reg: FunctionalRegression
+    scalar_coef: FloatArray  # (p, n_scalars)
+    n_motions: int
+
+
+class MotionModel:
+    """Regression model of motion with exact endpoint constraints (Faraway 2003).
+
+    Parameters
+    ----------
+    body : str, path or BodySpec, default "box-lift-23"
+        A built-in body name, a TOML file or a :class:`~motionreg.body.BodySpec`.
+    formula : str, optional
+        Model formula of the curve and duration regressions, on subject and
+        trial columns and the derived predictors (see the module docstring).
+        Default ``"stature_m + start_x + start_y + start_z + target_x +
+        target_y + target_z"``.
+    n_basis : int, default 8
+        Cubic B-spline basis functions per curve.
+    robust : {"huber", None}, default "huber"
+        Huber IRLS (t = 1.345, MAD scale) or least squares.
+    unit : {"column", "row"}, default "column"
+        Robust weights per coefficient column or per whole motion.
+    local : Partition, KernelLocal or None
+        Local fits in target space (within each group).
+    length_formula : str, default "stature_m"
+        Subject-level regression of every segment length.
+    eps : float, default 1e-4
+        Observed stretch values are clipped to ``[eps, 1 - eps]`` before the logit.
+    max_gap : float or None, default 0.1
+        Gaps (NaN runs) in the body's markers up to this long (s) are filled
+        by cubic spline before fitting; motions with longer gaps are dropped
+        (listed in ``dropped_``, each logged). None: no filling (motions
+        must then have enough observed frames for every curve).
+
+    Attributes (after fit)
+    ----------------------
+    body_ : BodySpec
+    groups_ : list of tuple
+        The group keys (values of ``body.group_by``) that have a model.
+    n_clipped_ : int
+        Stretch values clipped when encoding the training data.
+    ranges_ : dict
+        Training range (min, max) of every numeric predictor used.
+    dropped_ : list of (trial, reason)
+        Motions left out of the fit because of long gaps.
+    """
+
+    def __init__(
+        self,
+        body: str | os.PathLike[str] | BodySpec = "box-lift-23",
+        *,
+        formula: str | None = None,
+        n_basis: int = 8,
+        robust: str | None = "huber",
+        unit: str = "column",
+        local: Partition | KernelLocal | None = None,
+        length_formula: str = "stature_m",
+        eps: float = 1e-4,
+        max_gap: float | None = 0.1,
+    ) -> None:
+        self.body = body
+        self.formula = formula
+        self.n_basis = n_basis
+        self.robust = robust
+        self.unit = unit
+        self.local = local
+        self.length_formula = length_formula
+        self.eps = eps
+        self.max_gap = max_gap
+
+    # ------------------------------------------------------------------ fit
+    def _resolve_body(self) -> BodySpec:
+        if isinstance(self.body, BodySpec):
+            return self.body
+        return load_body(self.body)
+
+    def _chains(self) -> dict[str, Chain]:
+        return {c.name: Chain(list(c.markers), list(c.pivots)) for c in self.body_.chains}
+
+    def fit(self, dataset: MotionDataset, *, progress: bool = True) -> MotionModel:
+        """Fit every regression of the model on ``dataset``; returns ``self``.
+
+        Raises
+        ------
+        DatasetError
+            A marker of the body missing from a motion, or a group column
+            missing from the table.
+        InsufficientDataError
+            A group (or region) with too few motions for its predictors.
+        """
+        body = self._resolve_body()
+        self.body_ = body
+        self.formula_ = self.formula or DEFAULT_FORMULA
+        chains = self._chains()
+        self.chains_ = chains
+        idx = _marker_index(body, dataset)
+        self.dropped_: list[tuple[str, str]] = []
+        if self.max_gap is not None:
+            from .preprocess import fill_gaps_dataset
+
+            dataset, self.dropped_ = fill_gaps_dataset(dataset, max_gap=self.max_gap,
+                                                       markers=list(body.markers))
+            if len(dataset) == 0:
+                raise InsufficientDataError("every motion has gaps longer than max_gap="
+                                            f"{self.max_gap} s; nothing left to fit")
+        table = dataset.table()
+        for col in body.group_by:
+            if col not in table.columns:
+                raise DatasetError(f"the body groups by column {col!r}, which the dataset "
+                                   f"does not have; columns: {list(table.columns)}")
+        idx = _marker_index(body, dataset)
+        links = self._all_links()
+        # Nominal segment lengths per subject (median over its motions and frames).
+        lengths_m = _link_lengths(dataset, idx, links)  # (n_motions, n_links) per-motion medians
+        subj = table["subject"].to_numpy()
+        subjects = list(pd.unique(subj))
+        nominal = np.stack([np.nanmedian(lengths_m[subj == s], axis=0) for s in subjects])
+        self.link_keys_ = [_key(lk) for lk in links]
+        sub_table = dataset.subjects.set_index("subject").loc[subjects].reset_index()
+        self.length_design_ = Design.from_formula(self.length_formula, sub_table)
+        xl = self.length_design_.transform(sub_table)
+        if xl.shape[0] <= xl.shape[1]:
+            raise InsufficientDataError(
+                f"segment lengths: {xl.shape[0]} subjects for {xl.shape[1]} predictors "
+                f"({self.length_formula!r}); need more subjects than predictors")
+        self.length_coef_ = (fit_huber(xl, nominal) if self.robust == "huber"
+                             else np.linalg.lstsq(xl, nominal, rcond=None)[0])
+        pos_of = {s: k for k, s in enumerate(subjects)}
+        per_motion_nominal = nominal[[pos_of[s] for s in subj]]
+        # Encode every motion.
+        enc = _encode_dataset(body, chains, dataset, idx, links, per_motion_nominal, self.eps,
+                              progress=progress)
+        self.n_clipped_ = enc.n_clipped
+        predictors = _with_derived(table, enc.anchor0, enc.start, enc.end)
+        # Group by the body's group columns.
+        keys = [tuple(str(v) for v in r) for r in predictors[list(body.group_by)].to_numpy()] \
+            if body.group_by else [()] * len(predictors)
+        self.groups_ = sorted(set(keys))
+        self.submodels_: dict[str, list[_SubModel]] = {}
+        self.centres_: dict[str, FloatArray] = {}
+        self.bandwidth_: dict[str, float] = {}
+        numeric_ranges: dict[str, tuple[float, float]] = {}
+        for g in track(self.groups_, "Fitting groups", enabled=progress):
+            rows = np.flatnonzero([k == g for k in keys])
+            plan = body.plan(dict(zip(body.group_by, g, strict=True)))
+            names, drop, scalars = _response_names(body, plan, chains)
+            curves_list = [np.stack([enc.curves[i][n] for n in names]) for i in rows]
+            t_list = [enc.t[i] for i in rows]
+            scal = np.array([[enc.scalars[i].get(n, np.nan) for n in scalars] for i in rows])
+            tab = predictors.iloc[rows].reset_index(drop=True)
+            gk = "|".join(g)
+            subs, centres, h = self._fit_group(tab, names, drop, scalars, curves_list, t_list,
+                                               scal, gk)
+            self.submodels_[gk] = subs
+            if centres is not None:
+                self.centres_[gk] = centres
+                self.bandwidth_[gk] = h
+            for v in subs[0].reg.design_.variables:
+                if v in tab.columns and pd.api.types.is_numeric_dtype(tab[v]):
+                    lo, hi = float(tab[v].min()), float(tab[v].max())
+                    old = numeric_ranges.get(v, (lo, hi))
+                    numeric_ranges[v] = (min(lo, old[0]), max(hi, old[1]))
+        self.ranges_ = numeric_ranges
+        self.n_motions_ = len(dataset)
+        self._compile()
+        return self
+
+    def _all_links(self) -> list[tuple[str, str]]:
+        body = self.body_
+        links = list(body.links)
+        for a in body.attachments:
+            if frozenset((a.marker, a.to)) not in {frozenset(lk) for lk in links}:
+                links.append((a.marker, a.to))
+        return links
+
+    def _fit_one(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
+                 scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
+                 scal: FloatArray, weights: FloatArray | None, where: str) -> _SubModel:
+        n = len(tab)
+        reg = FunctionalRegression(self.formula_, n_basis=self.n_basis, drop_ends=drop,
+                                   robust=self.robust, unit=self.unit)
+        try:
+            reg.fit(tab, curves, t=ts, sample_weight=weights)
+        except InsufficientDataError as exc:
+            raise InsufficientDataError(f"{where}: {exc}") from None
+        x = reg.design_.transform(tab)
+        if x.shape[0] <= x.shape[1]:
+            raise InsufficientDataError(
+                f"{where}: {x.shape[0]} motions for {x.shape[1]} predictors; need more motions "
+                "or a smaller formula")
+        coef = np.zeros((x.shape[1], len(scalars)))
+        for j in range(len(scalars)):
+            ok = np.isfinite(scal[:, j])
+            if ok.sum() <= x.shape[1]:
+                coef[:, j] = np.nan
+                continue
+            sw = None if weights is None else weights[ok]
+            if self.robust == "huber":
+                coef[:, j] = fit_huber(x[ok], scal[ok, j][:, None], sample_weight=sw)[:, 0]
+            else:
+                w = np.ones(int(ok.sum())) if sw is None else sw
+                sq = np.sqrt(w)[:, None]
+                coef[:, j] = np.linalg.lstsq(x[ok] * sq, scal[ok, j] * sq[:, 0], rcond=None)[0]
+        return _SubModel(names, scalars, reg, coef, n)
+
+    def _fit_group(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
+                   scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
+                   scal: FloatArray, gk: str
+                   ) -> tuple[list[_SubModel], FloatArray | None, float]:
+        where = f"group {gk or '(all)'}"
+        local = self.local
+        if local is None:
+            return [self._fit_one(tab, names, drop, scalars, curves, ts, scal, None, where)], \
+                None, 0.0
+        if isinstance(local, Partition):
+            if local.column not in tab.columns:
+                raise PredictorError(f"local partition column {local.column!r} is not a "
+                                     f"predictor; columns: {list(tab.columns)}")
+            reg_of = local.regions(tab[local.column].to_numpy(dtype=float))
+            subs = []
+            for k in range(local.n_regions):
+                sel = np.flatnonzero(reg_of == k)
+                if sel.size == 0:
+                    raise InsufficientDataError(f"{where}: region {k} of {local.column} (edges "
+                                                f"{list(local.edges)}) has no motions")
+                subs.append(self._fit_one(tab.iloc[sel].reset_index(drop=True), names, drop,
+                                          scalars, [curves[i] for i in sel], [ts[i] for i in sel],
+                                          scal[sel], None, f"{where}, region {k}"))
+            return subs, None, 0.0
+        # Kernel-weighted local fits at centres.
+        for c in local.columns:
+            if c not in tab.columns:
+                raise PredictorError(f"kernel column {c!r} is not a predictor; columns: "
+                                     f"{list(tab.columns)}")
+        pts = tab[list(local.columns)].to_numpy(dtype=float)
+        centres = _kmeans(pts, min(local.n_centres, len(np.unique(pts, axis=0))), local.seed)
+        if local.bandwidth is not None:
+            h = float(local.bandwidth)
+        elif len(centres) > 1:
+            d = np.linalg.norm(centres[:, None] - centres[None], axis=-1)
+            np.fill_diagonal(d, np.inf)
+            h = float(np.median(d.min(axis=1)))
+        else:
+            h = 1.0
+        w = np.exp(-((pts[:, None, :] - centres[None]) ** 2).sum(-1) / (2 * h * h))
+        subs = [self._fit_one(tab, names, drop, scalars, curves, ts, scal,
+                              np.maximum(w[:, c], 1e-12), f"{where}, centre {c}")
+                for c in range(len(centres))]
+        return subs, centres, h
+
+    # ------------------------------------------------------------- compile
+    def _compile(self) -> None:
+        """Precompute what predict needs: per group coefficient blocks and basis matrices."""
+        self._bases: dict[tuple[int, bool], BSplineBasis] = {}
+        self._plans = {("|".join(g)): self.body_.plan(dict(zip(self.body_.group_by, g,
+                                                                strict=True)))
+                       for g in self.groups_}
+        self._order = _global_order(self._plans)
+        self._midx = {m: j for j, m in enumerate(self.body_.markers)}
+        # per group: coefficient columns of the curves sharing one basis, as (K_b, m_b) blocks
+        self._curve_blocks: dict[str, list[tuple[BSplineBasis, NDArray[np.intp], list[str]]]] = {}
+        for gk, subs in self.submodels_.items():
+            reg = subs[0].reg
+            by_basis: dict[BSplineBasis, list[int]] = {}
+            for k, b in enumerate(reg.bases_):
+                by_basis.setdefault(b, []).append(k)
+            blocks = []
+            for b, ks in by_basis.items():
+                sel = np.array([np.arange(reg.coef_slices_[k].start, reg.coef_slices_[k].stop)
+                                for k in ks], dtype=np.intp)
+                blocks.append((b, sel, [subs[0].curve_names[k] for k in ks]))
+            self._curve_blocks[gk] = blocks
+        self.__dict__.pop("_psi_cache", None)
+
+    def inputs_from_dataset(self, dataset: MotionDataset) -> pd.DataFrame:
+        """The prediction inputs of every motion of ``dataset``, as :meth:`predict` takes them.
+
+        One row per motion: the subject and trial columns, the anchor's
+        position at the first frame, the primary end effector's first and last
+        positions (``start_*``, ``target_*``) and, for secondary trajectories,
+        their first and last positions (``<marker>_start_*``, ``<marker>_target_*``),
+        all in metres in the dataset's frame. This is what a user would know
+        about a motion before it happens; evaluation predicts from it.
+        """
+        body = self.body_ if hasattr(self, "body_") else self._resolve_body()
+        table = dataset.table()
+        n = len(dataset)
+        cols: dict[str, FloatArray] = {}
+        names = [("anchor", body.anchor, 0), ("start", body.primary, 0),
+                 ("target", body.primary, -1)]
+        names += [(f"{t.marker}_{e}", t.marker, fr) for t in body.trajectories
+                  for e, fr in (("start", 0), ("target", -1))]
+        for prefix, marker, frame in names:
+            arr = np.empty((n, 3))
+            for i, m in enumerate(dataset.motions):
+                arr[i] = m.positions[frame, m.index(marker)]
+            for j, a in enumerate(_XYZ):
+                cols[f"{prefix}_{a}"] = arr[:, j]
+        out = table.drop(columns=[c for c in cols if c in table.columns])
+        return pd.concat([out.reset_index(drop=True), pd.DataFrame(cols)], axis=1)
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "submodels_"):
+            raise NotFittedError("this MotionModel is not fitted yet; call fit first")
+
+    # ------------------------------------------------------------- predict
+    def predict(
+        self,
+        rows: pd.DataFrame | Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
+        *,
+        n_frames: int = 50,
+        **values: Any,
+    ) -> list[Motion]:
+        """Predict motions, one per row of inputs.
+
+        Parameters
+        ----------
+        rows : DataFrame, mapping or sequence of mappings, optional
+            One row per motion to predict. Columns: the formula's subject and
+            trial predictors (e.g. ``stature_m``, ``age``, ``sex``), the
+            group columns (e.g. ``phase``), the anchor position
+            ``anchor_x, anchor_y, anchor_z`` (metres), the primary end
+            effector's ``start_x, start_y, start_z`` and ``target_x,
+            target_y, target_z`` (metres, world frame), columns named in the
+            body (e.g. ``box_width_m``) and, optionally, the start and target
+            of secondary end effectors (``LGRIP_start_x``, ...; predicted
+            when absent).
+        n_frames : int, default 50
+            Frames of each predicted motion, evenly spaced over its
+            predicted duration.
+        **values
+            Instead of ``rows``: one motion's inputs as keyword arguments.
+            ``start`` / ``target`` / ``anchor`` may be given as 3-sequences.
+
+        Returns
+        -------
+        list of Motion
+            Positions in metres; times from 0 to the predicted duration (s).
+            ``metadata`` holds ``duration_s``, the inputs and ``n_clamped``.
+
+        Raises
+        ------
+        UnreachableTargetError
+            A start or target out of the predicted person's reach.
+        PredictorError
+            A missing input column or an unknown categorical level.
+        """
+        table = self._input_table(rows, values)
+        pos, dur, info = self.predict_positions(table, n_frames=n_frames)
+        out = []
+        markers = list(self.body_.markers)
+        records = table.to_dict("records")
+        for i in range(len(table)):
+            times = np.linspace(0.0, float(dur[i]), n_frames)
+            meta = {"duration_s": float(dur[i]), "inputs": records[i],
+                    "n_clamped": int(info["n_clamped"][i]), "predicted_by": "motionreg"}
+            out.append(Motion(pos[i], markers, times=times, metadata=meta,
+                              name=f"predicted_{i}"))
+        return out
+
+    @staticmethod
+    def _input_table(rows: Any, values: Mapping[str, Any]) -> pd.DataFrame:
+        if rows is None:
+            rows = dict(values)
+        elif values:
+            raise PredictorError("give either a table of rows or keyword arguments, not both")
+        if isinstance(rows, pd.DataFrame):
+            table = rows.reset_index(drop=True).copy()
+        elif isinstance(rows, Mapping):
+            flat: dict[str, Any] = {}
+            for k, v in rows.items():
+                if k in ("start", "target", "anchor") and np.ndim(v) == 1 and len(v) == 3:
+                    for a, x in zip(_XYZ, v, strict=True):
+                        flat[f"{k}_{a}"] = float(x)
+                else:
+                    flat[k] = v
+            table = pd.DataFrame([flat])
+        else:
+            table = pd.DataFrame(list(rows))
+        return table
+
+    def predict_positions(
+        self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 256
+    ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
+        """Vectorised prediction: positions (n_rows, n_frames, n_markers, 3), durations (n_rows,).
+
+        The fast path under :meth:`predict` (no Motion objects). ``table``
+        as for :meth:`predict`. Rows are processed in chunks of
+        ``chunk_size`` so the working set stays in cache. The third value
+        holds ``n_clamped`` per row (frames where a predicted, clamped chain
+        end was moved into reach).
+        """
+        self._check_fitted()
+        body = self.body_
+        n = len(table)
+        if n == 0:
+            raise PredictorError("no rows to predict")
+        if n_frames < 2:
+            raise PredictorError(f"n_frames must be at least 2, got {n_frames}")
+        cols = {c: table[c].to_numpy() for c in table.columns}
+        need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
+                "target_x", "target_y", "target_z"]
+        missing = [c for c in need if c not in cols]
+        missing += [c for c in body.group_by if c not in cols]
+        if missing:
+            raise PredictorError(f"prediction inputs lack column(s) {missing}; each row needs "
+                                 f"the group {list(body.group_by)}, the anchor position, and "
+                                 "the hand's start and target (metres)")
+        anchor = np.stack([cols[f"anchor_{a}"] for a in _XYZ], -1).astype(float)
+        start = np.stack([cols[f"start_{a}"] for a in _XYZ], -1).astype(float)
+        target = np.stack([cols[f"target_{a}"] for a in _XYZ], -1).astype(float)
+        derived = dict(cols)
+        for j, a in enumerate(_XYZ):
+            derived[f"start_{a}"] = start[:, j] - anchor[:, j]
+            derived[f"target_{a}"] = target[:, j] - anchor[:, j]
+        derived["reach_distance"] = np.linalg.norm(target - start, axis=1)
+        self._warn_out_of_range(derived)
+        # group index of every row
+        if body.group_by:
+            keys = ["|".join(str(v) for v in row) for row in
+                    zip(*(cols[c] for c in body.group_by), strict=True)] if n < 64 else \
+                table[list(body.group_by)].astype(str).agg("|".join, axis=1).tolist()
+        else:
+            keys = [""] * n
+        uniq, gidx = np.unique(np.asarray(keys, dtype=object), return_inverse=True)
+        for gk in uniq:
+            if gk not in self.submodels_:
+                raise PredictorError(f"no model for group {gk!r} of {list(body.group_by)}; "
+                                     f"fitted groups: {sorted(self.submodels_)}")
+        psis = self._basis_matrices(n_frames)
+        t = np.linspace(0.0, 1.0, n_frames)
+        pos = np.empty((n, n_frames, len(body.markers), 3))
+        duration = np.empty(n)
+        n_clamped = np.zeros(n, dtype=np.int64)
+        for c0 in range(0, n, max(1, chunk_size)):
+            c1 = min(n, c0 + max(1, chunk_size))
+            sl = slice(c0, c1)
+            self._predict_chunk(
+                {k: np.asarray(v)[sl] for k, v in derived.items()},
+                {k: np.asarray(v)[sl] for k, v in cols.items()},
+                [str(g) for g in uniq], gidx[sl], anchor[sl], start[sl], target[sl], t, psis,
+                pos[sl], duration[sl], n_clamped[sl])
+        return pos, duration, {"n_clamped": n_clamped}
+
+    def _basis_matrices(self, n_frames: int) -> dict[BSplineBasis, FloatArray]:
+        cache = self.__dict__.setdefault("_psi_cache", {})
+        if n_frames not in cache:
+            t = np.linspace(0.0, 1.0, n_frames)
+            mats: dict[BSplineBasis, FloatArray] = {}
+            for subs in self.submodels_.values():
+                for b in subs[0].reg.bases_:
+                    if b not in mats:
+                        mats[b] = np.ascontiguousarray(b.evaluate(t).T)  # (m, n_t)
+            if len(cache) > 16:
+                cache.clear()
+            cache[n_frames] = mats
+        out: dict[BSplineBasis, FloatArray] = cache[n_frames]
+        return out
+
+    def _predict_chunk(self, derived: Mapping[str, NDArray[Any]],
+                       cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
+                       gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
+                       target: FloatArray, t: FloatArray,
+                       psis: Mapping[BSplineBasis, FloatArray], pos: FloatArray,
+                       duration: FloatArray, n_clamped: NDArray[np.int64]) -> None:
+        body = self.body_
+        n = len(gidx)
+        n_t = t.size
+        curves: dict[str, FloatArray] = {}
+        scalars: dict[str, FloatArray] = {}
+        rows_of: dict[str, NDArray[np.intp]] = {}
+        present = np.unique(gidx)
+        for g in present:
+            gk = groups[int(g)]
+            rows = np.flatnonzero(gidx == g)
+            rows_of[gk] = rows
+            whole = rows.size == n
+            sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
+            coefs, scal = self._group_coefficients(gk, sub_cols)
+            sm = self.submodels_[gk][0]
+            for (basis, sel_cols, names) in self._curve_blocks[gk]:
+                block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
+                for k, name in enumerate(names):
+                    if whole:
+                        curves[name] = block[:, k]
+                    else:
+                        arr = curves.get(name)
+                        if arr is None:
+                            arr = curves[name] = np.empty((n, n_t))
+                        arr[rows] = block[:, k]
+            for k, name in enumerate(sm.scalar_names):
+                if whole:
+                    scalars[name] = scal[:, k]
+                else:
+                    arr1 = scalars.get(name)
+                    if arr1 is None:
+                        arr1 = scalars[name] = np.empty(n)
+                    arr1[rows] = scal[:, k]
+        xl = self.length_design_.transform_rows({v: derived[v] for v in
+                                                 self.length_design_.variables})
+        lengths = xl @ self.length_coef_  # (n, n_links)
+        length_of = {k: lengths[:, j] for j, k in enumerate(self.link_keys_)}
+        duration[:] = np.exp(scalars["log_duration"])
+        midx = self._midx
+        live: dict[tuple[str, str], list[NDArray[np.intp]]] = {}
+        for gk, rows in rows_of.items():
+            for st in self._plans[gk]:
+                live.setdefault(_step_id(st), []).append(rows)
+        for st in self._order:
+            sid = _step_id(st)
+            if sid not in live:
+                continue
+            parts = live[sid]
+            rows = parts[0] if len(parts) == 1 else np.sort(np.concatenate(parts))
+            sel: Any = slice(None) if rows.size == n else rows
+            self._decode_step(st, sel, pos, midx, curves, scalars, length_of, cols, anchor,
+                              start, target, t, n_clamped)
+
+    def _group_coefficients(self, gk: str, cols: Mapping[str, NDArray[Any]]
+                            ) -> tuple[FloatArray, FloatArray]:
+        subs = self.submodels_[gk]
+        design = subs[0].reg.design_
+        x = design.transform_rows({v: cols[v] for v in design.variables if v in cols}
+                                  if all(v in cols for v in design.variables)
+                                  else _missing(design.variables, cols))
+        local = self.local
+        if local is None:
+            return x @ subs[0].reg.coef_, x @ subs[0].scalar_coef
+        if isinstance(local, Partition):
+            region = local.regions(np.asarray(cols[local.column], dtype=float))
+            coefs = np.empty((x.shape[0], subs[0].reg.coef_.shape[1]))
+            scal = np.empty((x.shape[0], subs[0].scalar_coef.shape[1]))
+            for k, sm in enumerate(subs):
+                r = region == k
+                if r.any():
+                    coefs[r] = x[r] @ sm.reg.coef_
+                    scal[r] = x[r] @ sm.scalar_coef
+            return coefs, scal
+        pts = np.stack([np.asarray(cols[c], dtype=float) for c in local.columns], -1)
+        w = _kernel_weights(pts, self.centres_[gk], self.bandwidth_[gk])  # (n, C)
+        coefs = sum(w[:, c:c + 1] * (x @ sm.reg.coef_) for c, sm in enumerate(subs))
+        scal = sum(w[:, c:c + 1] * (x @ np.nan_to_num(sm.scalar_coef)) for c, sm in
+                   enumerate(subs))
+        return np.asarray(coefs), np.asarray(scal)
+
+    def _warn_out_of_range(self, cols: Mapping[str, NDArray[Any]]) -> None:
+        for v, (lo, hi) in self.ranges_.items():
+            if v not in cols:
+                continue
+            x = np.asarray(cols[v], dtype=float)
+            span = hi - lo
+            tol = 1e-9 + 0.02 * span
+            bad = (x < lo - tol) | (x > hi + tol)
+            if bad.any():
+                warnings.warn(
+                    f"predictor {v!r} = {x[bad][0]:.4g} is outside the training range "
+                    f"[{lo:.4g}, {hi:.4g}] ({int(bad.sum())} row(s)); the prediction "
+                    "extrapolates", OutOfRangeWarning, stacklevel=3)
+
+    def _decode_step(self, s: Step, sel: Any, pos: FloatArray, midx: Mapping[str, int],
+                     curves: Mapping[str, FloatArray], scalars: Mapping[str, FloatArray],
+                     length_of: Mapping[str, FloatArray], cols: Mapping[str, NDArray[Any]],
+                     anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
+                     n_clamped: NDArray[np.int64]) -> None:
+        body = self.body_
+        if s.kind == "anchor":
+            a0 = anchor[sel][:, None, :]
+            if body.anchor_motion == "cartesian":
+                d = np.stack([curves[f"{body.anchor}.d{a}"][sel] for a in _XYZ], -1)
+                pos[sel, :, midx[body.anchor]] = a0 + d - d[:, :1]
+            else:
+                pos[sel, :, midx[body.anchor]] = a0
+        elif s.kind in ("primary", "trajectory"):
+            m = body.primary if s.kind == "primary" else s.spec.marker
+            c = np.stack([curves[f"{m}.{k}"][sel] for k in _TRAJ], axis=1)  # (n, 4, n_t)
+            if s.kind == "primary":
+                st, en = start[sel], target[sel]
+            else:
+                ref = s.spec.relative_to
+                st, en = [], []
+                for end, frame in (("start", 0), ("end", -1)):
+                    off = np.stack([scalars[f"{m}.{end}_d{a}"][sel] for a in _XYZ], -1)
+                    given = [f"{m}_{'start' if end == 'start' else 'target'}_{a}" for a in _XYZ]
+                    base = pos[sel, frame, midx[ref]] + off
+                    if all(g in cols for g in given):
+                        giv = np.stack([np.asarray(cols[g], dtype=float)[sel] for g in given], -1)
+                        base = np.where(np.isfinite(giv), giv, base)
+                    (st if end == "start" else en).append(base)
+                st, en = st[0], en[0]
+            pos[sel, :, midx[m]] = trajectory.decode(c, st, en, t=t, up=body.up,
+                                                     forward=body.forward)
+        elif s.kind == "cartesian":
+            rel = np.stack([curves[f"{s.spec.marker}.{a}"][sel] for a in _XYZ], -1)
+            pos[sel, :, midx[s.spec.marker]] = pos[sel, :, midx[s.spec.relative_to]] + rel
+        elif s.kind == "attachment":
+            u = _unit(np.stack([curves[f"{s.spec.marker}.u{a}"][sel] for a in _XYZ], -1))
+            if s.spec.length_column is not None:
+                if s.spec.length_column not in cols:
+                    raise PredictorError(f"prediction inputs lack column "
+                                         f"{s.spec.length_column!r} (the length of attachment "
+                                         f"{s.spec.marker} to {s.spec.to})")
+                ln = np.asarray(cols[s.spec.length_column], dtype=float)[sel]
+            else:
+                ln = scalars[f"{s.spec.marker}.length"][sel]
+            pos[sel, :, midx[s.spec.marker]] = pos[sel, :, midx[s.spec.to]] + ln[:, None,
+                                                                                  None] * u
+        elif s.kind == "chain":
+            spec: ChainSpec = s.spec
+            ch = self.chains_[spec.name]
+            params = np.stack([curves[f"{spec.name}:{p}"][sel] for p in ch.param_names], -1)
+            mask = np.asarray(ch.stretch_mask)
+            params[..., mask] = expit(params[..., mask])
+            lens = np.stack([length_of[_key(lk)][sel] for lk in spec.links], -1)[:, None, :]
+            prox = pos[sel, :, midx[spec.markers[0]]]
+            dist = pos[sel, :, midx[spec.markers[-1]]]
+            if not spec.clamp:
+                _check_reach(spec, prox, dist, lens)
+            res = ch.decode_full(params, prox, dist, lens, on_unreachable="clamp")
+            out = res.positions
+            if res.n_clamped:
+                # frames whose distal end fell out of reach were moved onto the reachable
+                # range along the axis (for the primary path only between its exact ends)
+                idx_rows = np.arange(pos.shape[0])[sel]
+                np.add.at(n_clamped, idx_rows, res.clamped.sum(axis=1))
+            cidx = [midx[m] for m in spec.markers[1:]]
+            if isinstance(sel, slice):
+                pos[:, :, cidx] = out[..., 1:, :]
+            else:
+                sub = pos[sel]
+                sub[:, :, cidx] = out[..., 1:, :]
+                pos[sel] = sub
+        elif s.kind == "open":
+            for a_m, b_m in s.spec.links:
+                u = _unit(np.stack([curves[f"{b_m}.d{a}"][sel] for a in _XYZ], -1))
+                ln = length_of[_key((a_m, b_m))][sel]
+                pos[sel, :, midx[b_m]] = pos[sel, :, midx[a_m]] + ln[:, None, None] * u
+
+    # ------------------------------------------------------------ save/load
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Save the fitted model (npz + JSON, no pickle); see ``docs/model-format.md``."""
+        self._check_fitted()
+        arrays: dict[str, FloatArray] = {"length_coef": np.asarray(self.length_coef_)}
+        groups = {}
+        for gk, subs in self.submodels_.items():
+            entries = []
+            for k, sm in enumerate(subs):
+                state, arrs = sm.reg.get_state()
+                prefix = f"g{len(groups)}_{k}_"
+                for name, arr in arrs.items():
+                    arrays[prefix + name] = np.asarray(arr)
+                arrays[prefix + "scalar_coef"] = sm.scalar_coef
+                entries.append({"prefix": prefix, "reg": state, "curve_names": sm.curve_names,
+                                "scalar_names": sm.scalar_names, "n_motions": sm.n_motions,
+                                "arrays": sorted(arrs)})
+            if gk in self.centres_:
+                arrays[f"g{len(groups)}_centres"] = self.centres_[gk]
+            groups[gk] = {"index": len(groups), "submodels": entries,
+                          "bandwidth": self.bandwidth_.get(gk)}
+        header = {
+            "format": FORMAT_NAME,
+            "version": FORMAT_VERSION,
+            "body": self.body_.to_dict(),
+            "options": {"formula": self.formula_, "n_basis": self.n_basis,
+                        "robust": self.robust, "unit": self.unit,
+                        "local": None if self.local is None else self.local.to_dict(),
+                        "length_formula": self.length_formula, "eps": self.eps,
+                        "max_gap": self.max_gap},
+            "length_design": self.length_design_.to_dict(),
+            "link_keys": self.link_keys_,
+            "groups": groups,
+            "group_keys": [list(g) for g in self.groups_],
+            "ranges": self.ranges_,
+            "n_motions": self.n_motions_,
+            "n_clipped": self.n_clipped_,
+            "checksums": {k: _digest(v) for k, v in arrays.items()},
+        }
+        buf = _io.BytesIO()
+        np.savez_compressed(buf, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8),
+                            **arrays)
+        p = Path(path)
+        with atomic_path(p) as tmp:
+            tmp.write_bytes(buf.getvalue())
+        return p
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> MotionModel:
+        """Load a model written by :meth:`save`.
+
+        Raises
+        ------
+        ModelFileError
+            Not a motionreg model, an unknown version, a truncated file or an
+            array whose checksum does not match (tampered).
+        """
+        p = Path(path)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                files = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+            raise ModelFileError(f"not a readable model file ({type(exc).__name__}: {exc}); "
+                                 "it may be truncated", path=p) from None
+        if "__header__" not in files:
+            raise ModelFileError("no model header; not a motionreg model file", path=p)
+        try:
+            header = json.loads(files.pop("__header__").tobytes().decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ModelFileError(f"corrupt model header: {exc}", path=p) from None
+        if header.get("format") != FORMAT_NAME:
+            raise ModelFileError(f"expected format {FORMAT_NAME!r}, found "
+                                 f"{header.get('format')!r}", path=p, field="format")
+        if header.get("version") != FORMAT_VERSION:
+            raise ModelFileError(f"unknown model file version {header.get('version')!r}; this "
+                                 f"motionreg reads version {FORMAT_VERSION}", path=p,
+                                 field="version")
+        sums = header.get("checksums", {})
+        if set(sums) != set(files):
+            raise ModelFileError(f"arrays {sorted(set(sums) ^ set(files))[:5]} missing or "
+                                 "unexpected; the file was altered", path=p)
+        for k, v in files.items():
+            if _digest(v) != sums[k]:
+                raise ModelFileError(f"array {k!r} does not match its checksum; the file was "
+                                     "altered", path=p, field=k)
+        try:
+            opts = header["options"]
+            body = body_from_dict(header["body"], source=str(p))
+            model = cls(body, formula=opts["formula"], n_basis=int(opts["n_basis"]),
+                        robust=opts["robust"], unit=opts["unit"],
+                        local=_local_from_dict(opts["local"]),
+                        length_formula=opts["length_formula"], eps=float(opts["eps"]),
+                        max_gap=opts.get("max_gap"))
+            model.body_ = body
+            model.formula_ = opts["formula"]
+            model.chains_ = model._chains()
+            model.length_design_ = Design.from_dict(header["length_design"])
+            model.length_coef_ = files["length_coef"]
+            model.link_keys_ = list(header["link_keys"])
+            model.groups_ = [tuple(g) for g in header["group_keys"]]
+            model.ranges_ = {k: (float(v[0]), float(v[1])) for k, v in header["ranges"].items()}
+            model.n_motions_ = int(header["n_motions"])
+            model.n_clipped_ = int(header["n_clipped"])
+            model.submodels_, model.centres_, model.bandwidth_ = {}, {}, {}
+            for gk, g in header["groups"].items():
+                subs = []
+                for e in g["submodels"]:
+                    arrs = {name: files[e["prefix"] + name] for name in e["arrays"]}
+                    reg = FunctionalRegression.from_state(e["reg"], arrs)
+                    subs.append(_SubModel(list(e["curve_names"]), list(e["scalar_names"]), reg,
+                                          files[e["prefix"] + "scalar_coef"],
+                                          int(e["n_motions"])))
+                model.submodels_[gk] = subs
+                if f"g{g['index']}_centres" in files:
+                    model.centres_[gk] = files[f"g{g['index']}_centres"]
+                    model.bandwidth_[gk] = float(g["bandwidth"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"inconsistent model file ({type(exc).__name__}: {exc})",
+                                 path=p) from None
+        model._compile()
+        return model
+
+    def __repr__(self) -> str:
+        body = self.body if not isinstance(self.body, BodySpec) else self.body.name
+        state = (f", fitted on {self.n_motions_} motions in {len(self.groups_)} groups"
+                 if hasattr(self, "submodels_") else "")
+        return f"MotionModel(body={str(body)!r}, formula={self.formula!r}{state})"
+
+
+# ----------------------------------------------------------------- internals
+def _digest(a: NDArray[Any]) -> str:
+    h = hashlib.sha256()
+    h.update(str(a.dtype).encode())
+    h.update(str(a.shape).encode())
+    h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _missing(variables: Sequence[str], cols: Mapping[str, Any]) -> dict[str, Any]:
+    miss = [v for v in variables if v not in cols]
+    raise PredictorError(f"prediction inputs lack predictor column(s) {miss} used by the "
+                         "model's formula")
+
+
+def _step_id(s: Step) -> tuple[str, str]:
+    if s.kind in ("anchor", "primary"):
+        return (s.kind, "")
+    spec = s.spec
+    return (s.kind, getattr(spec, "name", None) or getattr(spec, "marker", ""))
+
+
+def _global_order(plans: Mapping[str, list[Step]]) -> list[Step]:
+    """Steps of all plans in one order that respects every plan's dependencies."""
+    level: dict[tuple[str, str], int] = {}
+    first: dict[tuple[str, str], tuple[int, Step]] = {}
+    counter = 0
+    for steps in plans.values():
+        for i, s in enumerate(steps):
+            sid = _step_id(s)
+            level[sid] = max(level.get(sid, 0), i)
+            if sid not in first:
+                first[sid] = (counter, s)
+                counter += 1
+    return [first[sid][1] for sid in sorted(first, key=lambda k: (level[k], first[k][0]))]
+
+
+def _check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: FloatArray) -> None:
+    """Endpoints a chain cannot span are the user's error: raise naming the chain."""
+    d = np.linalg.norm(dist - prox, axis=-1)  # (n, n_t)
+    total = lens.sum(-1)  # (n, 1)
+    lo = np.maximum(0.0, 2 * lens.max(-1) - total)
+    for frame, label in ((0, "start"), (-1, "target")):
+        bad = (d[:, frame] > total[:, 0] * (1 + 1e-12)) | (d[:, frame] < lo[:, 0] * (1 - 1e-12))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise UnreachableTargetError(
+                f"the {label} of {spec.markers[-1]} is {d[i, frame]:.3f} m from "
+                f"{spec.markers[0]}, but chain {spec.name!r} of this person spans "
+                f"[{lo[i, 0]:.3f}, {total[i, 0]:.3f}] m (row {i})")
+
+
+def _kmeans(points: FloatArray, k: int, seed: int) -> FloatArray:
+    from scipy.cluster.vq import kmeans2
+
+    if k <= 1:
+        return np.asarray(points.mean(axis=0, keepdims=True))
+    centres, _ = kmeans2(points, k, seed=seed, minit="++")
+    return np.asarray(centres, dtype=np.float64)
+
+
+def _marker_index(body: BodySpec, dataset: MotionDataset) -> list[list[int]]:
+    out = []
+    for i, m in enumerate(dataset.motions):
+        missing = [b for b in body.markers if b not in m]
+        if missing:
+            raise DatasetError(f"motion {i} ({m.name}) lacks marker(s) {missing} of body "
+                               f"{body.name!r}; it has {list(m.markers)}")
+        out.append(m.indices(body.markers))
+    return out
+
+
+def _link_lengths(dataset: MotionDataset, idx: Sequence[Sequence[int]],
+                  links: Sequence[tuple[str, str]]) -> FloatArray:
+    out = np.empty((len(dataset), len(links)))
+    for i, m in enumerate(dataset.motions):
+        p = m.positions
+        for j, (a, b) in enumerate(links):
+            d = np.linalg.norm(p[:, m.index(a)] - p[:, m.index(b)], axis=-1)
+            out[i, j] = np.nanmedian(d) if np.isfinite(d).any() else np.nan
+    return out
+
+
+@dataclass
+class _Encoded:
+    curves: list[dict[str, FloatArray]]
+    scalars: list[dict[str, float]]
+    t: list[FloatArray]
+    anchor0: FloatArray
+    start: FloatArray
+    end: FloatArray
+    n_clipped: int
+
+
+def _encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionDataset,
+                    idx: Sequence[Sequence[int]], links: Sequence[tuple[str, str]],
+                    nominal: FloatArray, eps: float, *, progress: bool) -> _Encoded:
+    """Encode every motion into named curves, batched by frame count (no loop over frames)."""
+    n = len(dataset)
+    table = dataset.table()
+    group_cols = list(body.group_by)
+    link_col = {_key(lk): j for j, lk in enumerate(links)}
+    curves: list[dict[str, FloatArray]] = [{} for _ in range(n)]
+    scalars: list[dict[str, float]] = [{} for _ in range(n)]
+    ts: list[FloatArray] = [np.empty(0)] * n
+    anchor0 = np.empty((n, 3))
+    start = np.empty((n, 3))
+    end = np.empty((n, 3))
+    n_clipped = 0
+    # batch key: (n_frames, group) -- the plan depends on the group
+    batches: dict[tuple[Any, ...], list[int]] = {}
+    for i, m in enumerate(dataset.motions):
+        g = tuple(str(table[c].iloc[i]) for c in group_cols)
+        batches.setdefault((m.n_frames, g), []).append(i)
+    midx = {mk: j for j, mk in enumerate(body.markers)}
+    for (nf, g), rows in track(list(batches.items()), "Encoding motions", enabled=progress):
+        if nf < 4:
+            raise InsufficientDataError(f"motion {dataset.motions[rows[0]].name} has {nf} "
+                                        "frames; at least 4 are needed")
+        plan = body.plan(dict(zip(group_cols, g, strict=True)))
+        p = np.stack([dataset.motions[i].positions[:, idx[i]] for i in rows])  # (b, nf, M, 3)
+        tt = np.stack([dataset.motions[i].times for i in rows])
+        tt = (tt - tt[:, :1]) / (tt[:, -1:] - tt[:, :1])
+        lens = nominal[rows]  # (b, n_links)
+        a0 = p[:, 0, midx[body.anchor]]
+        pr = p[:, :, midx[body.primary]]
+        anchor0[rows], start[rows], end[rows] = a0, pr[:, 0], pr[:, -1]
+        dur = np.array([dataset.motions[i].duration for i in rows])
+        out: dict[str, FloatArray] = {}
+        sc: dict[str, FloatArray] = {"log_duration": np.log(dur)}
+        for s in plan:
+            if s.kind == "anchor" and body.anchor_motion == "cartesian":
+                d = p[:, :, midx[body.anchor]] - a0[:, None]
+                for j, a in enumerate(_XYZ):
+                    out[f"{body.anchor}.d{a}"] = d[..., j]
+            elif s.kind in ("primary", "trajectory"):
+                mk = body.primary if s.kind == "primary" else s.spec.marker
+                path = p[:, :, midx[mk]]
+                c = _traj_encode(path, tt, body)
+                for j, k in enumerate(_TRAJ):
+                    out[f"{mk}.{k}"] = c[:, j]
+                if s.kind == "trajectory":
+                    ref = p[:, :, midx[s.spec.relative_to]]
+                    for end_name, fr in (("start", 0), ("end", -1)):
+                        off = path[:, fr] - ref[:, fr]
+                        for j, a in enumerate(_XYZ):
+                            sc[f"{mk}.{end_name}_d{a}"] = off[:, j]
+            elif s.kind == "cartesian":
+                rel = p[:, :, midx[s.spec.marker]] - p[:, :, midx[s.spec.relative_to]]
+                for j, a in enumerate(_XYZ):
+                    out[f"{s.spec.marker}.{a}"] = rel[..., j]
+            elif s.kind == "attachment":
+                d = p[:, :, midx[s.spec.marker]] - p[:, :, midx[s.spec.to]]
+                u = _unit(d)
+                for j, a in enumerate(_XYZ):
+                    out[f"{s.spec.marker}.u{a}"] = u[..., j]
+                if s.spec.length_column is None:
+                    sc[f"{s.spec.marker}.length"] = np.nanmedian(np.linalg.norm(d, axis=-1), 1)
+            elif s.kind == "chain":
+                spec: ChainSpec = s.spec
+                ch = chains[spec.name]
+                cl = lens[:, [link_col[_key(lk)] for lk in spec.links]][:, None, :]
+                res = ch.encode(p[:, :, [midx[mk] for mk in spec.markers]], cl, eps=eps)
+                prm = np.array(res.params, dtype=float)
+                n_clipped += int(res.n_clipped)
+                mask = np.asarray(ch.stretch_mask)
+                prm[..., mask] = logit(prm[..., mask])
+                for j, name in enumerate(ch.param_names):
+                    out[f"{spec.name}:{name}"] = prm[..., j]
+            elif s.kind == "open":
+                for a_m, b_m in s.spec.links:
+                    u = _unit(p[:, :, midx[b_m]] - p[:, :, midx[a_m]])
+                    for j, a in enumerate(_XYZ):
+                        out[f"{b_m}.d{a}"] = u[..., j]
+        for k, i in enumerate(rows):
+            curves[i] = {name: arr[k] for name, arr in out.items()}
+            scalars[i] = {name: float(arr[k]) for name, arr in sc.items()}
+            ts[i] = tt[k]
+    return _Encoded(curves, scalars, ts, anchor0, start, end, n_clipped)
+
+
+def _traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:
+    """Trajectory curves (b, 4, nf); motions in a batch share the frame count."""
+    if np.allclose(tt, tt[:1]):
+        return np.asarray(trajectory.encode(path, t=tt[0], up=body.up, forward=body.forward))
+    return np.stack([trajectory.encode(path[k], t=tt[k], up=body.up, forward=body.forward)
+                     for k in range(path.shape[0])])
+
+
+def _with_derived(table: pd.DataFrame, anchor0: FloatArray, start: FloatArray,
+                  end: FloatArray) -> pd.DataFrame:
+    out = table.copy()
+    for j, a in enumerate(_XYZ):
+        out[f"start_{a}"] = start[:, j] - anchor0[:, j]
+        out[f"target_{a}"] = end[:, j] - anchor0[:, j]
+    out["reach_distance"] = np.linalg.norm(end - start, axis=1)
+    return out
+

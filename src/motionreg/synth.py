@@ -1,0 +1,936 @@
+"""A synthetic whole-body box-lift data set: a stand-in for the HUMOSIM data.
+
+Faraway (2003) used about 3000 motions of 20 subjects moving a small box with
+both hands from waist height to 30 shelves and back (four phases per lift),
+recorded as 23 joint centres at 20 Hz. That data is not public; this module
+generates a reproducible imitation of it with a known ground truth.
+
+Mechanism
+---------
+A 3D skeleton of rigid segments driven by 27 joint angles (and the right
+foot's floor placement). Nothing here uses stretch pivot coordinates.
+
+1. **Subjects.** Stature, age, sex and weight are drawn; segment lengths are
+   fractions of stature from Drillis & Contini (1966), as tabulated in
+   Winter, *Biomechanics and Motor Control of Human Movement* (4th ed., 2009,
+   Fig. 4.1): ankle height 0.039 H, foot length 0.152 H (ball-ankle distance
+   taken as half of it), knee height 0.285 H and hip height 0.530 H (so
+   shank 0.246 H, thigh 0.245 H), upper arm 0.186 H, forearm 0.146 H, hand
+   0.108 H (wrist to palm centre taken as 0.4 of it), shoulder width 0.259 H
+   (joint centres taken 0.8 of it apart), hip width 0.191 H (hip joint
+   centres taken 0.5 of it apart), shoulder height 0.818 H (L5/S1-C7/T1
+   taken as 0.28 H). Offsets that figure does not give (L5/S1 above the hip
+   joints, supersternale, tragion, nasion, back of hand) are this module's
+   own approximations. Each length gets an individual factor, normal with a
+   3 % standard deviation.
+2. **End postures.** For every subject x target x repeat, five postures
+   (rest with box, box on shelf, rest after release, grasping on shelf, rest
+   with box) are solved at once by a batched, bound-projected
+   Levenberg-Marquardt on the joint angles minimising a weighted sum of the
+   hand-on-target error (both grips, a fixed box width apart, when the box
+   is held), deviation from a comfortable posture, gaze toward the box,
+   floor and body-clearance penalties. The comfortable posture has two
+   families: below a per-subject shelf height (``knee_threshold_m``) the
+   *squat* family (knees and ankles bent, trunk upright), above it the
+   *stoop* family (straight knees, trunk flexed), so knee flexion jumps at
+   the threshold as in the paper. Each subject has its own style (offsets
+   of the comfortable posture, weights, speed), and each repeat its own
+   perturbation.
+3. **Motions.** Joint angles move between the phase's start and end
+   postures with minimum-jerk profiles, joint-specific lags (proximal joints
+   lead, distal joints follow, the head makes a quick glance) and a smooth
+   mid-motion excursion (style + trial noise), so hand paths curve as a
+   consequence of the joint interpolation. The right leg is closed onto the
+   right foot analytically. While the box is held, the left arm's angles
+   are corrected (minimum-norm Gauss-Newton) so that the left grip is
+   exactly ``box_width_m`` from the right grip, along the box axis.
+   Durations follow a Fitts-like law in the hand's travel, times a subject
+   speed factor and trial noise.
+4. **Observation.** White marker noise, gaps (NaN runs, mostly short,
+   some too long to fill) and a few outlier motions (a wide, slow detour).
+
+World frame: Z up, X to the subject's right, Y forward, origin on the floor
+at the left ball of foot, which stays at the origin in every frame.
+Targets are given for a 1.75 m person and scaled by stature / 1.75 (so
+every subject can reach every shelf; nominal heights 0.07-1.8 m).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from ._progress import track
+from .errors import SpecError
+from .motion import Motion, MotionDataset
+
+__all__ = [
+    "ANGLE_NAMES",
+    "LINKS",
+    "MARKERS",
+    "PHASES",
+    "RIGID_PAIRS",
+    "SEGMENT_COLUMNS",
+    "body_parameters",
+    "clearances",
+    "forward_kinematics",
+    "make_box_lifts",
+    "nominal_targets",
+    "write_box_lifts",
+]
+
+FloatArray = NDArray[np.float64]
+
+MARKERS: tuple[str, ...] = (
+    "LBALL", "LANKLE", "LKNEE", "LHIP", "RBALL", "RANKLE", "RKNEE", "RHIP", "L5S1",
+    "C7T1", "SUPERSTERNALE", "LSHOULDER", "LELBOW", "LWRIST", "LGRIP", "LHANDBACK",
+    "RSHOULDER", "RELBOW", "RWRIST", "RGRIP", "RHANDBACK", "TRAGION", "NASION",
+)
+_I = {m: i for i, m in enumerate(MARKERS)}
+
+#: Links drawn in stick figures (the paper's chains, pelvis and hands).
+LINKS: tuple[tuple[str, str], ...] = (
+    ("LBALL", "LANKLE"), ("LANKLE", "LKNEE"), ("LKNEE", "LHIP"), ("LHIP", "L5S1"),
+    ("L5S1", "C7T1"), ("C7T1", "SUPERSTERNALE"), ("SUPERSTERNALE", "RSHOULDER"),
+    ("RSHOULDER", "RELBOW"), ("RELBOW", "RWRIST"), ("RWRIST", "RGRIP"),
+    ("RBALL", "RANKLE"), ("RANKLE", "RKNEE"), ("RKNEE", "RHIP"), ("RHIP", "LHIP"),
+    ("RHIP", "L5S1"), ("SUPERSTERNALE", "LSHOULDER"), ("LSHOULDER", "LELBOW"),
+    ("LELBOW", "LWRIST"), ("LWRIST", "LGRIP"), ("LWRIST", "LHANDBACK"),
+    ("LGRIP", "LHANDBACK"), ("RWRIST", "RHANDBACK"), ("RGRIP", "RHANDBACK"),
+    ("C7T1", "TRAGION"), ("TRAGION", "NASION"),
+)
+#: Pairs of joint centres at constant distance in the noise-free truth.
+RIGID_PAIRS: tuple[tuple[str, str], ...] = (
+    *LINKS, ("C7T1", "RSHOULDER"), ("C7T1", "LSHOULDER"), ("LSHOULDER", "RSHOULDER"),
+)
+
+PHASES: tuple[str, ...] = ("to_shelf", "release_return", "reach_back", "return_with_box")
+_CARRY = {"to_shelf": True, "release_return": False, "reach_back": False, "return_with_box": True}
+
+ANGLE_NAMES: tuple[str, ...] = (
+    "heel_raise", "shank_lean", "ankle_roll", "knee_flex", "hip_flex", "hip_roll", "hip_yaw",
+    "lumbar_flex", "lumbar_lateral", "lumbar_twist",
+    "r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "r_elbow_flex", "r_wrist_flex",
+    "r_wrist_dev",
+    "l_shoulder_flex", "l_shoulder_abd", "l_shoulder_rot", "l_elbow_flex", "l_wrist_flex",
+    "l_wrist_dev",
+    "neck_flex", "neck_yaw", "rfoot_x", "rfoot_y", "rfoot_yaw",
+)
+_A = {n: i for i, n in enumerate(ANGLE_NAMES)}
+_NQ = len(ANGLE_NAMES)
+# Bounds (radians; metres for rfoot_x / rfoot_y). Knee and elbow flexion >= 0:
+# no hyperextension.
+_LO = np.array([0.0, -0.3, -0.2, 0.0, -0.3, -0.3, -0.5, -0.3, -0.4, -0.5,
+                -0.6, -0.3, -0.8, 0.0, -0.9, -0.4,
+                -0.6, -0.3, -0.8, 0.0, -0.9, -0.4,
+                -0.6, -0.9, 0.12, -0.35, -0.3])
+_HI = np.array([0.45, 0.85, 0.2, 2.3, 1.9, 0.3, 0.7, 1.2, 0.4, 0.7,
+                3.0, 1.6, 1.3, 2.5, 0.9, 0.4,
+                3.0, 1.6, 1.3, 2.5, 0.9, 0.4,
+                0.9, 0.9, 0.75, 0.45, 0.9])
+
+#: Segment columns of the truth subject table (metres).
+SEGMENT_COLUMNS: tuple[str, ...] = (
+    "ball_ankle_m", "ankle_height_m", "shank_m", "thigh_m", "hip_width_m", "trunk_m",
+    "shoulder_width_m", "upper_arm_m", "forearm_m", "hand_m", "neck_m", "head_m",
+)
+_FRACTIONS = np.array([0.076, 0.039, 0.246, 0.245, 0.0955, 0.28,
+                       0.207, 0.186, 0.146, 0.0432, 0.075, 0.055])
+(_BALL, _ANKH, _SHANK, _THIGH, _HIPW, _TRUNK, _SHW, _UARM, _FARM, _HAND, _NECK,
+ _HEAD) = range(12)
+_STAT = 12  # column of stature in the body-parameter array
+
+
+# ------------------------------------------------------------------ rotations
+def _rot(axis: int, a: FloatArray) -> FloatArray:
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((*a.shape, 3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    R[..., axis, axis] = 1.0
+    R[..., i, i] = c
+    R[..., j, j] = c
+    R[..., i, j] = -s
+    R[..., j, i] = s
+    return R
+
+
+def _post(R: FloatArray, axis: int, a: FloatArray) -> FloatArray:
+    """``R @ rot(axis, a)`` by column operations (no full matrix product)."""
+    c, s = np.cos(a)[..., None], np.sin(a)[..., None]
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    out = np.empty(np.broadcast_shapes(R.shape, (*a.shape, 3, 3)))
+    ri, rj = R[..., :, i], R[..., :, j]
+    out[..., :, axis] = R[..., :, axis]
+    np.multiply(c, ri, out=out[..., :, i])
+    out[..., :, i] += s * rj
+    np.multiply(c, rj, out=out[..., :, j])
+    out[..., :, j] -= s * ri
+    return out
+
+
+def _ap(R: FloatArray, v: FloatArray) -> FloatArray:
+    return np.asarray(np.matmul(R, v[..., None])[..., 0])
+
+
+def _vec(x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
+    return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+
+
+def _arm(
+    R_tr: FloatArray, sh: FloatArray, qa: FloatArray, P: FloatArray, side: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Elbow, wrist, grip, back of hand for arm angles ``qa`` (..., 6)."""
+    zero = np.zeros(qa.shape[:-1])
+    R_ua = _post(_post(_post(np.broadcast_to(R_tr, (*qa.shape[:-1], 3, 3)), 1,
+                             -side * qa[..., 1]), 0, qa[..., 0]), 2, side * qa[..., 2])
+    elb = sh + _ap(R_ua, _vec(zero, zero, -P[..., _UARM]))
+    R_fa = _post(R_ua, 0, qa[..., 3])
+    wr = elb + _ap(R_fa, _vec(zero, zero, -P[..., _FARM]))
+    R_h = _post(_post(R_fa, 0, qa[..., 4]), 1, -side * qa[..., 5])
+    grip = wr + _ap(R_h, _vec(zero, zero, -P[..., _HAND]))
+    hb = wr + _ap(R_h, _vec(side * 0.018 * P[..., _STAT], zero, -0.5 * P[..., _HAND]))
+    return elb, wr, grip, hb
+
+
+def _fk(q: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Joint centres (..., 23, 3) and trunk rotation (..., 3, 3)."""
+    H = P[..., _STAT]
+    zero = np.zeros(q.shape[:-1])
+    out = np.empty((*q.shape[:-1], len(MARKERS), 3))
+    g = q.__getitem__
+    heel = g((..., 0))
+    R_foot = _rot(0, -heel)
+    out[..., _I["LBALL"], :] = 0.0
+    lank = _ap(R_foot, _vec(zero, -P[..., _BALL], P[..., _ANKH]))
+    R_sh = _post(_rot(1, g((..., 2))), 0, -g((..., 1)))
+    lkn = lank + _ap(R_sh, _vec(zero, zero, P[..., _SHANK]))
+    R_th = _post(R_sh, 0, g((..., 3)))
+    lhip = lkn + _ap(R_th, _vec(zero, zero, P[..., _THIGH]))
+    R_pel = _post(_post(_post(R_th, 0, -g((..., 4))), 1, g((..., 5))), 2, -g((..., 6)))
+    rhip = lhip + _ap(R_pel, _vec(P[..., _HIPW], zero, zero))
+    l5 = lhip + _ap(R_pel, _vec(0.5 * P[..., _HIPW], -0.02 * H, 0.055 * H))
+    R_tr = _post(_post(_post(R_pel, 0, -g((..., 7))), 1, g((..., 8))), 2, -g((..., 9)))
+    c7 = l5 + _ap(R_tr, _vec(zero, zero, P[..., _TRUNK]))
+    sst = c7 + _ap(R_tr, _vec(zero, 0.075 * H, -0.03 * H))
+    rsh = c7 + _ap(R_tr, _vec(0.5 * P[..., _SHW], 0.03 * H, -0.035 * H))
+    lsh = c7 + _ap(R_tr, _vec(-0.5 * P[..., _SHW], 0.03 * H, -0.035 * H))
+    relb, rwr, rgr, rhb = _arm(R_tr, rsh, q[..., 10:16], P, 1.0)
+    lelb, lwr, lgr, lhb = _arm(R_tr, lsh, q[..., 16:22], P, -1.0)
+    R_hd = _post(_post(R_tr, 0, -g((..., 22))), 2, -g((..., 23)))
+    trag = c7 + _ap(R_hd, _vec(zero, 0.012 * H, P[..., _NECK]))
+    nas = trag + _ap(R_hd, _vec(zero, 0.985 * P[..., _HEAD], 0.17 * P[..., _HEAD]))
+    # right foot on the floor (ball at (x, y, 0)), leg closed analytically
+    R_rf = _post(_rot(2, -g((..., 26))), 0, -heel)
+    rball = _vec(g((..., 24)), g((..., 25)), zero)
+    rank = rball + _ap(R_rf, _vec(zero, -P[..., _BALL], P[..., _ANKH]))
+    ls, lt = P[..., _SHANK], P[..., _THIGH]
+    v = rank - rhip
+    d = np.linalg.norm(v, axis=-1)
+    dmax = (ls + lt) * (1.0 - 1e-9)
+    dmin = np.abs(lt - ls) + 1e-6
+    dc = np.clip(d, dmin, dmax)
+    e = v / d[..., None]
+    shift = (dc - d)[..., None] * e  # foot lifted toward the hip when out of reach
+    rank = rank + shift
+    rball = rball + shift
+    a = (lt**2 - ls**2 + dc**2) / (2.0 * dc)
+    h = np.sqrt(np.maximum(lt**2 - a**2, 0.0))
+    fwd = _ap(R_pel, _vec(zero, 1.0 + zero, zero)) + _ap(R_rf, _vec(zero, 1.0 + zero, zero))
+    fwd = fwd - np.sum(fwd * e, axis=-1, keepdims=True) * e
+    fwd = fwd / np.linalg.norm(fwd, axis=-1, keepdims=True)
+    rkn = rhip + a[..., None] * e + h[..., None] * fwd
+    for name, val in (
+        ("LANKLE", lank), ("LKNEE", lkn), ("LHIP", lhip), ("RBALL", rball), ("RANKLE", rank),
+        ("RKNEE", rkn), ("RHIP", rhip), ("L5S1", l5), ("C7T1", c7), ("SUPERSTERNALE", sst),
+        ("LSHOULDER", lsh), ("LELBOW", lelb), ("LWRIST", lwr), ("LGRIP", lgr),
+        ("LHANDBACK", lhb), ("RSHOULDER", rsh), ("RELBOW", relb), ("RWRIST", rwr),
+        ("RGRIP", rgr), ("RHANDBACK", rhb), ("TRAGION", trag), ("NASION", nas),
+    ):
+        out[..., _I[name], :] = val
+    return out, R_tr
+
+
+def forward_kinematics(angles: FloatArray, body: FloatArray) -> FloatArray:
+    """Joint centres of the synthetic skeleton.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (..., 27)
+        Joint angles in radians in the order of :data:`ANGLE_NAMES` (the
+        last three: right ball of foot x, y in metres, right foot yaw).
+    body : ndarray, shape (..., 13)
+        Segment lengths in the order of :data:`SEGMENT_COLUMNS` followed by
+        stature, metres.
+
+    Returns
+    -------
+    ndarray, shape (..., 23, 3)
+        Joint centres in :data:`MARKERS` order, metres.
+    """
+    q = np.asarray(angles, dtype=np.float64)
+    P = np.asarray(body, dtype=np.float64)
+    if q.shape[-1] != _NQ or P.shape[-1] != len(SEGMENT_COLUMNS) + 1:
+        raise SpecError(
+            f"Expected angles (..., {_NQ}) and body (..., {len(SEGMENT_COLUMNS) + 1}), "
+            f"got {q.shape} and {P.shape}"
+        )
+    P = np.broadcast_to(P, (*q.shape[:-1], P.shape[-1]))
+    return _fk(q, P)[0]
+
+
+# ------------------------------------------------------------------- geometry
+def _seg_dist(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    return np.asarray(np.linalg.norm(p - a - t[..., None] * ab, axis=-1))
+
+
+_FEET = [_I[m] for m in ("LBALL", "LANKLE", "RBALL", "RANKLE")]
+_ABOVE = [i for i in range(len(MARKERS)) if i not in _FEET]
+
+
+def clearances(positions: FloatArray) -> dict[str, FloatArray]:
+    """Body-clearance measures of postures (used by the solver and the tests).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (..., 23, 3)
+
+    Returns
+    -------
+    dict
+        ``grip_spine`` (..., 2): distance of each grip (right, left) to the
+        L5S1-C7T1 segment; ``grip_thigh`` (..., 2): smallest distance of each
+        grip to either thigh (hip-knee segment); ``min_z`` (...,): lowest
+        joint centre height. Metres.
+    """
+    X = positions
+    grips = X[..., [_I["RGRIP"], _I["LGRIP"]], :]
+    spine = _seg_dist(grips, X[..., None, _I["L5S1"], :], X[..., None, _I["C7T1"], :])
+    th_l = _seg_dist(grips, X[..., None, _I["LHIP"], :], X[..., None, _I["LKNEE"], :])
+    th_r = _seg_dist(grips, X[..., None, _I["RHIP"], :], X[..., None, _I["RKNEE"], :])
+    return {"grip_spine": spine, "grip_thigh": np.minimum(th_l, th_r),
+            "min_z": X[..., 2].min(axis=-1)}
+
+
+# ------------------------------------------------------------- posture solve
+@dataclass
+class _Problem:
+    P: FloatArray  # (N, 13)
+    tr: FloatArray  # (N, 3) right grip target
+    tl: FloatArray  # (N, 3) left grip target
+    wh: FloatArray  # (N,) hand weight
+    c: FloatArray  # (N, NQ) comfortable posture
+    w: FloatArray  # (N, NQ) comfort weights
+    gaze: FloatArray  # (N, 3) gaze target
+
+
+def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
+    """Residuals for postures q (N, k, NQ) of problems broadcast over k."""
+    P = pb.P[:, None, :]
+    X, _ = _fk(q, np.broadcast_to(P, (*q.shape[:-1], P.shape[-1])))
+    wh = pb.wh[:, None, None]
+    r_hand = np.concatenate([wh * (X[..., _I["RGRIP"], :] - pb.tr[:, None]),
+                             wh * (X[..., _I["LGRIP"], :] - pb.tl[:, None])], axis=-1)
+    r_comf = pb.w[:, None] * (q - pb.c[:, None])
+    r_floor = 300.0 * np.maximum(0.02 - X[..., _ABOVE, 2], 0.0)
+    cl = clearances(X)
+    r_clear = np.concatenate([300.0 * np.maximum(0.18 - cl["grip_spine"], 0.0),
+                              300.0 * np.maximum(0.13 - cl["grip_thigh"], 0.0)], axis=-1)
+    leg = np.linalg.norm(X[..., _I["RANKLE"], :] - X[..., _I["RHIP"], :], axis=-1)
+    r_leg = 300.0 * np.maximum(leg / (pb.P[:, None, _SHANK] + pb.P[:, None, _THIGH]) - 0.97, 0.0)
+    look = X[..., _I["NASION"], :] - X[..., _I["TRAGION"], :]
+    look = look / np.linalg.norm(look, axis=-1, keepdims=True)
+    want = pb.gaze[:, None] - X[..., _I["TRAGION"], :]
+    want = want / np.linalg.norm(want, axis=-1, keepdims=True)
+    # the face looks about 0.3 rad above the gaze line (eyes look down)
+    r_gaze = 0.6 * (look - want - np.array([0.0, 0.0, 0.3]))
+    return np.concatenate([r_hand, r_comf, r_floor, r_clear, r_leg[..., None], r_gaze], axis=-1)
+
+
+def _solve(pb: _Problem, q0: FloatArray, *, n_iter: int, progress: bool) -> FloatArray:
+    """Batched projected Levenberg-Marquardt; returns postures (N, NQ)."""
+    n = q0.shape[0]
+    q = np.clip(q0, _LO, _HI)
+    lam = np.full(n, 1e-2)
+    eps = 1e-6
+    steps = np.vstack([np.zeros(_NQ), eps * np.eye(_NQ)])  # (NQ+1, NQ)
+    r = _residuals(q[:, None], pb)[:, 0]
+    cost = np.sum(r * r, axis=-1)
+    for _ in track(range(n_iter), "Solving postures", enabled=progress):
+        rr = _residuals(q[:, None, :] + steps[None], pb)  # (N, NQ+1, R)
+        r = rr[:, 0]
+        J = (rr[:, 1:] - r[:, None]) / eps  # (N, NQ, R)
+        JtJ = J @ np.swapaxes(J, 1, 2)
+        g = J @ r[..., None]
+        diag = np.einsum("nii->ni", JtJ)
+        A = JtJ + (lam[:, None] * (diag + 1e-6))[..., None] * np.eye(_NQ)
+        dq = -np.linalg.solve(A, g)[..., 0]
+        qn = np.clip(q + dq, _LO, _HI)
+        rn = _residuals(qn[:, None], pb)[:, 0]
+        cn = np.sum(rn * rn, axis=-1)
+        ok = cn < np.sum(r * r, axis=-1)
+        q = np.where(ok[:, None], qn, q)
+        cost = np.where(ok, cn, cost)
+        lam = np.where(ok, np.maximum(lam * 0.3, 1e-7), np.minimum(lam * 10.0, 1e7))
+    return q
+
+
+def _min_norm_step(
+    J: FloatArray, r: FloatArray, q: FloatArray, lo: FloatArray, hi: FloatArray,
+    active_set: bool = True,
+) -> FloatArray:
+    """Minimum-norm Gauss-Newton step ``dq`` (M, D) for J (M, E, D) dq = -r (M, E),
+    freezing the coordinates at a bound that the step would push beyond it."""
+    free = np.ones(q.shape, dtype=bool)
+    dq = np.zeros_like(q)
+    for _ in range(3):
+        Jf = J * free[:, None, :]
+        JJt = Jf @ np.swapaxes(Jf, 1, 2)
+        damp = 1e-10 + 1e-6 * np.trace(JJt, axis1=1, axis2=2)
+        JJt = JJt + damp[:, None, None] * np.eye(J.shape[1])
+        dq = -(np.swapaxes(Jf, 1, 2) @ np.linalg.solve(JJt, r[..., None]))[..., 0]
+        big = np.max(np.abs(dq), axis=1, keepdims=True)
+        dq = dq * np.minimum(1.0, 0.15 / np.maximum(big, 1e-300))  # trust region
+        out = ((q <= lo + 1e-12) & (dq < 0)) | ((q >= hi - 1e-12) & (dq > 0))
+        if not active_set or not np.any(out & free):
+            break
+        free &= ~out
+    return dq
+
+
+def _fix_grip(
+    q: FloatArray, P: FloatArray, target: FloatArray, side: float, n_iter: int = 25
+) -> tuple[FloatArray, FloatArray]:
+    """Correct one arm's angles of postures ``q`` (M, NQ) so its grip meets
+    ``target`` (M, 3); minimum-norm Gauss-Newton, the trunk left as it is.
+
+    Returns the corrected postures and the final grip error (M,), metres.
+    """
+    q = q.copy()
+    X, R_tr = _fk(q, P)
+    j = 10 if side > 0 else 16
+    sh = X[:, _I["RSHOULDER" if side > 0 else "LSHOULDER"]]
+    eps = 1e-7
+    steps = np.vstack([np.zeros(6), eps * np.eye(6)])
+    act = np.arange(q.shape[0])
+    for _ in range(n_iter):
+        qa = q[act, None, j:j + 6] + steps[None]
+        grip = _arm(R_tr[act, None], sh[act, None], qa, P[act, None], side)[2]  # (m, 7, 3)
+        r = grip[:, 0] - target[act]
+        keep = np.max(np.abs(r), axis=1) > 1e-13
+        act, r, grip = act[keep], r[keep], grip[keep]
+        if act.size == 0:
+            break
+        J = np.swapaxes((grip[:, 1:] - grip[:, :1]) / eps, 1, 2)  # (m, 3, 6)
+        dq = _min_norm_step(J, r, q[act, j:j + 6], _LO[j:j + 6], _HI[j:j + 6])
+        q[act, j:j + 6] = np.clip(q[act, j:j + 6] + dq, _LO[j:j + 6], _HI[j:j + 6])
+    grip = _arm(R_tr, sh, q[:, j:j + 6], P, side)[2]
+    return q, np.linalg.norm(grip - target, axis=-1)
+
+
+def _fix_width(
+    q: FloatArray, P: FloatArray, width: float, *, both: bool, n_iter: int = 15,
+    active_set: bool = True,
+) -> tuple[FloatArray, FloatArray]:
+    """Correct arm angles so the grips are exactly ``width`` apart.
+
+    One equation, |LGRIP - RGRIP| = width, solved by minimum-norm
+    Gauss-Newton on the left arm's 6 angles (and the right arm's when
+    ``both``), trunk untouched. Returns the corrected postures (M, NQ) and
+    the final width error (M,), metres.
+    """
+    q = q.copy()
+    X, R_tr = _fk(q, P)
+    rsh, lsh = X[:, None, _I["RSHOULDER"]], X[:, None, _I["LSHOULDER"]]
+    eps = 1e-7
+    steps = np.vstack([np.zeros(6), eps * np.eye(6)])
+    Rt, Pp = R_tr[:, None], P[:, None]
+    act = np.arange(q.shape[0])
+    for _ in range(n_iter):
+        gr = _arm(Rt[act], rsh[act], q[act, None, 10:16] + steps[None], Pp[act], 1.0)[2]
+        gl = _arm(Rt[act], lsh[act], q[act, None, 16:22] + steps[None], Pp[act], -1.0)[2]
+        dist = np.linalg.norm(gl[:, 0] - gr[:, 0], axis=-1)
+        r = dist - width
+        keep = np.abs(r) > 1e-13
+        act, r, dist, gr, gl = act[keep], r[keep], dist[keep], gr[keep], gl[keep]
+        if act.size == 0:
+            break
+        jl = (np.linalg.norm(gl[:, 1:] - gr[:, :1], axis=-1) - dist[:, None]) / eps
+        jr = (np.linalg.norm(gl[:, :1] - gr[:, 1:], axis=-1) - dist[:, None]) / eps
+        if not both:
+            jr = np.zeros_like(jr)
+        J = np.concatenate([jr, jl], axis=1)  # (M, 12)
+        dq = _min_norm_step(J[:, None, :], r[:, None], q[act, 10:22], _LO[10:22], _HI[10:22],
+                            active_set=active_set)
+        q[act, 10:22] = np.clip(q[act, 10:22] + dq, _LO[10:22], _HI[10:22])
+    X = _fk(q, P)[0]
+    err = np.abs(np.linalg.norm(X[:, _I["LGRIP"]] - X[:, _I["RGRIP"]], axis=-1) - width)
+    return q, err
+
+
+def _fix_body(
+    q: FloatArray, P: FloatArray, target: FloatArray, n_iter: int = 25
+) -> tuple[FloatArray, FloatArray]:
+    """Put the right grip on ``target`` (M, 3) using every body angle but the
+    left arm and the right foot (minimum-norm Gauss-Newton). For the few
+    postures where the arm alone cannot reach."""
+    q = q.copy()
+    dofs = np.r_[0:16, 22:24]
+    eps = 1e-7
+    steps = np.zeros((dofs.size + 1, _NQ))
+    steps[np.arange(1, dofs.size + 1), dofs] = eps
+    for _ in range(n_iter):
+        X = _fk(q[:, None] + steps[None], np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1,
+                                                                        P.shape[1])))[0]
+        g = X[:, :, _I["RGRIP"]]
+        r = g[:, 0] - target
+        J = np.swapaxes((g[:, 1:] - g[:, :1]) / eps, 1, 2)  # (M, 3, D)
+        dq = _min_norm_step(J, r, q[:, dofs], _LO[dofs], _HI[dofs])
+        q[:, dofs] = np.clip(q[:, dofs] + dq, _LO[dofs], _HI[dofs])
+    X = _fk(q, P)[0]
+    return q, np.linalg.norm(X[:, _I["RGRIP"]] - target, axis=-1)
+
+
+def _hands_on(
+    q: FloatArray, P: FloatArray, target: FloatArray, width: float
+) -> tuple[FloatArray, FloatArray]:
+    """Right grip exactly on ``target``, left grip exactly ``width`` away.
+    Returns postures and the larger of the two errors (M,), metres."""
+    q, e_r = _fix_grip(q, P, target, 1.0)
+    bad = e_r > 1e-10
+    if np.any(bad):
+        q[bad], e_r[bad] = _fix_body(q[bad], P[bad], target[bad])
+    q, e_w = _fix_width(q, P, width, both=False)
+    return q, np.maximum(e_r, e_w)
+
+
+# -------------------------------------------------------------- the subjects
+def _subjects(n: int, rng: np.random.Generator) -> tuple[pd.DataFrame, FloatArray]:
+    u = (rng.permutation(n) + rng.uniform(0.1, 0.9, n)) / n
+    stature = 1.50 + 0.45 * u
+    sex = np.where(rng.permutation(n) % 2 == 0, "F", "M")
+    age = rng.uniform(20.0, 60.0, n).round(0)
+    bmi = rng.normal(24.5, 3.0, n).clip(18.5, 34.0)
+    weight = (bmi * stature**2).round(1)
+    seg = stature[:, None] * _FRACTIONS[None] * (1.0 + 0.03 * rng.standard_normal((n, 12)))
+    P = np.hstack([seg, stature[:, None]])
+    table = pd.DataFrame({
+        "subject": [f"S{i + 1:02d}" for i in range(n)],
+        "stature_m": stature.round(4), "age": age.astype(int), "sex": sex,
+        "weight_kg": weight,
+    })
+    P[:, _STAT] = table["stature_m"].to_numpy()
+    return table, P
+
+
+def nominal_targets(n_targets: int = 30) -> FloatArray:
+    """The shelf targets for a 1.75 m subject (fixed design, seed-independent).
+
+    Heights are stratified over 0.07-1.8 m (target 1 lowest), lateral offset
+    0-0.6 m to the right of the left ball of foot, forward distance 0.3-0.8 m
+    (nearer at the extremes of height, where reach is shorter).
+
+    Returns
+    -------
+    ndarray, shape (n_targets, 3)
+        Right-grip positions (x right, y forward, z up), metres.
+    """
+    if n_targets < 1:
+        raise SpecError(f"n_targets must be a positive integer, got {n_targets}")
+    rng = np.random.default_rng(20030101)
+    z = 0.07 + 1.73 * (np.arange(n_targets) + rng.uniform(0.2, 0.8, n_targets)) / n_targets
+    if n_targets == 1:
+        z = np.array([1.0])
+    x = rng.uniform(0.0, 0.6, n_targets)
+    ymax = 0.8 - 0.38 * np.abs(z - 1.05) / 0.85
+    y = 0.3 + rng.uniform(0.0, 1.0, n_targets) * (ymax - 0.3)
+    return np.column_stack([x, y, z])
+
+
+# -------------------------------------------------------------- main routine
+def _minjerk(s: FloatArray) -> FloatArray:
+    s = np.clip(s, 0.0, 1.0)
+    return np.asarray(s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
+
+
+_GROUP_LAG = np.zeros((_NQ, 2))
+for _names, _ab in (
+    (("heel_raise", "shank_lean", "ankle_roll", "knee_flex", "hip_flex", "hip_roll", "hip_yaw",
+      "rfoot_x", "rfoot_y", "rfoot_yaw"), (0.0, 0.12)),
+    (("lumbar_flex", "lumbar_lateral", "lumbar_twist"), (0.03, 0.08)),
+    (("r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "l_shoulder_flex",
+      "l_shoulder_abd", "l_shoulder_rot"), (0.06, 0.04)),
+    (("r_elbow_flex", "l_elbow_flex"), (0.10, 0.0)),
+    (("r_wrist_flex", "r_wrist_dev", "l_wrist_flex", "l_wrist_dev"), (0.12, 0.0)),
+):
+    for _n in _names:
+        _GROUP_LAG[_A[_n]] = _ab
+_BUMP_SD = np.zeros(_NQ)
+_BUMP_SD[[_A[n] for n in ("knee_flex", "hip_flex", "shank_lean")]] = 0.04
+_BUMP_SD[[_A[n] for n in ("lumbar_flex", "lumbar_lateral", "lumbar_twist", "hip_yaw")]] = 0.05
+_BUMP_SD[10:13] = 0.12
+_BUMP_SD[16:19] = 0.12
+_BUMP_SD[[13, 19]] = 0.15
+_BUMP_SD[[14, 15, 20, 21]] = 0.08
+_BUMP_SD[[22, 23]] = 0.08
+_PERTURB_SD = np.zeros(_NQ)
+_PERTURB_SD[:7] = 0.025
+_PERTURB_SD[7:10] = 0.035
+_PERTURB_SD[10:22] = 0.06
+_PERTURB_SD[22:24] = 0.1
+_PERTURB_SD[24:26] = 0.015
+_PERTURB_SD[26] = 0.05
+
+
+def make_box_lifts(
+    n_subjects: int = 20,
+    n_targets: int = 30,
+    n_repeats: int = 1,
+    seed: int = 0,
+    *,
+    noise_m: float = 0.005,
+    gap_fraction: float = 0.1,
+    outlier_fraction: float = 0.01,
+    rate: float = 20.0,
+    box_width_m: float = 0.30,
+    progress: bool = True,
+    return_truth: bool = False,
+) -> MotionDataset | tuple[MotionDataset, MotionDataset]:
+    """Generate the synthetic box-lift data set (see the module docstring).
+
+    Parameters
+    ----------
+    n_subjects, n_targets, n_repeats : int
+        Subjects, shelf targets and repeats of each lift; every lift gives
+        four motions (:data:`PHASES`), so ``4 * n_subjects * n_targets *
+        n_repeats`` motions.
+    seed : int
+        Seed of everything random; the same seed gives the same data.
+    noise_m : float, default 0.005
+        Standard deviation of the white marker noise per coordinate, metres.
+    gap_fraction : float, default 0.1
+        Fraction of motions with one gap (a NaN run of one marker): 80 % of
+        gaps last 2-4 frames (fillable), 20 % last 8-14 frames (too long).
+    outlier_fraction : float, default 0.01
+        Fraction of motions where the subject makes a wide, slow detour.
+    rate : float, default 20.0
+        Frame rate, Hz.
+    box_width_m : float, default 0.30
+        Distance between the grips while the box is held, metres.
+    progress : bool, default True
+        Show progress bars.
+    return_truth : bool, default False
+        Also return the noise-free truth.
+
+    Returns
+    -------
+    MotionDataset, or (observed, truth)
+        Trial table: ``trial, subject, phase, target, repeat, shelf_x,
+        shelf_y, shelf_z`` (right grip on the shelf, metres),
+        ``box_width_m``, ``carrying`` (box held during the phase),
+        ``duration_s``. Subject table: ``subject, stature_m, age, sex,
+        weight_kg``. The truth has the same trials (plus ``outlier``,
+        ``strategy``) with noise-free motions, whose metadata holds the
+        generating ``joint_angles`` (n_frames, 27); its subject table adds
+        the true segment lengths (:data:`SEGMENT_COLUMNS`),
+        ``knee_threshold_m`` and ``speed_factor``.
+    """
+    for name, val in (("n_subjects", n_subjects), ("n_targets", n_targets),
+                      ("n_repeats", n_repeats)):
+        if int(val) != val or val < 1:
+            raise SpecError(f"{name} must be a positive integer, got {val!r}")
+    for name, fval, hi in (("noise_m", noise_m, 1.0), ("gap_fraction", gap_fraction, 1.0),
+                           ("outlier_fraction", outlier_fraction, 1.0)):
+        if not (0.0 <= fval <= hi):
+            raise SpecError(f"{name} must be in [0, {hi}], got {fval!r}")
+    if not (rate > 0 and np.isfinite(rate)):
+        raise SpecError(f"rate must be a positive number of Hz, got {rate!r}")
+    if not (0.1 <= box_width_m <= 0.6):
+        raise SpecError(f"box_width_m must be in [0.1, 0.6] metres, got {box_width_m!r}")
+    rng = np.random.default_rng(seed)
+    ns, nt, nr = int(n_subjects), int(n_targets), int(n_repeats)
+    subj, Ps = _subjects(ns, rng)
+    H = Ps[:, _STAT]
+    thr = H * rng.uniform(0.26, 0.44, ns)  # knee-bending threshold height
+    speed = np.exp(0.12 * rng.standard_normal(ns)) * (1.0 + 0.006 * (subj["age"].to_numpy() - 40))
+    style = 0.08 * rng.standard_normal((ns, _NQ))
+    style[:, 24:] = 0.0
+    wstyle = np.exp(0.3 * rng.standard_normal((ns, _NQ)))
+    bump_style = 0.6 * _BUMP_SD * rng.standard_normal((ns, _NQ))
+    rest_off = np.column_stack([0.02 * rng.standard_normal(ns), 0.02 * rng.standard_normal(ns),
+                                0.02 * rng.standard_normal(ns)])
+    T = nominal_targets(nt)
+
+    # ---- postures solved once: kind 0 shelf (subject x target), 1 rest with box,
+    #      2 rest after release (subject); repeats perturb them (below)
+    s_i = np.concatenate([np.repeat(np.arange(ns), nt), np.arange(ns), np.arange(ns)])
+    t_i = np.concatenate([np.tile(np.arange(nt), ns), np.zeros(2 * ns, dtype=int)])
+    k_i = np.concatenate([np.zeros(ns * nt, dtype=int), np.ones(ns, dtype=int),
+                          np.full(ns, 2)])
+    n = s_i.size
+    scale = H[s_i] / 1.75
+    tgt = T[t_i] * scale[:, None]
+    shelf = k_i == 0
+    midx = 0.12 * scale
+    rest = np.column_stack([midx + 0.5 * box_width_m, 0.17 * H[s_i], 0.575 * H[s_i]])
+    rest = rest + rest_off[s_i]
+    yaw_t = np.arctan2(tgt[:, 0] - midx, tgt[:, 1] + 0.1)
+    yaw_box = np.where(shelf, 0.9 * yaw_t, 0.0) + 0.05 * rng.standard_normal(n)
+    u = np.column_stack([-np.cos(yaw_box), np.sin(yaw_box), np.zeros(n)])
+    tr = np.where(shelf[:, None], tgt, rest)
+    width = np.where(k_i == 2, box_width_m + 0.06 * rng.uniform(-1, 1, n), box_width_m)
+    tl = tr + width[:, None] * u
+    wh = np.where(k_i == 2, 30.0, 1000.0)
+    squat = shelf & (tgt[:, 2] < thr[s_i])
+    c = np.zeros((n, _NQ))
+    tz = np.where(shelf, tgt[:, 2], rest[:, 2]) / H[s_i]
+    # stoop family
+    c[:, _A["knee_flex"]] = 0.12
+    c[:, _A["shank_lean"]] = 0.06
+    c[:, _A["hip_flex"]] = 0.15 + 0.9 * np.clip(0.5 - tz, 0, None)
+    c[:, _A["lumbar_flex"]] = 0.1 + 1.0 * np.clip(0.5 - tz, 0, None)
+    # squat family
+    depth = np.clip(1.0 - tgt[:, 2] / thr[s_i], 0.0, 1.0)
+    c[squat, _A["knee_flex"]] = 1.3 + 0.7 * depth[squat]
+    c[squat, _A["shank_lean"]] = 0.45 + 0.2 * depth[squat]
+    c[squat, _A["hip_flex"]] = 1.0 + 0.4 * depth[squat]
+    c[squat, _A["lumbar_flex"]] = 0.35
+    c[squat, _A["heel_raise"]] = 0.15 * depth[squat]
+    high = np.clip(tz - 0.95, 0.0, None)
+    c[:, _A["heel_raise"]] += 2.0 * high
+    turn = np.where(shelf, yaw_t, 0.0)
+    c[:, _A["hip_yaw"]] = 0.3 * turn
+    c[:, _A["lumbar_twist"]] = 0.3 * turn
+    c[:, _A["neck_yaw"]] = 0.25 * turn
+    c[:, _A["neck_flex"]] = 0.3
+    reach_z = np.where(shelf, tgt[:, 2], rest[:, 2])
+    flex = np.arctan2(np.where(shelf, tgt[:, 1], rest[:, 1]) + 0.05, 0.8 * H[s_i] - reach_z)
+    # elbow from the shoulder-to-target distance (law of cosines), a good start
+    lu, lf = Ps[s_i, _UARM], Ps[s_i, _FARM] + Ps[s_i, _HAND]
+    sh_pos = np.column_stack([midx + 0.13 * H[s_i], -0.03 * H[s_i], 0.818 * H[s_i]])
+    dd = np.linalg.norm(tr - sh_pos, axis=1)
+    cos_e = np.clip((lu**2 + lf**2 - dd**2) / (2 * lu * lf), -1.0, 1.0)
+    elbow0 = np.clip(np.pi - np.arccos(cos_e), 0.15, 1.9)
+    for off in (10, 16):
+        c[:, off] = np.clip(flex, 0.3, 2.8)
+        c[:, off + 1] = 0.12
+        c[:, off + 2] = 0.25
+        c[:, off + 3] = np.where(shelf, elbow0, 1.3)
+    c[:, _A["rfoot_x"]] = 0.21 * scale + 0.25 * np.clip(tr[:, 0] - 0.3 * scale, 0, None)
+    c[:, _A["rfoot_y"]] = -0.02 * scale
+    c[:, _A["rfoot_yaw"]] = 0.15 + 0.3 * turn
+    c += style[s_i]
+    c = np.clip(c, _LO, _HI)
+    w = np.full((n, _NQ), 0.3)
+    w[:, [_A["heel_raise"], _A["ankle_roll"], _A["hip_roll"], _A["lumbar_lateral"]]] = 3.0
+    w[:, _A["knee_flex"]] = np.where(squat, 2.0, 4.0)
+    w[:, _A["shank_lean"]] = np.where(squat, 1.5, 3.0)
+    w[:, _A["hip_flex"]] = np.where(squat, 1.0, 0.6)
+    w[:, _A["lumbar_flex"]] = np.where(squat, 2.0, 0.8)
+    w[:, _A["lumbar_twist"]] = 1.0
+    w[:, _A["hip_yaw"]] = 1.0
+    w[:, [13, 19]] = 1.0
+    w[:, 24:26] = 6.0
+    w[:, 26] = 1.0
+    w *= wstyle[s_i]
+    gaze = np.where(shelf[:, None], tgt, rest + 0.5 * box_width_m * u)
+    pb = _Problem(P=Ps[s_i], tr=tr, tl=tl, wh=wh, c=c, w=w, gaze=gaze)
+    qs = _solve(pb, c, n_iter=40, progress=progress)
+    box = k_i != 2
+    qs[box], _ = _hands_on(qs[box], Ps[s_i[box]], tr[box], box_width_m)
+    # ---- per repeat: 5 postures (rest+box, shelf+box, rest free, shelf grasp, rest+box),
+    #      each the solved one perturbed, then hands put back exactly on their targets
+    S_, T_, _, K_ = np.meshgrid(np.arange(ns), np.arange(nt), np.arange(nr), np.arange(5),
+                                indexing="ij")
+    ps, pt, pk = S_.ravel(), T_.ravel(), K_.ravel()
+    src = np.where((pk == 1) | (pk == 3), ps * nt + pt,
+                   np.where(pk == 2, ns * nt + ns + ps, ns * nt + ps))
+    q = qs[src] + _PERTURB_SD * rng.standard_normal((src.size, _NQ))
+    q = np.clip(q, _LO, _HI)
+    pbox = pk != 2
+    q_tr = tr[src] + np.where((pk == 1) | (pk == 3), 0.0, 1.0)[:, None] * (
+        0.015 * rng.standard_normal((src.size, 3)))
+    Pq = Ps[ps]
+    q[pbox], e_box = _hands_on(q[pbox], Pq[pbox], q_tr[pbox], box_width_m)
+    fail = np.zeros(src.size, dtype=bool)
+    fail[pbox] = e_box > 1e-9
+    cl = clearances(_fk(q, Pq)[0])
+    fail |= (np.max(np.abs(q - qs[src]), axis=1) > 0.5) | (cl["min_z"] < 0.0) | (
+        cl["grip_spine"].min(axis=1) < 0.15) | (cl["grip_thigh"].min(axis=1) < 0.10)
+    q[fail] = qs[src[fail]]  # fall back to the solved posture
+    q = q.reshape(ns, nt, nr, 5, _NQ)
+
+    # ---- motions
+    trial_rows: list[dict[str, Any]] = []
+    starts: list[FloatArray] = []
+    ends: list[FloatArray] = []
+    subj_of: list[int] = []
+    carry: list[bool] = []
+    for s in range(ns):
+        for t in range(nt):
+            for r in range(nr):
+                for k, ph in enumerate(PHASES):
+                    starts.append(q[s, t, r, k])
+                    ends.append(q[s, t, r, k + 1])
+                    subj_of.append(s)
+                    carry.append(_CARRY[ph])
+                    tx, ty, tz_ = T[t] * H[s] / 1.75
+                    trial_rows.append({
+                        "trial": f"{subj['subject'].iloc[s]}_T{t + 1:02d}_R{r + 1}_{ph}",
+                        "subject": subj["subject"].iloc[s], "phase": ph, "target": t + 1,
+                        "repeat": r + 1, "shelf_x": tx, "shelf_y": ty, "shelf_z": tz_,
+                        "box_width_m": box_width_m, "carrying": _CARRY[ph],
+                        "strategy": "squat" if tz_ < thr[s] else "stoop",
+                    })
+    q0 = np.array(starts)
+    q1 = np.array(ends)
+    sm = np.array(subj_of)
+    cm = np.array(carry)
+    nm = q0.shape[0]
+    n_out = round(outlier_fraction * nm)
+    outl = np.zeros(nm, dtype=bool)
+    if n_out:
+        outl[rng.choice(nm, n_out, replace=False)] = True
+    X0 = _fk(q0, Ps[sm])[0]
+    X1 = _fk(q1, Ps[sm])[0]
+    dist = np.linalg.norm(X1[:, _I["RGRIP"]] - X0[:, _I["RGRIP"]], axis=-1)
+    dur = speed[sm] * (0.35 + 0.22 * np.log2(1.0 + dist / 0.08)) * np.exp(
+        0.07 * rng.standard_normal(nm))
+    dur = np.where(outl, dur * 1.6, dur)
+    nf = np.maximum(np.round(dur * rate).astype(int) + 1, 8)
+    lag = _GROUP_LAG[None] + 0.025 * rng.standard_normal((nm, _NQ, 2))
+    lag = np.clip(lag, 0.0, 0.25)
+    glance_on = np.asarray(rng.uniform(0.0, 0.25, nm))
+    glance_len = np.asarray(rng.uniform(0.3, 0.45, nm))
+    lag[:, 22:24, 0] = glance_on[:, None]
+    lag[:, 22:24, 1] = (1.0 - glance_on - glance_len)[:, None]
+    bump = bump_style[sm] + _BUMP_SD * rng.standard_normal((nm, _NQ))
+    bump[:, [13, 19]] = np.abs(bump[:, [13, 19]])  # elbows flex more mid-motion, never less
+    # the two arms of a two-handed lift are coupled: same timing and excursions
+    lag[:, 16:22] = lag[:, 10:16]
+    low = np.array([row["strategy"] == "squat" for row in trial_rows])
+    bump[low, 10] += 0.15  # keep the hands in front of the knees on low shelves
+    # rising from a squat: the legs extend with the arms, not ahead of them
+    rising = low & np.isin([row["phase"] for row in trial_rows],
+                           ["release_return", "return_with_box"])
+    legs = [_A[x] for x in ("heel_raise", "shank_lean", "ankle_roll", "knee_flex", "hip_flex")]
+    ri, legs_a = np.flatnonzero(rising), np.array(legs)
+    lag[np.ix_(ri, legs_a)] = lag[np.ix_(ri, np.array([10]))] + 0.02
+    bump[:, 16:22] = bump[:, 10:16]
+    bump[outl, 10] += rng.uniform(0.5, 0.8, n_out)  # wide detour forward/up ...
+    bump[outl, 11] += rng.uniform(0.3, 0.5, n_out)  # ... and outward
+    bump[outl, 7] -= rng.uniform(0.1, 0.2, n_out)
+    # flat frame arrays
+    mi = np.repeat(np.arange(nm), nf)
+    first = np.concatenate([[0], np.cumsum(nf)[:-1]])
+    k_in = np.arange(mi.size) - first[mi]
+    tt = k_in / (nf[mi] - 1.0)
+    a, b = lag[mi, :, 0], lag[mi, :, 1]
+    tau = np.clip((tt[:, None] - a) / (1.0 - a - b), 0.0, 1.0)
+    qf = q0[mi] + (q1[mi] - q0[mi]) * _minjerk(tau) + bump[mi] * np.sin(np.pi * tau) ** 2
+    qf = np.clip(qf, _LO, _HI)
+    Pf = Ps[sm[mi]]
+    Xf, _ = _fk(qf, Pf)
+    # box held: both arms corrected (minimum norm) so the grips are exactly one
+    # box width apart (already exact at the ends)
+    bf = cm[mi]
+    if np.any(bf):
+        # minimum-norm correction of both arms per frame; then the correction is
+        # smoothed over time (ends kept) and the frames re-corrected from it,
+        # which removes most frame-to-frame jumps between solution branches
+        q_int = qf[bf]
+        qb, _ = _fix_width(q_int, Pf[bf], box_width_m, both=True, active_set=False)
+        for _ in range(2):
+            delta = np.zeros_like(qf)
+            delta[bf] = qb - q_int
+            inner = (k_in > 0) & (k_in < nf[mi] - 1) & bf
+            sm_d = delta.copy()
+            ii = np.flatnonzero(inner)
+            sm_d[ii] = 0.25 * delta[ii - 1] + 0.5 * delta[ii] + 0.25 * delta[ii + 1]
+            qb, _ = _fix_width(q_int + sm_d[bf], Pf[bf], box_width_m, both=True,
+                               active_set=False)
+        qf[bf] = qb
+        Xf[bf] = _fk(qb, Pf[bf])[0]
+    # ---- observation
+    times = k_in / rate
+    noise = noise_m * rng.standard_normal(Xf.shape) if noise_m > 0 else np.zeros_like(Xf)
+    Yf = Xf + noise
+    n_gap = round(gap_fraction * nm)
+    gap_m = rng.choice(nm, n_gap, replace=False) if n_gap else np.zeros(0, dtype=int)
+    gap_len = np.where(rng.uniform(size=n_gap) < 0.8, rng.integers(2, 5, n_gap),
+                       rng.integers(8, 15, n_gap))
+    gap_mk = rng.integers(0, len(MARKERS), n_gap)
+    gap_u = rng.uniform(size=n_gap)
+    for m, ln, mk, uu in zip(gap_m, gap_len, gap_mk, gap_u, strict=True):
+        ln = int(min(ln, nf[m] - 2))
+        st = 1 + int(uu * (nf[m] - 1 - ln))
+        Yf[first[m] + st: first[m] + st + ln, mk] = np.nan
+    motions_obs: list[Motion] = []
+    motions_true: list[Motion] = []
+    for m in track(range(nm), "Building motions", enabled=progress):
+        sl = slice(first[m], first[m] + nf[m])
+        name = trial_rows[m]["trial"]
+        trial_rows[m]["duration_s"] = (nf[m] - 1) / rate
+        motions_obs.append(Motion(Yf[sl], MARKERS, rate=rate, name=name))
+        if return_truth:
+            motions_true.append(Motion(Xf[sl], MARKERS, rate=rate, name=name,
+                                       metadata={"joint_angles": qf[sl],
+                                                 "angle_names": ANGLE_NAMES}))
+    del times
+    trials = pd.DataFrame(trial_rows)
+    truth_cols = ["strategy"]
+    obs = MotionDataset(motions_obs, trials.drop(columns=truth_cols), subj)
+    if not return_truth:
+        return obs
+    ttrials = trials.copy()
+    ttrials["outlier"] = outl
+    tsubj = subj.copy()
+    for j, col in enumerate(SEGMENT_COLUMNS):
+        tsubj[col] = Ps[:, j]
+    tsubj["knee_threshold_m"] = thr
+    tsubj["speed_factor"] = speed
+    return obs, MotionDataset(motions_true, ttrials, tsubj)
+
+
+def body_parameters(subjects: pd.DataFrame) -> FloatArray:
+    """Body-parameter rows (n, 13) for :func:`forward_kinematics` from a truth subject table."""
+    cols = [*SEGMENT_COLUMNS, "stature_m"]
+    missing = [c for c in cols if c not in subjects.columns]
+    if missing:
+        raise SpecError(f"the subject table lacks the truth columns {missing}")
+    return np.asarray(subjects[cols].to_numpy(dtype=np.float64))
+
+
+def write_box_lifts(
+    out_dir: str | os.PathLike[str], *, format: str = "csv", **options: Any
+) -> Path:
+    """Generate the box-lift set with :func:`make_box_lifts` and save it.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Dataset folder to write (see :func:`motionreg.save_dataset`).
+    format : str, default "csv"
+        Motion file format.
+    **options
+        Passed to :func:`make_box_lifts` (``return_truth`` is not allowed).
+
+    Returns
+    -------
+    Path
+        The folder written.
+    """
+    from .datasets import save_dataset
+
+    if options.get("return_truth"):
+        raise SpecError("write_box_lifts writes the observed set; return_truth is not allowed")
+    options.pop("return_truth", None)
+    ds = cast(MotionDataset, make_box_lifts(**options))
+    return save_dataset(ds, out_dir, format=format, progress=options.get("progress", True))

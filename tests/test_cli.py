@@ -1,0 +1,371 @@
+"""The installed ``motionreg`` command, run as a user would (subprocesses).
+
+Synthetic data made by the command itself (small sets) for synth / fit /
+predict / evaluate / convert / view / plot; real files from ../shared/data
+(skipped without it) for convert, view and evaluate. Every result of the
+command is checked against the library called directly, so the CLI is shown
+to be the thin layer it should be.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import shared_path
+from motionreg import load_dataset, read_motion
+from motionreg.body import load_body
+from motionreg.model import MotionModel
+
+COMMANDS = ["demo", "synth", "fit", "predict", "evaluate", "convert", "view", "plot"]
+INPUTS = ["--set", "stature_m=1.62", "--set", "phase=to_shelf", "--set", "box_width_m=0.3",
+          "--anchor", "0", "0", "0", "--start", "0.25", "0.3", "0.95",
+          "--target", "0.2", "0.5", "1.3"]
+
+
+def motionreg_cmd() -> list[str]:
+    """The installed console script (beside this Python, or on PATH), else ``python -m``."""
+    beside = Path(sys.executable).parent / "motionreg"
+    exe = str(beside) if beside.exists() else shutil.which("motionreg")
+    return [exe] if exe else [sys.executable, "-m", "motionreg"]
+
+
+def run(*args: str, cwd: Path | None = None, timeout: float = 120.0,
+        module: bool = False) -> subprocess.CompletedProcess[str]:
+    cmd = [sys.executable, "-m", "motionreg"] if module else motionreg_cmd()
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+def ok(res: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
+    assert res.returncode == 0, f"exit {res.returncode}\nstdout:\n{res.stdout}\nstderr:\n" \
+                                f"{res.stderr[-3000:]}"
+    assert "Traceback" not in res.stderr
+    return res
+
+
+def one_line_error(res: subprocess.CompletedProcess[str], *words: str) -> str:
+    """Exit code != 0, one line on stderr naming the command, no traceback."""
+    assert res.returncode != 0, res.stdout
+    return _one_line(res.stderr, *words)
+
+
+def _one_line(stderr: str, *words: str) -> str:
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    assert re.match(r"motionreg( [a-z]+)?: error: ", lines[0]), lines[0]
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+def load_viewer_payload(path: Path) -> dict[str, Any]:
+    text = path.read_text(encoding="utf-8")
+    m = re.search(r'<script[^>]*id="motionreg-data"[^>]*>(.*?)</script>', text, re.S)
+    assert m, "no embedded motion data"
+    return json.loads(m.group(1))  # type: ignore[no-any-return]
+
+
+def library_inputs() -> pd.DataFrame:
+    return pd.DataFrame([{"stature_m": 1.62, "phase": "to_shelf", "box_width_m": 0.3,
+                          "anchor_x": 0.0, "anchor_y": 0.0, "anchor_z": 0.0,
+                          "start_x": 0.25, "start_y": 0.3, "start_z": 0.95,
+                          "target_x": 0.2, "target_y": 0.5, "target_z": 1.3}])
+
+
+# ------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="module")
+def lifts(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small synthetic data set written by ``motionreg synth``."""
+    out = tmp_path_factory.mktemp("cli") / "lifts"
+    res = ok(run("synth", str(out), "--subjects", "5", "--targets", "4", "--seed", "3"))
+    assert "wrote 80 motions" in res.stdout
+    return out
+
+
+@pytest.fixture(scope="module")
+def model_file(lifts: Path) -> Path:
+    out = lifts.parent / "lifts.model"
+    res = ok(run("fit", str(lifts), "-o", str(out)))
+    assert f"wrote {out}" in res.stdout and "groups:" in res.stdout
+    return out
+
+
+# ------------------------------------------------------------------ help
+def in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    """``motionreg.cli.main(args)`` in this process: (exit code, stdout, stderr)."""
+    from motionreg.cli import main
+
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # --help, --version
+        code = int(exc.code or 0)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_every_command_has_help_with_an_example(capsys: pytest.CaptureFixture[str]) -> None:
+    top = ok(run("--help"))
+    for c in COMMANDS:
+        assert c in top.stdout
+    for args in [[c] for c in COMMANDS] + [["plot", k] for k in ("curves", "beta", "mean")]:
+        code, out, _ = in_process(capsys, *args, "--help")
+        assert code == 0 and out.startswith("usage: motionreg " + " ".join(args))
+        assert "example:" in out and f"motionreg {' '.join(args)}" in out.split("example:")[1]
+    # python -m motionreg is the same program
+    assert ok(run("--help", module=True)).stdout == top.stdout
+    assert ok(run("--version")).stdout.startswith("motionreg ")
+
+
+def test_demo_defaults_are_the_real_demo(capsys: pytest.CaptureFixture[str]) -> None:
+    """The fast settings are opt-in: the documented defaults are 12 x 12 and the 1.55 m woman."""
+    _, out, _ = in_process(capsys, "demo", "--help")
+    assert re.search(r"--subjects SUBJECTS\s+synthetic subjects \(default 12\)", out)
+    assert re.search(r"--targets TARGETS\s+synthetic shelves \(default 12\)", out)
+    assert "default 1.55" in out and "default 60" in out and "default 0.2 0.5 1.4" in out
+
+
+# ------------------------------------------------------------------ synth / fit / predict
+def test_synth_writes_a_loadable_reproducible_dataset(lifts: Path, tmp_path: Path) -> None:
+    ds = load_dataset(lifts, progress=False)
+    table = ds.table()
+    assert len(ds) == 80 and ds.subjects.shape[0] == 5
+    assert sorted(table["phase"].unique()) == sorted(
+        ["to_shelf", "release_return", "reach_back", "return_with_box"])
+    assert set(load_body("box-lift-23").markers) <= set(ds.marker_names())
+    # the same seed gives the same files
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        ok(run("synth", str(out), "--subjects", "2", "--targets", "1", "--seed", "7", "-q"))
+    assert (a / "trials.csv").read_text() == (b / "trials.csv").read_text()
+    fa = sorted(p for p in a.rglob("*") if p.is_file())
+    assert len(fa) == 2 + 8 and [f.read_bytes() for f in fa] == [
+        (b / f.relative_to(a)).read_bytes() for f in fa]
+
+
+def test_predict_file_equals_the_library_and_meets_the_endpoints(
+        model_file: Path, tmp_path: Path) -> None:
+    model = MotionModel.load(model_file)
+    expected = model.predict(library_inputs(), n_frames=30)[0]
+    for ext in ("c3d", "trc"):
+        out = tmp_path / f"lift.{ext}"
+        res = ok(run("predict", str(model_file), *INPUTS, "--frames", "30", "-o", str(out)))
+        assert f"wrote {out} (30 frames, 23 markers" in res.stdout
+        m = read_motion(out)
+        assert list(m.markers) == list(model.body_.markers)
+        tol = 1e-5 if ext == "c3d" else 1e-7  # c3d stores float32 millimetres
+        np.testing.assert_allclose(m.positions, expected.positions, atol=tol, rtol=0)
+        np.testing.assert_allclose(m.times, expected.times, atol=1e-6)
+        g = m.index("RGRIP")
+        np.testing.assert_allclose(m.positions[0, g], [0.25, 0.3, 0.95], atol=tol)
+        np.testing.assert_allclose(m.positions[-1, g], [0.2, 0.5, 1.3], atol=tol)
+        np.testing.assert_allclose(m.positions[:, m.index("LBALL")], 0.0, atol=tol)
+
+
+def test_predict_rows_csv_writes_one_file_per_row(model_file: Path, tmp_path: Path) -> None:
+    rows = pd.concat([library_inputs()] * 3, ignore_index=True)
+    rows["phase"] = ["to_shelf", "reach_back", "return_with_box"]
+    rows["stature_m"] = [1.6, 1.7, 1.8]
+    rows.to_csv(tmp_path / "rows.csv", index=False)
+    out = tmp_path / "many"
+    ok(run("predict", str(model_file), "--rows", str(tmp_path / "rows.csv"), "--format", "csv",
+           "--frames", "25", "-o", str(out)))
+    files = sorted(out.glob("*.csv"))
+    assert [f.name for f in files] == ["predicted_000_to_shelf.csv",
+                                       "predicted_001_reach_back.csv",
+                                       "predicted_002_return_with_box.csv"]
+    pos, _, _ = MotionModel.load(model_file).predict_positions(rows, n_frames=25)
+    for i, f in enumerate(files):
+        np.testing.assert_allclose(read_motion(f).positions, pos[i], atol=1e-7, rtol=0)
+
+
+# ------------------------------------------------------------------ evaluate
+def _prepared(lifts: Path) -> Any:
+    """The data as the CLI prepares it: gaps up to 0.25 s filled, longer ones dropped."""
+    from motionreg.preprocess import fill_gaps_dataset
+
+    ds = load_dataset(lifts, progress=False)
+    return fill_gaps_dataset(ds, max_gap=0.25, markers=list(load_body("box-lift-23").markers))[0]
+
+
+def test_evaluate_fitted_json_is_exactly_the_library_json(
+        model_file: Path, lifts: Path) -> None:
+    from motionreg.evaluate import evaluate_fitted
+
+    res = ok(run("evaluate", str(model_file), str(lifts), "--json"))
+    doc = json.loads(res.stdout)  # stdout is the JSON and nothing else
+    expected = evaluate_fitted(MotionModel.load(model_file), _prepared(lifts),
+                               method="MotionModel").to_json()
+    assert res.stdout.strip() == expected
+    assert doc["n_motions"] > 70 and doc["endpoint_error_max_m"] < 1e-9
+    assert {"median_error_m", "mean_error_m", "p90_error_m"} <= set(doc["markers"]["RGRIP"])
+
+
+def test_evaluate_cross_validation_is_worse_than_same_data_and_writes_report(
+        model_file: Path, lifts: Path, tmp_path: Path) -> None:
+    from motionreg.evaluate import evaluate_fitted
+
+    res = ok(run("evaluate", str(lifts), "--cv", "subject", "--json", "-q", "--report",
+                 str(tmp_path / "rep")))
+    cv = json.loads(res.stdout)
+    fitted = evaluate_fitted(MotionModel.load(model_file), _prepared(lifts))
+    assert cv["protocol"] == "leave-one-subject-out" and cv["extra"]["n_folds"] == 5
+    assert cv["n_motions"] == fitted.n_motions
+    # the honest figure is worse than the same-data one
+    assert cv["all"]["median_error_m"] > fitted.median("all")
+    assert cv["endpoint_error_max_m"] < 1e-9
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "motionreg evaluate" in text
+    for png in re.findall(r"\]\(([^)]+\.png)\)", text):
+        assert (tmp_path / "rep" / png).read_bytes()[:4] == b"\x89PNG"
+
+
+# ------------------------------------------------------------------ convert / view / plot
+def test_convert_round_trip_and_view_with_auto_links(model_file: Path, tmp_path: Path) -> None:
+    src = tmp_path / "lift.c3d"
+    ok(run("predict", str(model_file), *INPUTS, "-o", str(src)))
+    ok(run("convert", str(src), str(tmp_path / "lift.trc")))
+    ok(run("convert", str(tmp_path / "lift.trc"), str(tmp_path / "back.c3d")))
+    a, b = read_motion(src), read_motion(tmp_path / "back.c3d")
+    assert a.markers == b.markers
+    np.testing.assert_allclose(b.positions, a.positions, atol=1e-6, rtol=0)
+    html = tmp_path / "v.html"
+    res = ok(run("view", str(src), str(tmp_path / "lift.trc"), "-o", str(html)))
+    data = load_viewer_payload(html)
+    links = load_body("box-lift-23").draw_links
+    assert f"2 motion(s), {len(links)} links)" in res.stdout
+    assert [d["label"] for d in data["motions"]] == ["lift.c3d", "lift.trc"]
+    assert len(data["motions"][0]["links"]) == len(links)
+    none = tmp_path / "n.html"
+    ok(run("view", str(src), "-o", str(none), "--links", "none"))
+    assert load_viewer_payload(none)["motions"][0]["links"] == []
+
+
+def test_plot_commands_write_figures(model_file: Path, lifts: Path, tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    code, listing, _ = in_process(capsys, "plot", "beta", str(model_file), "--list")
+    assert code == 0
+    assert "group to_shelf" in listing and "stature_m" in listing and "RGRIP.r" in listing
+    jobs = {
+        "fig1.png": ["plot", "curves", str(lifts), "--select", "target=2", "--select",
+                     "phase=to_shelf"],
+        "beta.png": ["plot", "beta", str(model_file), "--param", "stature_m", "--param",
+                     "target_z", "--group", "to_shelf"],
+        "mean.svg": ["plot", "mean", str(model_file), *INPUTS, "--prediction"],
+    }
+    for name, args in jobs.items():
+        ok(run(*args, "-o", str(tmp_path / name)))
+    assert (tmp_path / "fig1.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "beta.png").read_bytes()[:4] == b"\x89PNG"
+    assert b"<svg" in (tmp_path / "mean.svg").read_bytes()[:2000]
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_input_gives_one_line_and_no_traceback(model_file: Path, tmp_path: Path) -> None:
+    """The three kinds a user meets first, through the installed command."""
+    one_line_error(run("predict", str(tmp_path / "missing.model"), *INPUTS, "-o", "x.trc"),
+                   "no such model file")
+    one_line_error(run("predict", str(model_file), "--frames", "many", "-o", "x.trc"),
+                   "--frames", "--help")
+    junk = tmp_path / "junk.model"
+    junk.write_bytes(b"PK\x03\x04 this is not a model")
+    one_line_error(run("predict", str(junk), *INPUTS, "-o", str(tmp_path / "x.trc")),
+                   str(junk))
+    assert not (tmp_path / "x.trc").exists()
+    # --debug shows the traceback instead
+    dbg = run("--debug", "predict", str(junk), *INPUTS, "-o", str(tmp_path / "x.trc"))
+    assert dbg.returncode != 0 and "Traceback" in dbg.stderr and "ModelFileError" in dbg.stderr
+
+
+def test_more_bad_input_in_process(model_file: Path, tmp_path: Path,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """The same handler, called in-process (fast) for more kinds of bad input."""
+    cases: list[tuple[list[str], str]] = [
+        (["predict", str(model_file), "--set", "stature", "-o", "x.trc"], "NAME=VALUE"),
+        (["predict", str(model_file), "--start", "1", "2", "-o", "x.trc"], "--start"),
+        (["predict", str(model_file), *INPUTS[:2], *INPUTS[4:], "-o", str(tmp_path / "x.trc")],
+         "phase"),  # no --set phase=...
+        (["predict", str(model_file), *INPUTS, "-o", str(tmp_path / "x.bin")], "extension"),
+        (["fit", str(tmp_path), "-o", "m.model", "--format", "folder"], "missing table"),
+        (["fit", str(tmp_path / "nope"), "-o", "m.model"], "no such"),
+        (["fit", str(tmp_path), "-o", "m", "--local", "cubes:3"], "--local"),
+        (["frobnicate"], "invalid choice"),
+        (["convert", str(tmp_path / "none.c3d"), str(tmp_path / "o.trc")], "none.c3d"),
+        (["evaluate", str(model_file)], "MODEL DATA"),
+        (["plot", "beta", str(model_file), "--param", "height", "-o", str(tmp_path / "b.png")],
+         "height"),
+        (["view", str(tmp_path / "none.trc")], "--output"),
+    ]
+    for args, word in cases:
+        code, _, err = in_process(capsys, "-q", *args)
+        assert code == 2, (args, err)
+        _one_line(err, word)
+
+
+def test_out_of_range_predictor_warns_in_one_line(model_file: Path, tmp_path: Path) -> None:
+    args = [a if a != "stature_m=1.62" else "stature_m=2.2" for a in INPUTS]
+    res = ok(run("predict", str(model_file), *args, "-o", str(tmp_path / "tall.trc")))
+    warn = [ln for ln in res.stderr.splitlines() if "warning" in ln]
+    assert warn and all(ln.startswith("motionreg: warning: ") for ln in warn)
+    assert any("stature_m" in ln for ln in warn)
+
+
+# ------------------------------------------------------------------ real data
+def test_real_c3d_to_trc_and_back(tmp_path: Path) -> None:
+    src = shared_path("pyomeca_boxlift", "markers_analogs.c3d")
+    ok(run("convert", str(src), str(tmp_path / "t.trc")))
+    ok(run("convert", str(tmp_path / "t.trc"), str(tmp_path / "back.c3d")))
+    a, t, b = read_motion(src), read_motion(tmp_path / "t.trc"), read_motion(tmp_path / "back.c3d")
+    assert a.markers == t.markers == b.markers and a.n_frames == b.n_frames == 580
+    for m in (t, b):
+        np.testing.assert_array_equal(np.isnan(m.positions), np.isnan(a.positions))
+        ok_ = ~np.isnan(a.positions)
+        np.testing.assert_allclose(m.positions[ok_], a.positions[ok_], atol=1e-6, rtol=0)
+    assert b.rate == pytest.approx(a.rate)
+
+
+def test_view_real_bvh(tmp_path: Path) -> None:
+    src = shared_path("cmu_boxlift", "115_02.bvh")
+    if importlib.util.find_spec("motionreg.io.bvh") is None:
+        pytest.skip("motionreg.io.bvh (BVH reader) is not written yet")
+    html = tmp_path / "bvh.html"
+    res = ok(run("view", str(src), "-o", str(html), "--length-unit", "0.05644"))
+    motion = read_motion(src, length_unit=0.05644)  # CMU: 1 unit = 1/0.45 inch
+    data = load_viewer_payload(html)
+    (d,) = data["motions"]
+    assert d["n_frames"] == motion.n_frames and d["markers"] == list(motion.markers)
+    # links from the BVH hierarchy: one per joint with a parent
+    n_links = sum(p is not None for p in motion.metadata["parents"].values())
+    assert n_links > 20 and f", {n_links} links)" in res.stdout
+    assert len(d["links"]) == n_links
+    pos = np.array([np.nan if v is None else v for v in d["pos"]], float) * data["scale"]
+    np.testing.assert_allclose(pos.reshape(motion.positions.shape), motion.positions,
+                               atol=1e-4)
+
+
+def test_evaluate_real_ue_adl_subset(tmp_path: Path) -> None:
+    root = shared_path("ue_adl")
+    from motionreg.datasets import ue_adl
+
+    if not hasattr(ue_adl, "moving_arm"):
+        pytest.skip("motionreg.datasets.ue_adl.moving_arm is not written yet")
+    res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--json",
+                 "--subjects", "ADL001", "ADL002", "ADL003", "ADL004", "-q", timeout=300))
+    doc = json.loads(res.stdout)
+    # (each fold must keep more subjects than the 2 terms of the segment-length model)
+    assert doc["protocol"] == "leave-one-subject-out" and doc["extra"]["n_folds"] == 4
+    assert doc["n_motions"] > 20
+    assert set(doc["markers"]) == set(load_body("upper-limb").markers)
+    assert 0.0 < doc["markers"]["FTP"]["median_error_m"] < 0.2
+    assert doc["endpoint_error_max_m"] < 1e-9

@@ -1,0 +1,182 @@
+"""MotionModel: endpoint-exact predictions, save/load, clear errors, local fits."""
+
+from __future__ import annotations
+
+import json
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from helpers.arm_data import make_arm_reaches
+from motionreg import MotionDataset
+from motionreg.errors import (
+    DatasetError,
+    ModelFileError,
+    NotFittedError,
+    OutOfRangeWarning,
+    PredictorError,
+    UnreachableTargetError,
+)
+from motionreg.model import KernelLocal, MotionModel, Partition
+
+FORMULA = "stature_m + target_x + target_y + target_z"
+
+
+@pytest.fixture(scope="module")
+def arms() -> MotionDataset:
+    return make_arm_reaches(n_subjects=8, n_targets=5, n_reps=2, seed=1)
+
+
+@pytest.fixture(scope="module")
+def fitted(arms: MotionDataset) -> MotionModel:
+    return MotionModel("upper-limb", formula=FORMULA).fit(arms, progress=False)
+
+
+def _link_lengths(pos: np.ndarray, model: MotionModel) -> np.ndarray:
+    idx = {m: j for j, m in enumerate(model.body_.markers)}
+    return np.stack([np.linalg.norm(pos[..., idx[a], :] - pos[..., idx[b], :], axis=-1)
+                     for a, b in model.body_.links], -1)
+
+
+def test_predictions_meet_endpoints_and_lengths_exactly(fitted: MotionModel,
+                                                        arms: MotionDataset) -> None:
+    inputs = fitted.inputs_from_dataset(arms)
+    pos, dur, _ = fitted.predict_positions(inputs, n_frames=40)
+    idx = {m: j for j, m in enumerate(fitted.body_.markers)}
+    start = inputs[["start_x", "start_y", "start_z"]].to_numpy()
+    target = inputs[["target_x", "target_y", "target_z"]].to_numpy()
+    anchor = inputs[["anchor_x", "anchor_y", "anchor_z"]].to_numpy()
+    np.testing.assert_allclose(pos[:, 0, idx["FTP"]], start, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(pos[:, -1, idx["FTP"]], target, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(pos[:, 0, idx["STRN"]], anchor, atol=1e-12, rtol=0)
+    lengths = _link_lengths(pos, fitted)  # (n, frames, links)
+    # every frame of a motion has the same link lengths: those predicted for the person
+    np.testing.assert_allclose(lengths, np.broadcast_to(lengths[:, :1], lengths.shape), rtol=1e-9)
+    assert np.all(np.isfinite(pos)) and np.all(dur > 0)
+
+
+def test_lengths_follow_stature(fitted: MotionModel, arms: MotionDataset) -> None:
+    inputs = fitted.inputs_from_dataset(arms).iloc[:1].copy()
+    short, tall = inputs.copy(), inputs.copy()
+    short["stature_m"], tall["stature_m"] = 1.55, 1.90
+    ls = _link_lengths(fitted.predict_positions(short)[0], fitted)[0, 0]
+    lt = _link_lengths(fitted.predict_positions(tall)[0], fitted)[0, 0]
+    assert np.all(lt > ls)
+
+
+def test_fit_on_same_data_is_close(fitted: MotionModel, arms: MotionDataset) -> None:
+    """Noise-free synthetic reaches: same-data error of a few cm at most, better than mean shape."""
+    inputs = fitted.inputs_from_dataset(arms)
+    idx = {m: j for j, m in enumerate(fitted.body_.markers)}
+
+    def err(model: MotionModel) -> float:
+        out = []
+        for i, m in enumerate(arms.motions):
+            pos, _, _ = model.predict_positions(inputs.iloc[[i]], n_frames=m.n_frames)
+            obs = m.positions[:, m.indices(model.body_.markers)]
+            out.append(np.linalg.norm(pos[0] - obs, axis=-1).mean(0)[idx["EJC"]])
+        return float(np.median(out))
+
+    mean_shape = MotionModel("upper-limb", formula="1").fit(arms, progress=False)
+    e_model, e_mean = err(fitted), err(mean_shape)
+    assert e_model < 0.03
+    assert e_model < e_mean
+
+
+def test_predict_keywords_and_duration(fitted: MotionModel, arms: MotionDataset) -> None:
+    row = fitted.inputs_from_dataset(arms).iloc[0]
+    (motion,) = fitted.predict(
+        stature_m=float(row.stature_m), task="forward", hand="R",
+        anchor=row[["anchor_x", "anchor_y", "anchor_z"]].to_numpy(dtype=float),
+        start=row[["start_x", "start_y", "start_z"]].to_numpy(dtype=float),
+        target=row[["target_x", "target_y", "target_z"]].to_numpy(dtype=float), n_frames=30)
+    assert motion.n_frames == 30
+    assert motion.duration == pytest.approx(motion.metadata["duration_s"])
+    assert 0.3 < motion.duration < 3.0
+
+
+def test_save_load_identical(fitted: MotionModel, arms: MotionDataset, tmp_path: Path) -> None:
+    path = fitted.save(tmp_path / "m.npz")
+    loaded = MotionModel.load(path)
+    inputs = fitted.inputs_from_dataset(arms)
+    a = fitted.predict_positions(inputs)
+    b = loaded.predict_positions(inputs)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_bad_model_files(fitted: MotionModel, tmp_path: Path) -> None:
+    path = fitted.save(tmp_path / "m.npz")
+    raw = path.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ModelFileError, match="trunc.npz"):
+        MotionModel.load(tmp_path / "trunc.npz")
+    # tamper with one array, keep a valid zip
+    with zipfile.ZipFile(path) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["length_coef"] = arrays["length_coef"] + 1e-3
+    np.savez(tmp_path / "tampered.npz", **arrays)
+    with pytest.raises(ModelFileError, match="checksum"):
+        MotionModel.load(tmp_path / "tampered.npz")
+    header = json.loads(arrays["__header__"].tobytes())
+    header["version"] = 99
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    arrays["length_coef"] = arrays["length_coef"] - 1e-3
+    np.savez(tmp_path / "future.npz", **arrays)
+    with pytest.raises(ModelFileError, match="version 99"):
+        MotionModel.load(tmp_path / "future.npz")
+    assert members  # the original file is a zip with members
+
+
+def test_errors(arms: MotionDataset, fitted: MotionModel) -> None:
+    with pytest.raises(NotFittedError, match="call fit first"):
+        MotionModel("upper-limb").predict_positions(pd.DataFrame({"a": [1]}))
+    no_elbow = MotionDataset([m.select(["STRN", "SJC", "WJC", "FTP"]) for m in arms.motions],
+                             arms.trials, arms.subjects)
+    with pytest.raises(DatasetError, match="EJC"):
+        MotionModel("upper-limb", formula=FORMULA).fit(no_elbow, progress=False)
+    inputs = fitted.inputs_from_dataset(arms).iloc[:1].copy()
+    far = inputs.copy()
+    far["target_y"] = far["anchor_y"] + 3.0
+    with pytest.raises(UnreachableTargetError, match="FTP"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutOfRangeWarning)
+            fitted.predict_positions(far)
+    with pytest.raises(PredictorError, match="stature_m"):
+        fitted.predict_positions(inputs.drop(columns=["stature_m"]))
+    odd = inputs.copy()
+    odd["hand"] = "L"
+    with pytest.raises(PredictorError, match="no model for group"):
+        fitted.predict_positions(odd)
+
+
+def test_out_of_range_warns_naming_predictor(fitted: MotionModel, arms: MotionDataset) -> None:
+    inputs = fitted.inputs_from_dataset(arms).iloc[:1].copy()
+    inputs["stature_m"] = 2.3
+    with pytest.warns(OutOfRangeWarning, match="stature_m"):
+        fitted.predict_positions(inputs)
+
+
+@pytest.mark.parametrize("local", [Partition("target_z", (-0.08,)),
+                                   KernelLocal(n_centres=3)])
+def test_local_models_exact_and_continuous(arms: MotionDataset, local: object) -> None:
+    model = MotionModel("upper-limb", formula=FORMULA, local=local).fit(arms, progress=False)
+    inputs = model.inputs_from_dataset(arms)
+    pos, _, _ = model.predict_positions(inputs)
+    idx = model.body_.markers.index("FTP")
+    np.testing.assert_allclose(pos[:, -1, idx], inputs[["target_x", "target_y",
+                                                        "target_z"]].to_numpy(), atol=1e-12)
+    if isinstance(local, KernelLocal):
+        # a tiny move of the target moves the whole prediction only a little
+        row = inputs.iloc[[0]].copy()
+        moved = row.copy()
+        moved["target_z"] += 1e-4
+        a = model.predict_positions(row)[0]
+        b = model.predict_positions(moved)[0]
+        assert np.abs(a - b).max() < 1e-2
