@@ -713,7 +713,7 @@ class MotionModel:
                         arr1 = scalars[name] = np.empty(n)
                     arr1[rows] = scal[:, k]
         xl = self.length_design_.transform_rows({v: derived[v] for v in
-                                                 self.length_design_.variables})
+                                                 self.length_design_.variables}, n_rows=n)
         lengths = xl @ self.length_coef_  # (n, n_links)
         length_of = {k: lengths[:, j] for j, k in enumerate(self.link_keys_)}
         duration[:] = np.exp(scalars["log_duration"])
@@ -736,9 +736,10 @@ class MotionModel:
                             ) -> tuple[FloatArray, FloatArray]:
         subs = self.submodels_[gk]
         design = subs[0].reg.design_
+        n_rows = len(next(iter(cols.values())))
         x = design.transform_rows({v: cols[v] for v in design.variables if v in cols}
                                   if all(v in cols for v in design.variables)
-                                  else _missing(design.variables, cols))
+                                  else _missing(design.variables, cols), n_rows=n_rows)
         local = self.local
         if local is None:
             return x @ subs[0].reg.coef_, x @ subs[0].scalar_coef
