@@ -113,7 +113,7 @@ def test_bad_model_files(fitted: MotionModel, tmp_path: Path) -> None:
     path = fitted.save(tmp_path / "m.npz")
     raw = path.read_bytes()
     (tmp_path / "trunc.npz").write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(ModelFileError, match="trunc.npz"):
+    with pytest.raises(ModelFileError, match=r"trunc\.npz"):
         MotionModel.load(tmp_path / "trunc.npz")
     # tamper with one array, keep a valid zip
     with zipfile.ZipFile(path) as z:

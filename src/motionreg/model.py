@@ -394,7 +394,8 @@ class MotionModel:
                  scal: FloatArray, weights: FloatArray | None, where: str) -> _SubModel:
         n = len(tab)
         reg = FunctionalRegression(self.formula_, n_basis=self.n_basis, drop_ends=drop,
-                                   robust=self.robust, unit=self.unit)
+                                   robust=self.robust,  # type: ignore[arg-type]
+                                   unit=self.unit)  # type: ignore[arg-type]
         try:
             reg.fit(tab, curves, t=ts, sample_weight=weights)
         except InsufficientDataError as exc:
@@ -679,7 +680,6 @@ class MotionModel:
                        target: FloatArray, t: FloatArray,
                        psis: Mapping[BSplineBasis, FloatArray], pos: FloatArray,
                        duration: FloatArray, n_clamped: NDArray[np.int64]) -> None:
-        body = self.body_
         n = len(gidx)
         n_t = t.size
         curves: dict[str, FloatArray] = {}
@@ -755,10 +755,12 @@ class MotionModel:
             return coefs, scal
         pts = np.stack([np.asarray(cols[c], dtype=float) for c in local.columns], -1)
         w = _kernel_weights(pts, self.centres_[gk], self.bandwidth_[gk])  # (n, C)
-        coefs = sum(w[:, c:c + 1] * (x @ sm.reg.coef_) for c, sm in enumerate(subs))
-        scal = sum(w[:, c:c + 1] * (x @ np.nan_to_num(sm.scalar_coef)) for c, sm in
-                   enumerate(subs))
-        return np.asarray(coefs), np.asarray(scal)
+        coefs = np.zeros((x.shape[0], subs[0].reg.coef_.shape[1]))
+        scal = np.zeros((x.shape[0], subs[0].scalar_coef.shape[1]))
+        for c, sm in enumerate(subs):
+            coefs += w[:, c:c + 1] * (x @ sm.reg.coef_)
+            scal += w[:, c:c + 1] * (x @ np.nan_to_num(sm.scalar_coef))
+        return coefs, scal
 
     def _warn_out_of_range(self, cols: Mapping[str, NDArray[Any]]) -> None:
         for v, (lo, hi) in self.ranges_.items():
@@ -857,7 +859,7 @@ class MotionModel:
         """Save the fitted model (npz + JSON, no pickle); see ``docs/model-format.md``."""
         self._check_fitted()
         arrays: dict[str, FloatArray] = {"length_coef": np.asarray(self.length_coef_)}
-        groups = {}
+        groups: dict[str, Any] = {}
         for gk, subs in self.submodels_.items():
             entries = []
             for k, sm in enumerate(subs):
@@ -892,8 +894,9 @@ class MotionModel:
             "checksums": {k: _digest(v) for k, v in arrays.items()},
         }
         buf = _io.BytesIO()
-        np.savez_compressed(buf, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8),
-                            **arrays)
+        members: dict[str, Any] = {
+            "__header__": np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays}
+        np.savez_compressed(buf, **members)
         p = Path(path)
         with atomic_path(p) as tmp:
             tmp.write_bytes(buf.getvalue())
@@ -1002,7 +1005,7 @@ def _step_id(s: Step) -> tuple[str, str]:
     if s.kind in ("anchor", "primary"):
         return (s.kind, "")
     spec = s.spec
-    return (s.kind, getattr(spec, "name", None) or getattr(spec, "marker", ""))
+    return (str(s.kind), str(getattr(spec, "name", None) or getattr(spec, "marker", "")))
 
 
 def _global_order(plans: Mapping[str, list[Step]]) -> list[Step]:
@@ -1157,10 +1160,10 @@ def _encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: Motion
                     u = _unit(p[:, :, midx[b_m]] - p[:, :, midx[a_m]])
                     for j, a in enumerate(_XYZ):
                         out[f"{b_m}.d{a}"] = u[..., j]
-        for k, i in enumerate(rows):
-            curves[i] = {name: arr[k] for name, arr in out.items()}
-            scalars[i] = {name: float(arr[k]) for name, arr in sc.items()}
-            ts[i] = tt[k]
+        for pos_in_batch, i in enumerate(rows):
+            curves[i] = {name: arr[pos_in_batch] for name, arr in out.items()}
+            scalars[i] = {name: float(v[pos_in_batch]) for name, v in sc.items()}
+            ts[i] = tt[pos_in_batch]
     return _Encoded(curves, scalars, ts, anchor0, start, end, n_clipped)
 
 

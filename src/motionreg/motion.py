@@ -308,7 +308,9 @@ class MotionDataset:
             raise DatasetError(f"subject identifiers must be unique; repeated: {dup[:10]}")
         missing = sorted(set(trials["subject"]) - set(subjects["subject"]))
         if missing:
-            raise DatasetError(f"trials refer to subjects missing from the subject table: {missing}")
+            raise DatasetError(
+                f"trials refer to subjects missing from the subject table: {missing}"
+            )
         clash = (set(trials.columns) & set(subjects.columns)) - {"subject"}
         if clash:
             raise DatasetError(
@@ -333,7 +335,7 @@ class MotionDataset:
             f"trial columns {list(self.trials.columns)})"
         )
 
-    def items(self) -> Iterator[tuple[pd.Series, Motion]]:  # type: ignore[type-arg]
+    def items(self) -> Iterator[tuple[pd.Series, Motion]]:
         """Pairs (row of :meth:`table`, motion)."""
         table = self.table()
         for i, m in enumerate(self.motions):

@@ -51,7 +51,7 @@ def make_arm_reaches(n_subjects: int = 8, n_targets: int = 5, n_reps: int = 2, *
         for k, tgt in enumerate(targets):
             for r in range(n_reps):
                 dur = 0.7 + 0.6 * np.linalg.norm(tgt) * st / 1.7 + rng.normal(0, 0.05)
-                n = max(8, int(round(dur * rate)) + 1)
+                n = max(8, round(dur * rate) + 1)
                 s = np.linspace(0, 1, n)
                 mj = 10 * s**3 - 15 * s**4 + 6 * s**5
                 strn = np.zeros((n, 3)) + np.array([0.0, 0.0, 0.0])
