@@ -161,12 +161,15 @@ def test_fill_gaps_dataset_drops_and_logs(caplog: pytest.LogCaptureFixture) -> N
         [m.replace(positions=short), m.replace(positions=long), m],
         pd.DataFrame({"trial": ["t1", "t2", "t3"], "subject": ["s1", "s2", "s1"]}),
     )
-    with caplog.at_level(logging.WARNING, logger="motionreg.preprocess"):
+    with caplog.at_level(logging.INFO, logger="motionreg.preprocess"):
         kept, dropped = fill_gaps_dataset(ds, max_gap=0.1)
     assert list(kept.trials["trial"]) == ["t1", "t3"]
     assert list(kept.subjects["subject"]) == ["s1"]
     assert [d[0] for d in dropped] == ["t2"] and "'A'" in dropped[0][1]
-    assert any("t2" in r.getMessage() and r.name == "motionreg.preprocess" for r in caplog.records)
+    assert any("t2" in r.getMessage() and r.name == "motionreg.preprocess"
+               and r.levelno == logging.INFO for r in caplog.records)
+    assert any("dropped 1 of 3" in r.getMessage() and r.levelno == logging.WARNING
+               for r in caplog.records)
     np.testing.assert_allclose(kept[0].positions, truth, atol=1e-9)
 
 

@@ -1060,12 +1060,22 @@ def _marker_index(body: BodySpec, dataset: MotionDataset) -> list[list[int]]:
 
 def _link_lengths(dataset: MotionDataset, idx: Sequence[Sequence[int]],
                   links: Sequence[tuple[str, str]]) -> FloatArray:
-    out = np.empty((len(dataset), len(links)))
+    """Median length of every link in every motion, (n_motions, n_links); batched by frame count."""
+    out = np.full((len(dataset), len(links)), np.nan)
+    by_len: dict[int, list[int]] = {}
     for i, m in enumerate(dataset.motions):
-        p = m.positions
-        for j, (a, b) in enumerate(links):
-            d = np.linalg.norm(p[:, m.index(a)] - p[:, m.index(b)], axis=-1)
-            out[i, j] = np.nanmedian(d) if np.isfinite(d).any() else np.nan
+        by_len.setdefault(m.n_frames, []).append(i)
+    for rows in by_len.values():
+        a_idx = np.array([[dataset.motions[i].index(a) for a, _ in links] for i in rows])
+        b_idx = np.array([[dataset.motions[i].index(b) for _, b in links] for i in rows])
+        p = np.stack([dataset.motions[i].positions for i in rows])  # (r, nf, M, 3)
+        r = np.arange(len(rows))[:, None]
+        pa = p[r, :, a_idx]  # (r, L, nf, 3)
+        pb = p[r, :, b_idx]
+        d = np.linalg.norm(pa - pb, axis=-1)  # (r, L, nf)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN links stay NaN
+            out[rows] = np.nanmedian(d, axis=-1)
     return out
 
 

@@ -381,8 +381,8 @@ def fill_gaps_dataset(
     kept : MotionDataset
         The filled motions (subject table reduced to the subjects left).
     dropped : list of (trial, reason)
-        One entry per dropped motion; each is also logged as a warning on
-        the ``"motionreg.preprocess"`` logger.
+        One entry per dropped motion; each is also logged (INFO) on the
+        ``"motionreg.preprocess"`` logger, with one WARNING summarising the count.
     """
     filled: list[Motion] = []
     keep: list[int] = []
@@ -394,7 +394,10 @@ def fill_gaps_dataset(
             keep.append(i)
         except InsufficientDataError as exc:
             dropped.append((str(trial), str(exc)))
-            logger.warning("dropped trial %s: %s", trial, exc)
+            logger.info("dropped trial %s: %s", trial, exc)
+    if dropped:
+        logger.warning("dropped %d of %d motions with gaps longer than %g s (the reasons are "
+                       "logged at INFO level and returned)", len(dropped), len(dataset), max_gap)
     kept = dataset.subset(keep)
     return MotionDataset(filled, kept.trials, kept.subjects), dropped
 
