@@ -50,6 +50,7 @@ def main() -> None:
 
     methods: dict[str, Callable[[], Any]] = {
         "motionreg (Huber, 8 B-splines)": lambda: MotionModel(BODY),
+        "motionreg, shrinkage by inner LOSO": lambda: MotionModel(BODY, shrinkage="cv"),
         "mean path shape (formula 1)": lambda: alt.mean_shape_model(BODY),
         "nearest neighbour, retargeted": lambda: alt.NearestNeighbourModel(BODY),
         "Cartesian regression": lambda: alt.CartesianModel(BODY),

@@ -147,7 +147,8 @@ def test_cartesian_and_fk_reproduce_exact_data() -> None:
     """Noise-free, one subject: both regressions fit their own curves closely."""
     ds = make_arm_reaches(3, 3, 2, rate=40.0, seed=2, noise=0.0)
     for cls in (alt.CartesianModel, alt.SegmentDirectionModel):
-        m = cls(BODY, formula="C(subject) + C(target)", robust=None).fit(ds, progress=False)
+        m = cls(BODY, formula="C(subject) + C(target)", robust=None, shrinkage=0.0).fit(
+            ds, progress=False)
         r = evaluate_fitted(m, ds)
         assert r.median("FTP") < 0.02, cls.__name__
     with pytest.raises(NotFittedError):

@@ -180,3 +180,33 @@ def test_local_models_exact_and_continuous(arms: MotionDataset, local: object) -
         a = model.predict_positions(row)[0]
         b = model.predict_positions(moved)[0]
         assert np.abs(a - b).max() < 1e-2
+
+
+def test_shrinkage_limit_is_the_mean_shape_model(arms: MotionDataset) -> None:
+    """Huge ridge shrinkage of the curve slopes equals the intercept-only model's curves."""
+    inputs = None
+    big = MotionModel("upper-limb", formula=FORMULA, shrinkage=1e12, robust=None).fit(
+        arms, progress=False)
+    mean = MotionModel("upper-limb", formula="1", robust=None).fit(arms, progress=False)
+    inputs = big.inputs_from_dataset(arms).iloc[:5]
+    gk = big.groups_[0]
+    cb, sb = big._group_coefficients("|".join(gk), {c: inputs[c].to_numpy()
+                                                    for c in inputs.columns})
+    cm, sm = mean._group_coefficients("|".join(gk), {c: inputs[c].to_numpy()
+                                                     for c in inputs.columns})
+    np.testing.assert_allclose(cb, cm, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(sb, sm, rtol=1e-6, atol=1e-8)
+
+
+def test_shrinkage_cv_chooses_from_the_grid(arms: MotionDataset, tmp_path: Path) -> None:
+    from motionreg.model import SHRINKAGE_GRID
+
+    model = MotionModel("upper-limb", formula=FORMULA, shrinkage="cv").fit(arms, progress=False)
+    assert model.shrinkage_ and all(a in SHRINKAGE_GRID for d in model.shrinkage_.values()
+                                    for a in d.values())
+    inputs = model.inputs_from_dataset(arms)
+    again = MotionModel.load(model.save(tmp_path / "cv.npz"))
+    np.testing.assert_array_equal(model.predict_positions(inputs)[0],
+                                  again.predict_positions(inputs)[0])
+    with pytest.raises(PredictorError, match="shrinkage"):
+        MotionModel("upper-limb", formula=FORMULA, shrinkage="lots").fit(arms, progress=False)

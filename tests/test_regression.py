@@ -278,3 +278,31 @@ def test_band_coverage_simulation() -> None:
         cover_pred.append((lo[0, 0] <= y_new) & (y_new <= hi[0, 0]))
     for cover in (cover_beta, cover_mean, cover_pred):
         assert abs(np.mean(cover) - 0.95) < 0.025
+
+
+# ---------------------------------------------------------------- ridge shrinkage
+def test_ridge_limits_and_closed_form() -> None:
+    """alpha = 0 is least squares, alpha -> inf the intercept-only fit; the solve is the
+    closed form (X'X + P)^-1 X'Y, for least squares and (as the huge-t limit) for Huber."""
+    from motionreg.regression import fit_huber, fit_least_squares, ridge_penalty
+
+    rng = np.random.default_rng(3)
+    n = 60
+    X = np.column_stack([np.ones(n), rng.normal(size=n) * 10, rng.normal(size=n)])
+    Y = X @ rng.normal(size=(3, 4)) + rng.normal(size=(n, 4))
+    pen = ridge_penalty(X, 0.7)
+    assert pen[0] == 0 and np.all(pen[1:] > 0)
+    closed = np.linalg.solve(X.T @ X + np.diag(pen), X.T @ Y)
+    np.testing.assert_allclose(fit_least_squares(X, Y, penalty=pen), closed, rtol=1e-10)
+    np.testing.assert_allclose(fit_huber(X, Y, t=1e9, penalty=pen), closed, rtol=1e-8)
+    np.testing.assert_allclose(fit_least_squares(X, Y, penalty=np.zeros(3)),
+                               np.linalg.lstsq(X, Y, rcond=None)[0], rtol=1e-10)
+    huge = fit_least_squares(X, Y, penalty=ridge_penalty(X, 1e12))
+    np.testing.assert_allclose(huge[0], Y.mean(axis=0), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(huge[1:], 0.0, atol=1e-8)
+    # scale-free: rescaling a column rescales its coefficient and nothing else
+    X2 = X.copy()
+    X2[:, 1] *= 1000.0
+    b2 = fit_least_squares(X2, Y, penalty=ridge_penalty(X2, 0.7))
+    np.testing.assert_allclose(b2[1] * 1000.0, closed[1], rtol=1e-8)
+    np.testing.assert_allclose(b2[[0, 2]], closed[[0, 2]], rtol=1e-8)

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from .body import BodySpec, load_body
 from .design import Design
 from .errors import DatasetError, NotFittedError, PredictorError, SpecError
-from .model import MotionModel
+from .model import MotionModel, _loso_ridge_alpha
 from .motion import MotionDataset
 from .regression import FunctionalRegression, fit_huber
 
@@ -79,7 +79,10 @@ def oracle_model(body: str | os.PathLike[str] | BodySpec, dataset: MotionDataset
     """The paper's floor: the same model with an indicator per subject and per target.
 
     Only for fit-and-evaluate on the same data (new subjects have no indicator).
+    Unpenalised (``shrinkage=0``) unless told otherwise: shrinking the
+    indicators would no longer give the floor.
     """
+    options.setdefault("shrinkage", 0.0)
     return MotionModel(body, formula=oracle_formula(dataset, body), **options)
 
 
@@ -202,7 +205,8 @@ class _CurveModel:
 
     def __init__(self, body: str | os.PathLike[str] | BodySpec = "box-lift-23", *,
                  formula: str | None = None, n_basis: int = 8, robust: str | None = "huber",
-                 length_formula: str = "stature_m") -> None:
+                 length_formula: str = "stature_m", shrinkage: float | str = "cv") -> None:
+        self.shrinkage = shrinkage
         self.body = body
         self.formula = formula
         self.n_basis = n_basis
@@ -255,10 +259,22 @@ class _CurveModel:
         self.regs_: dict[str, FunctionalRegression] = {}
         for g in sorted(set(keys)):
             rows = np.flatnonzero([k == g for k in keys])
+            sub = tab.iloc[rows].reset_index(drop=True)
+            c_rows, t_rows = [curves[i] for i in rows], [ts[i] for i in rows]
+            alpha: float | list[float] = 0.0
+            subj_rows = table["subject"].astype(str).to_numpy()[rows]
+            if self.shrinkage == "cv" and np.unique(subj_rows).size >= 3:
+                # the same inner leave-one-subject-out choice as MotionModel's
+                probe = FunctionalRegression(self.formula_, n_basis=self.n_basis)
+                y, _, slices = probe._coefficients(c_rows, t_rows, len(rows))
+                x = Design.from_formula(self.formula_, sub).transform(sub)
+                alpha = _loso_ridge_alpha(x, y, subj_rows, slices)
+            elif self.shrinkage != "cv":
+                alpha = float(self.shrinkage)
             reg = FunctionalRegression(self.formula_, n_basis=self.n_basis,
-                                       robust=self.robust)  # type: ignore[arg-type]
-            reg.fit(tab.iloc[rows].reset_index(drop=True), [curves[i] for i in rows],
-                    t=[ts[i] for i in rows])
+                                       robust=self.robust,  # type: ignore[arg-type]
+                                       alpha=alpha)
+            reg.fit(sub, c_rows, t=t_rows)
             self.regs_[g] = reg
         # segment lengths on the subject predictors, as the motion model does
         subj = table["subject"].astype(str).to_numpy()

@@ -67,7 +67,7 @@ from .errors import (
 )
 from .io import atomic_path
 from .motion import Motion, MotionDataset
-from .regression import FunctionalRegression, fit_huber
+from .regression import FunctionalRegression, fit_huber, fit_least_squares, ridge_penalty
 from .stretchpivot import Chain, expit, logit
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "KernelLocal", "MotionModel", "Partition"]
@@ -81,6 +81,9 @@ FORMAT_VERSION = 1
 DEFAULT_FORMULA = (
     "stature_m + start_x + start_y + start_z + target_x + target_y + target_z"
 )
+#: Ridge alphas tried by ``shrinkage="cv"`` (see :func:`motionreg.regression.ridge_penalty`).
+SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e4)
+
 DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
 _TRAJ = ("v", "r", "cos", "sin")
 _XYZ = ("x", "y", "z")
@@ -144,6 +147,43 @@ def _local_from_dict(d: Mapping[str, Any] | None) -> Partition | KernelLocal | N
                            None if bw is None else float(bw), int(d.get("seed", 0)))
     raise PredictorError(f"unknown local model kind {d.get('kind')!r}; expected 'partition' "
                          "or 'kernel'")
+
+
+def _loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
+                      blocks: Sequence[slice]) -> list[float]:
+    """Per block of columns, the alpha of :data:`SHRINKAGE_GRID` with least held-out error.
+
+    Ridge least squares on the coefficient matrix ``y`` (n, q), each column
+    standardised by its spread; the rows of one subject are held out
+    together; a block's error is the sum over its columns (a block is one
+    response function's B-spline coefficients). Ties go to the smaller alpha.
+    """
+    ok = np.isfinite(y).all(axis=1)
+    x, y, subjects = x[ok], y[ok], subjects[ok]
+    sd = y.std(axis=0)
+    ys = (y - y.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+    uniq = np.unique(subjects)
+    pens = [ridge_penalty(x, a) for a in SHRINKAGE_GRID]
+    xtx = x.T @ x
+    xty = x.T @ ys
+    errs = np.zeros((len(SHRINKAGE_GRID), y.shape[1]))
+    for s in uniq:
+        held = subjects == s
+        xh, yh = x[held], ys[held]
+        g = xtx - xh.T @ xh
+        r = xty - xh.T @ yh
+        for k, pen in enumerate(pens):
+            try:
+                b = np.linalg.solve(g + np.diag(pen), r)
+            except np.linalg.LinAlgError:
+                errs[k] = np.inf
+                continue
+            errs[k] += ((yh - xh @ b) ** 2).sum(axis=0)
+    out = []
+    for sl in blocks:
+        e = errs[:, sl].sum(axis=1)
+        out.append(float(SHRINKAGE_GRID[int(np.argmin(np.where(np.isfinite(e), e, np.inf)))]))
+    return out
 
 
 def _kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatArray:
@@ -242,6 +282,16 @@ class MotionModel:
         Subject-level regression of every segment length.
     eps : float, default 1e-4
         Observed stretch values are clipped to ``[eps, 1 - eps]`` before the logit.
+    shrinkage : float or "cv", default "cv"
+        Ridge shrinkage of every regression's slopes toward the intercept-only
+        fit (:func:`motionreg.regression.ridge_penalty`). 0 is the paper's
+        unpenalised estimator; ``"cv"`` chooses one alpha per response
+        function (and scalar response), group and region by
+        leave-one-subject-out cross-validation *within the training data*
+        (ridge least squares on the standardised B-spline coefficients, over
+        the grid :data:`SHRINKAGE_GRID`); the choices are in ``shrinkage_``.
+        With few subjects, predictors beyond the intercept over-fit and the
+        chosen shrinkage is strong (see docs/results.md).
     max_gap : float or None, default 0.1
         Gaps (NaN runs) in the body's markers up to this long (s) are filled
         by cubic spline before fitting; motions with longer gaps are dropped
@@ -272,6 +322,7 @@ class MotionModel:
         local: Partition | KernelLocal | None = None,
         length_formula: str = "stature_m",
         eps: float = 1e-4,
+        shrinkage: float | str = "cv",
         max_gap: float | None = 0.1,
     ) -> None:
         self.body = body
@@ -283,6 +334,7 @@ class MotionModel:
         self.length_formula = length_formula
         self.eps = eps
         self.max_gap = max_gap
+        self.shrinkage = shrinkage
 
     # ------------------------------------------------------------------ fit
     def _resolve_body(self) -> BodySpec:
@@ -352,6 +404,7 @@ class MotionModel:
         keys = [tuple(str(v) for v in r) for r in predictors[list(body.group_by)].to_numpy()] \
             if body.group_by else [()] * len(predictors)
         self.groups_ = sorted(set(keys))
+        self.shrinkage_: dict[str, dict[str, float]] = {}
         self.submodels_: dict[str, list[_SubModel]] = {}
         self.centres_: dict[str, FloatArray] = {}
         self.bandwidth_: dict[str, float] = {}
@@ -393,9 +446,12 @@ class MotionModel:
                  scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
                  scal: FloatArray, weights: FloatArray | None, where: str) -> _SubModel:
         n = len(tab)
+        alpha, scalar_alpha = self._choose_shrinkage(tab, names, drop, curves, ts, scal, where)
+        self.shrinkage_[where] = dict(zip(names + scalars, alpha + scalar_alpha, strict=True))
         reg = FunctionalRegression(self.formula_, n_basis=self.n_basis, drop_ends=drop,
                                    robust=self.robust,  # type: ignore[arg-type]
-                                   unit=self.unit)  # type: ignore[arg-type]
+                                   unit=self.unit,  # type: ignore[arg-type]
+                                   alpha=alpha)
         try:
             reg.fit(tab, curves, t=ts, sample_weight=weights)
         except InsufficientDataError as exc:
@@ -412,13 +468,50 @@ class MotionModel:
                 coef[:, j] = np.nan
                 continue
             sw = None if weights is None else weights[ok]
+            pen = (ridge_penalty(x[ok], scalar_alpha[j], sample_weight=sw)
+                   if scalar_alpha[j] > 0 else None)
             if self.robust == "huber":
-                coef[:, j] = fit_huber(x[ok], scal[ok, j][:, None], sample_weight=sw)[:, 0]
+                coef[:, j] = fit_huber(x[ok], scal[ok, j][:, None], sample_weight=sw,
+                                       penalty=pen)[:, 0]
             else:
-                w = np.ones(int(ok.sum())) if sw is None else sw
-                sq = np.sqrt(w)[:, None]
-                coef[:, j] = np.linalg.lstsq(x[ok] * sq, scal[ok, j] * sq[:, 0], rcond=None)[0]
+                coef[:, j] = fit_least_squares(x[ok], scal[ok, j], sample_weight=sw,
+                                               penalty=pen)
         return _SubModel(names, scalars, reg, coef, n)
+
+    def _choose_shrinkage(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
+                          curves: list[FloatArray], ts: list[FloatArray], scal: FloatArray,
+                          where: str) -> tuple[list[float], list[float]]:
+        """Ridge alphas of one sub-model, one per curve response and per scalar response.
+
+        Fixed (``shrinkage`` a number), or chosen by leave-one-subject-out
+        cross-validation within the training rows (``"cv"``).
+        """
+        n_s = scal.shape[1]
+        if self.shrinkage != "cv":
+            try:
+                alpha = float(self.shrinkage)
+            except (TypeError, ValueError):
+                raise PredictorError(f"shrinkage must be a number >= 0 or 'cv', got "
+                                     f"{self.shrinkage!r}") from None
+            if not alpha >= 0:
+                raise PredictorError(f"shrinkage must be >= 0, got {alpha}")
+            return [alpha] * len(names), [alpha] * n_s
+        subjects = tab["subject"].astype(str).to_numpy()
+        if np.unique(subjects).size < 3:
+            return [0.0] * len(names), [0.0] * n_s
+        probe = FunctionalRegression(self.formula_, n_basis=self.n_basis, drop_ends=drop)
+        x = Design.from_formula(self.formula_, tab).transform(tab)
+        try:
+            y, _, slices = probe._coefficients(curves, ts, len(tab))
+        except InsufficientDataError as exc:
+            raise InsufficientDataError(f"{where}: {exc}") from None
+        curve_alpha = _loso_ridge_alpha(x, y, subjects, slices)
+        scalar_alpha = [
+            _loso_ridge_alpha(x[np.isfinite(scal[:, j])], scal[np.isfinite(scal[:, j]), j:j + 1],
+                              subjects[np.isfinite(scal[:, j])], [slice(0, 1)])[0]
+            if np.isfinite(scal[:, j]).sum() > x.shape[1] + 2 else 0.0
+            for j in range(n_s)]
+        return curve_alpha, scalar_alpha
 
     def _fit_group(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
                    scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
@@ -460,9 +553,24 @@ class MotionModel:
         else:
             h = 1.0
         w = np.exp(-((pts[:, None, :] - centres[None]) ** 2).sum(-1) / (2 * h * h))
-        subs = [self._fit_one(tab, names, drop, scalars, curves, ts, scal,
-                              np.maximum(w[:, c], 1e-12), f"{where}, centre {c}")
-                for c in range(len(centres))]
+        n_pred = Design.from_formula(self.formula_, tab).n_columns
+        subs = []
+        for ci in range(len(centres)):
+            wc = np.maximum(w[:, ci], 1e-12)
+            n_eff = float(wc.sum() ** 2 / (wc**2).sum())
+            if n_eff <= 2 * n_pred:
+                raise InsufficientDataError(
+                    f"{where}, kernel centre {ci} at {np.round(centres[ci], 3).tolist()}: its "
+                    f"weights amount to {n_eff:.1f} effective motions for {n_pred} "
+                    f"predictors (bandwidth {h:.3g}); use fewer centres, a wider bandwidth "
+                    "or a smaller formula")
+            try:
+                subs.append(self._fit_one(tab, names, drop, scalars, curves, ts, scal, wc,
+                                          f"{where}, kernel centre {ci}"))
+            except (InsufficientDataError, ValueError) as exc:
+                raise InsufficientDataError(
+                    f"{exc}; use fewer centres, a wider bandwidth or a smaller formula"
+                ) from None
         return subs, centres, h
 
     # ------------------------------------------------------------- compile
@@ -883,7 +991,7 @@ class MotionModel:
                         "robust": self.robust, "unit": self.unit,
                         "local": None if self.local is None else self.local.to_dict(),
                         "length_formula": self.length_formula, "eps": self.eps,
-                        "max_gap": self.max_gap},
+                        "max_gap": self.max_gap, "shrinkage": self.shrinkage},
             "length_design": self.length_design_.to_dict(),
             "link_keys": self.link_keys_,
             "groups": groups,
@@ -949,7 +1057,7 @@ class MotionModel:
                         robust=opts["robust"], unit=opts["unit"],
                         local=_local_from_dict(opts["local"]),
                         length_formula=opts["length_formula"], eps=float(opts["eps"]),
-                        max_gap=opts.get("max_gap"))
+                        max_gap=opts.get("max_gap"), shrinkage=opts.get("shrinkage", 0.0))
             model.body_ = body
             model.formula_ = opts["formula"]
             model.chains_ = model._chains()

@@ -29,6 +29,7 @@ __all__ = [
     "fit_huber",
     "fit_least_squares",
     "huber_irls",
+    "ridge_penalty",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -79,9 +80,13 @@ def _solve_spd(g: FloatArray, b: FloatArray, what: str) -> FloatArray:
 
 
 def fit_least_squares(
-    X: ArrayLike, Y: ArrayLike, *, sample_weight: ArrayLike | None = None
+    X: ArrayLike,
+    Y: ArrayLike,
+    *,
+    sample_weight: ArrayLike | None = None,
+    penalty: ArrayLike | None = None,
 ) -> FloatArray:
-    """(Weighted) least squares for all response columns at once.
+    """(Weighted, optionally ridge-penalised) least squares for all response columns at once.
 
     Parameters
     ----------
@@ -89,12 +94,33 @@ def fit_least_squares(
     Y : array_like, shape (n, q) or (n,)
     sample_weight : array_like, shape (n,), optional
         Frequency-like weights (integer weights equal duplicated rows).
+    penalty : array_like, shape (p,) or (q, p), optional
+        Diagonal ridge penalty: minimises ``sum w r^2 + sum_j penalty_j b_j^2``
+        (see :func:`ridge_penalty`), the same for every response column or one
+        row per column; None or zeros: plain least squares.
 
     Returns
     -------
     ndarray, shape (p, q) (or (p,) for a 1-D Y)
     """
     x, y, sw, vector = _check_xy(X, Y, sample_weight)
+    if penalty is not None and np.any(np.asarray(penalty) > 0):
+        pen = np.asarray(penalty, dtype=np.float64)
+        p_, q_ = x.shape[1], y.shape[1]
+        if pen.shape not in ((p_,), (q_, p_)):
+            raise ShapeError(f"Expected penalty with shape ({p_},) or ({q_}, {p_}), got "
+                             f"{pen.shape}")
+        xw = x if sw is None else x * sw[:, None]
+        xtx = xw.T @ x
+        xty = xw.T @ y
+        if pen.ndim == 1:
+            b: FloatArray = _solve_spd((xtx + np.diag(pen))[None], xty[None],
+                                       "ridge least squares")[0]
+        else:
+            g = np.repeat(xtx[None], q_, axis=0)
+            g[:, np.arange(p_), np.arange(p_)] += pen
+            b = _solve_spd(g, xty.T[:, :, None], "ridge least squares")[:, :, 0].T
+        return b[:, 0] if vector else b
     if sw is None:
         coef, _, rank, _ = np.linalg.lstsq(x, y, rcond=None)
     else:
@@ -107,6 +133,28 @@ def fit_least_squares(
         )
     out: FloatArray = np.asarray(coef, dtype=np.float64)
     return out[:, 0] if vector else out
+
+
+def ridge_penalty(
+    X: ArrayLike, alpha: float, *, sample_weight: ArrayLike | None = None
+) -> FloatArray:
+    """Scale-free diagonal ridge penalty for the columns of a design matrix.
+
+    ``penalty_j = alpha * sum_i w_i (x_ij - mean_j)^2`` for a non-constant
+    column and 0 for a constant one (the intercept is never shrunk). With
+    ``alpha = 1`` each slope is penalised as much as its own spread, whatever
+    the column's units; ``alpha -> inf`` gives the intercept-only fit.
+
+    Returns
+    -------
+    ndarray, shape (p,)
+    """
+    x = np.asarray(X, dtype=np.float64)
+    w = np.ones(x.shape[0]) if sample_weight is None else np.asarray(sample_weight, float)
+    mean = (w[:, None] * x).sum(0) / w.sum()
+    ss = (w[:, None] * (x - mean) ** 2).sum(0)
+    const = np.ptp(x, axis=0) <= 1e-12 * np.maximum(np.abs(x).max(axis=0), 1e-300)
+    return np.asarray(np.where(const, 0.0, float(alpha) * ss), dtype=np.float64)
 
 
 def _huber_psi(z: FloatArray, t: float) -> FloatArray:
@@ -169,6 +217,7 @@ def huber_irls(
     sample_weight: ArrayLike | None = None,
     unit: Literal["column", "row"] = "column",
     groups: Sequence[slice] | None = None,
+    penalty: ArrayLike | None = None,
 ) -> HuberResult:
     """Huber M-estimation by IRLS, vectorised across the response columns.
 
@@ -203,6 +252,10 @@ def huber_irls(
         so a group of one column is exactly column-wise Huber.
     groups : sequence of slice, optional
         Column groups for ``unit="row"`` (default: all columns form one group).
+    penalty : array_like, shape (p,) or (q, p), optional
+        Diagonal ridge penalty added to every weighted normal equation, shared
+        or one row per response column (see :func:`ridge_penalty`); None:
+        unpenalised (statsmodels' estimator).
 
     Returns
     -------
@@ -217,6 +270,14 @@ def huber_irls(
         raise SpecError(f"unit must be 'column' or 'row', got {unit!r}")
     n, p = x.shape
     q = y.shape[1]
+    pen = None if penalty is None else np.asarray(penalty, dtype=np.float64)
+    if pen is not None and not np.any(pen > 0):
+        pen = None
+    if pen is not None:
+        if pen.shape not in ((p,), (q, p)):
+            raise ShapeError(f"Expected penalty with shape ({p},) or ({q}, {p}), got "
+                             f"{pen.shape}")
+        pen = np.ascontiguousarray(np.broadcast_to(pen, (q, p)))
     # group index of each column (row unit)
     if unit == "row":
         glist = list(groups) if groups is not None else [slice(0, q)]
@@ -241,13 +302,15 @@ def huber_irls(
     # transposed layout (columns of Y as rows); the active set is kept compacted
     yt = np.ascontiguousarray(y.T)
 
-    def wls(wt: FloatArray, yy: FloatArray) -> FloatArray:
+    def wls(wt: FloatArray, yy: FloatArray, pa: FloatArray | None) -> FloatArray:
         """Coefficients (a, p) of weighted least squares, weights wt (a, n), responses (a, n)."""
         a = wt.shape[0]
         g = np.empty((a, p, p))
         gu = wt @ xx
         g[:, iu, ju] = gu
         g[:, ju, iu] = gu
+        if pa is not None:
+            g[:, np.arange(p), np.arange(p)] += pa
         rhs = ((wt * yy) @ x)[:, :, None]
         return _solve_spd(g, rhs, "Huber IRLS")[:, :, 0]
 
@@ -278,7 +341,7 @@ def huber_irls(
         a.partition(half, axis=1)
         return np.asarray(0.5 * (a[:, half[0]] + a[:, half[1]]) / _MAD_C, dtype=np.float64)
 
-    coef_t = np.ascontiguousarray(fit_least_squares(x, y, sample_weight=sw).T)
+    coef_t = np.ascontiguousarray(fit_least_squares(x, y, sample_weight=sw, penalty=pen).T)
     resid_t = yt - coef_t @ x.T
     scale = mad_scale(resid_t)
     w_used = np.repeat(sw_[None, :], q, axis=0)
@@ -326,7 +389,7 @@ def huber_irls(
             wa = (1.0 / np.maximum(dn, 1.0))[inv]
         if not unweighted:
             wa = wa * sw_[None, :]
-        ca = wls(wa, ya)
+        ca = wls(wa, ya, None if pen is None else pen[active])
         ra = ya - ca @ x.T
         sa = mad_scale(ra)
         dprev = da
@@ -372,6 +435,7 @@ def fit_huber(
     max_iter: int = 100,
     tol: float = 1e-8,
     sample_weight: ArrayLike | None = None,
+    penalty: ArrayLike | None = None,
 ) -> FloatArray:
     """Huber-robust coefficients of every response column (see :func:`huber_irls`).
 
@@ -379,14 +443,15 @@ def fit_huber(
     ----------
     X : array_like, shape (n, p)
     Y : array_like, shape (n, q)
-    t, max_iter, tol, sample_weight
+    t, max_iter, tol, sample_weight, penalty
         As in :func:`huber_irls`.
 
     Returns
     -------
     ndarray, shape (p, q)
     """
-    return huber_irls(X, Y, t=t, max_iter=max_iter, tol=tol, sample_weight=sample_weight).coef
+    return huber_irls(X, Y, t=t, max_iter=max_iter, tol=tol, sample_weight=sample_weight,
+                      penalty=penalty).coef
 
 
 def _huber_cov(
@@ -445,6 +510,11 @@ class FunctionalRegression:
         function (the motion is the outlying unit; see :func:`huber_irls`).
     huber_t : float
         Huber threshold.
+    alpha : float or sequence of float (one per response function), default 0
+        Ridge shrinkage of the slopes toward the intercept-only fit (scale-free,
+        see :func:`ridge_penalty`); 0 is the paper's unpenalised estimator. With
+        alpha > 0 the standard errors and bands use (X'WX + P)^-1, P the mean
+        penalty over the columns, in place of (X'WX)^-1 and are approximate.
 
     Attributes
     ----------
@@ -484,7 +554,9 @@ class FunctionalRegression:
         robust: Literal["huber"] | None = "huber",
         unit: Literal["column", "row"] = "column",
         huber_t: float = 1.345,
+        alpha: float | Sequence[float] = 0.0,
     ) -> None:
+        self.alpha = alpha
         self.formula = formula
         self.n_basis = n_basis
         self.order = order
@@ -605,9 +677,21 @@ class FunctionalRegression:
         ycoef, bases, slices = self._coefficients(curves, t, n)
         sw = None if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
         sw_ = np.ones(n) if sw is None else sw
+        alphas = np.broadcast_to(np.asarray(self.alpha, dtype=np.float64), (len(bases),))
+        if not (np.all(alphas >= 0) and np.all(np.isfinite(alphas))):
+            raise SpecError(f"alpha must be finite numbers >= 0 (one, or one per response "
+                            f"function: {len(bases)}), got {self.alpha!r}")
+        pen: FloatArray | None = None
+        if np.any(alphas > 0):
+            unit_pen = ridge_penalty(x, 1.0, sample_weight=sw)
+            pen = np.zeros((ycoef.shape[1], p))
+            for a_k, sl in zip(alphas, slices, strict=True):
+                pen[sl] = a_k * unit_pen
+        self.penalty_ = np.zeros(p) if pen is None else pen.mean(axis=0)
         if self.robust == "huber":
             res = huber_irls(
-                x, ycoef, t=self.huber_t, sample_weight=sw, unit=self.unit, groups=slices
+                x, ycoef, t=self.huber_t, sample_weight=sw, unit=self.unit, groups=slices,
+                penalty=pen,
             )
             coef = res.coef
             resid = res.resid
@@ -616,14 +700,14 @@ class FunctionalRegression:
             self.weights_ = res.weights
             self.converged_ = bool(res.converged.all())
         else:
-            coef = fit_least_squares(x, ycoef, sample_weight=sw)
+            coef = fit_least_squares(x, ycoef, sample_weight=sw, penalty=pen)
             resid = ycoef - x @ coef
             self.n_iter_ = 1
             self.weights_ = np.ones_like(ycoef)
             self.converged_ = True
         df = float(sw_.sum() - p)
         rcov = (resid * sw_[:, None]).T @ resid / df
-        xtx = (x * sw_[:, None]).T @ x
+        xtx = (x * sw_[:, None]).T @ x + np.diag(self.penalty_)
         self.xtx_inv_ = np.linalg.inv(xtx)
         if self.robust == "huber":
             self.coef_cov_factor_ = _huber_cov(resid, self.scale_, self.huber_t, float(sw_.sum()),
@@ -820,6 +904,8 @@ class FunctionalRegression:
                 "robust": self.robust,
                 "unit": self.unit,
                 "huber_t": float(self.huber_t),
+                "alpha": np.broadcast_to(np.asarray(self.alpha, float),
+                                         (len(self.bases_),)).tolist(),
             },
             "design": self.design_.to_dict(),
             "bases": [b.to_dict() for b in self.bases_],
@@ -856,6 +942,7 @@ class FunctionalRegression:
                 robust=prm["robust"],
                 unit=prm["unit"],
                 huber_t=float(prm["huber_t"]),
+                alpha=[float(a) for a in prm.get("alpha", [0.0])],
             )
             model.design_ = Design.from_dict(state["design"])
             model.bases_ = [BSplineBasis.from_dict(b) for b in state["bases"]]
