@@ -7,8 +7,17 @@ imports it lazily, at the first decode that uses the ``"numba"`` backend, so
 The kernels reproduce the numpy reference implementations operation by
 operation (same expression order, numpy's NaN-propagating ``maximum`` /
 ``minimum`` / ``clip``, numpy's pairwise summation of link lengths, IEEE
-division by zero) so that both backends agree to rounding level, in practice
-bit for bit. No fast-math: floating point contraction (FMA) is not enabled.
+division by zero) so that both backends agree to rounding level: the chain
+decoder bit for bit, the trajectory decoder to about one ulp (its ``arctan2``,
+``cos``, ``sin``, ``arccos`` come from libm here, from numpy's own SIMD code
+there). No fast-math: floating point contraction (FMA) is not enabled.
+
+Layout of the chain decoder: frames in blocks of ``_BLOCK``, nodes outside,
+frames inside, on structure-of-arrays scratch, so the regular case of every
+node vectorises (AVX); frames that need a special case (folded sub-chain,
+zero distance, zero or axis-parallel normal) are flagged and redone by scalar
+code. Length-only quantities (reach ranges, ``c``, ``lam_p``, ``lam_d``) are
+computed once per distinct row of link lengths.
 
 Node table
 ----------
@@ -28,6 +37,7 @@ __all__ = [
     "KIND_STRETCH",
     "KIND_STRETCH_PIVOT",
     "decode_chain",
+    "decode_paths",
 ]
 
 KIND_PIVOT = 0
@@ -43,28 +53,32 @@ NODE_OFFSET = 4
 NODE_N_STRETCH = 5
 NODE_VAR_DISTAL = 6  # stretch node: 1 if the distal side's span varies
 
+#: Frames decoded together, node by node (X of a block stays in the L1/L2 cache).
+_BLOCK = 64
+
 # columns of the per-row geometry table
 _LO_P, _M_P, _LO_D, _M_D, _LO_ALL, _HI_ALL = 0, 1, 2, 3, 4, 5
-
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy", "boundscheck": False}
+# length-only quotients of a stretch pivot polygon: c, lam_p, lam_d
+_C, _LAM_P, _LAM_D = 6, 7, 8
+_N_GEO = 9
 
 
 # ----------------------------------------------------------------- numpy semantics
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _mx(a: float, b: float) -> float:
     """``np.maximum`` of two floats (NaN propagates, ties keep ``a``)."""
     return a if (a >= b or a != a) else b
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _mn(a: float, b: float) -> float:
     """``np.minimum`` of two floats."""
     return a if (a <= b or a != a) else b
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _clip(x: float, lo: float, hi: float) -> float:
     """``np.clip`` of a float: ``MIN(MAX(x, lo), hi)`` with NaN propagation."""
     if x != x:
@@ -76,7 +90,7 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return t if t < hi else hi
 
 
-@numba.njit(**_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pairwise_sum(a: NDArray[np.float64], i0: int, n: int) -> float:
     """numpy's pairwise summation of ``a[i0:i0 + n]``, ``n <= 128`` (``a.sum()`` bit for bit).
 
@@ -86,7 +100,7 @@ def _pairwise_sum(a: NDArray[np.float64], i0: int, n: int) -> float:
         res = 0.0
         for i in range(n):
             res += a[i0 + i]
-        return res
+        return float(res)
     r0 = a[i0]
     r1 = a[i0 + 1]
     r2 = a[i0 + 2]
@@ -111,10 +125,10 @@ def _pairwise_sum(a: NDArray[np.float64], i0: int, n: int) -> float:
     while i < n:
         res += a[i0 + i]
         i += 1
-    return res
+    return float(res)
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _reach(a: NDArray[np.float64], i: int, j: int) -> tuple[float, float]:
     """``reach_range(a[i:j])``: ``(max(0, 2 max a - sum a), sum a)``."""
     hi = _pairwise_sum(a, i, j - i)
@@ -124,12 +138,17 @@ def _reach(a: NDArray[np.float64], i: int, j: int) -> tuple[float, float]:
     return _mx(0.0, 2.0 * mxa - hi), hi
 
 
-@numba.njit(**_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _geometry(lengths: NDArray[np.float64], nodes: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Per row and node ``(lo_p, m_p, lo_d, m_d, lo_all, hi_all)``, shape (R, n_nodes, 6)."""
+    """Per row and node ``(lo_p, m_p, lo_d, m_d, lo_all, hi_all, c, lam_p, lam_d)``.
+
+    Shape (R, n_nodes, 9); ``c = (m_p - m_d) / (m_p + m_d)``, ``lam_p = lo_p / m_p``,
+    ``lam_d = lo_d / m_d`` as in ``stretchpivot._polygon`` (the same divisions, once
+    per row instead of once per frame).
+    """
     n_rows = lengths.shape[0]
     n_nodes = nodes.shape[0]
-    geo = np.empty((n_rows, n_nodes, 6))
+    geo = np.empty((n_rows, n_nodes, _N_GEO))
     for r in range(n_rows):
         a = lengths[r]
         for k in range(n_nodes):
@@ -139,13 +158,18 @@ def _geometry(lengths: NDArray[np.float64], nodes: NDArray[np.int64]) -> NDArray
             geo[r, k, _LO_P], geo[r, k, _M_P] = _reach(a, p, m)
             geo[r, k, _LO_D], geo[r, k, _M_D] = _reach(a, m, d)
             geo[r, k, _LO_ALL], geo[r, k, _HI_ALL] = _reach(a, p, d)
+            m_p = geo[r, k, _M_P]
+            m_d = geo[r, k, _M_D]
+            geo[r, k, _C] = (m_p - m_d) / (m_p + m_d)
+            geo[r, k, _LAM_P] = geo[r, k, _LO_P] / m_p
+            geo[r, k, _LAM_D] = geo[r, k, _LO_D] / m_d
     return geo
 
 
 # ----------------------------------------------------------------- polygon ranges
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _ordered(lo: float, hi: float) -> tuple[float, float]:
     if lo > hi:
         mid = 0.5 * (lo + hi)
@@ -153,20 +177,17 @@ def _ordered(lo: float, hi: float) -> tuple[float, float]:
     return lo, hi
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _s_range(c: float, g: float, lp: float, ld: float) -> tuple[float, float]:
     """``stretchpivot._s_range`` for one frame."""
     e = -c
     ep = _mx(e, 0.0)
     en = _mn(e, 0.0)
-    if e >= 0:
-        b4 = (g + 2.0 * ep * lp) / (1.0 + ep)
-        b5 = (g - 2.0 * ep) / (1.0 - ep)
-        b6 = g / (1.0 + ep)
-    else:
-        b4 = (g + 2.0 * en) / (1.0 + en)
-        b5 = (g - 2.0 * en * ld) / (1.0 - en)
-        b6 = g / (1.0 - en)
+    # the branch picks operands, then one division each (as numpy's where, bit for bit)
+    pos = e >= 0
+    b4 = (g + 2.0 * ep * lp if pos else g + 2.0 * en) / (1.0 + ep if pos else 1.0 + en)
+    b5 = (g - 2.0 * ep if pos else g - 2.0 * en * ld) / (1.0 - ep if pos else 1.0 - en)
+    b6 = g / (1.0 + ep if pos else 1.0 - en)
     lower = lp + ld
     lower = _mx(lower, (2.0 * ld - g) / (1.0 + c))
     lower = _mx(lower, (2.0 * lp - g) / (1.0 - c))
@@ -180,7 +201,7 @@ def _s_range(c: float, g: float, lp: float, ld: float) -> tuple[float, float]:
     return _ordered(lower, upper)
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _d_range(c: float, g: float, lp: float, ld: float, s: float) -> tuple[float, float]:
     """``stretchpivot._d_range`` for one frame."""
     cs = c * s
@@ -198,7 +219,7 @@ def _d_range(c: float, g: float, lp: float, ld: float, s: float) -> tuple[float,
 # ----------------------------------------------------------------- placement
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _perp_fallback(e0: float, e1: float, e2: float) -> tuple[float, float, float]:
     """``stretchpivot._perp_fallback``: ``e x w`` normalised, ``w`` least aligned world axis."""
     # np.argmin: first minimum, first NaN wins
@@ -220,11 +241,8 @@ def _perp_fallback(e0: float, e1: float, e2: float) -> tuple[float, float, float
     return c0 / nc, c1 / nc, c2 / nc
 
 
-@numba.njit(inline="always", **_JIT)  # type: ignore[untyped-decorator]
-def _place(
-    X: NDArray[np.float64],
-    f: int,
-    med: int,
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _place_values(
     p0: float,
     p1: float,
     p2: float,
@@ -238,20 +256,17 @@ def _place(
     n1: float,
     n2: float,
     fold: bool,
-) -> None:
-    """``stretchpivot._place`` for one frame; writes ``X[f, med]``."""
+) -> tuple[float, float, float]:
+    """``stretchpivot._place`` for one frame, as values (branch-light, for vectorising)."""
     ok = m_pd > 0
     inv2m = 0.5 / (m_pd if ok else 1.0)
     a = (l_p * l_p - l_d * l_d + m_pd * m_pd) * inv2m
-    if not ok:
-        a = 0.0
-    a = _clip(a, -l_p, l_p)
+    a = _clip(a if ok else 0.0, -l_p, l_p)
     f1 = _mx(l_p + l_d - m_pd, 0.0)
     f2 = _mx(m_pd + l_d - l_p, 0.0)
     f3 = _mx(m_pd + l_p - l_d, 0.0)
     h = _mn(np.sqrt(f1 * f2 * f3 * (l_p + l_d + m_pd)) * inv2m, l_p)
-    if not ok:
-        h = np.sqrt(_mx(l_p * l_p - a * a, 0.0))
+    h = h if ok else np.sqrt(_mx(l_p * l_p - a * a, 0.0))
     r = np.sqrt(a * a + h * h)
     rs = l_p / _mx(r, 1e-300)
     nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
@@ -269,24 +284,19 @@ def _place(
             u0, u1, u2 = n0 / nn, n1 / nn, n2 / nn
         else:
             u0, u1, u2 = q0 / npn, q1 / npn, q2 / npn
-        X[f, med, 0] = p0 + l_p * u0
-        X[f, med, 1] = p1 + l_p * u1
-        X[f, med, 2] = p2 + l_p * u2
-        return
+        return p0 + l_p * u0, p1 + l_p * u1, p2 + l_p * u2
     ca = a * rs
     ch = h * rs / npn
     c0 = e1 * q2 - e2 * q1
     c1 = e2 * q0 - e0 * q2
     c2 = e0 * q1 - e1 * q0
-    X[f, med, 0] = p0 + ca * e0 + ch * c0
-    X[f, med, 1] = p1 + ca * e1 + ch * c1
-    X[f, med, 2] = p2 + ca * e2 + ch * c2
+    return p0 + ca * e0 + ch * c0, p1 + ca * e1 + ch * c1, p2 + ca * e2 + ch * c2
 
 
 # ----------------------------------------------------------------- the decoder
 
 
-@numba.njit(**_JIT)  # type: ignore[untyped-decorator]
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def decode_chain(
     params: NDArray[np.float64],
     proximal: NDArray[np.float64],
@@ -331,14 +341,14 @@ def decode_chain(
     bad = np.zeros(n, dtype=np.bool_)
     last = n_markers - 1
     for f in range(n):
-        gr = geo[row[f]]
+        r = row[f]
         p0, p1, p2 = proximal[f, 0], proximal[f, 1], proximal[f, 2]
         d0, d1, d2 = distal[f, 0], distal[f, 1], distal[f, 2]
         # reachability of the whole chain
         v0, v1, v2 = d0 - p0, d1 - p1, d2 - p2
         m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-        lo = gr[0, _LO_ALL]
-        hi = gr[0, _HI_ALL]
+        lo = geo[r, 0, _LO_ALL]
+        hi = geo[r, 0, _HI_ALL]
         tol = reach_rtol * hi
         if (m_pd > hi + tol) or (m_pd < lo - tol) or not np.isfinite(m_pd):
             bad[f] = True
@@ -350,6 +360,19 @@ def decode_chain(
             d0, d1, d2 = p0 + t * e0, p1 + t * e1, p2 + t * e2
         X[f, 0, 0], X[f, 0, 1], X[f, 0, 2] = p0, p1, p2
         X[f, last, 0], X[f, last, 1], X[f, last, 2] = d0, d1, d2
+    # nodes outside, frames inside, in blocks of structure-of-arrays scratch that stay
+    # in cache: the frames of one node are independent and the inner loops vectorise
+    xs = np.empty((n_markers, 3, _BLOCK))
+    gk = np.empty((_N_GEO, _BLOCK))
+    slow = np.empty(_BLOCK, dtype=np.bool_)
+    qk = np.empty((5, _BLOCK))
+    xm = np.empty((3, _BLOCK))
+    for b0 in range(0, n, _BLOCK):
+        nb = min(n, b0 + _BLOCK) - b0
+        for j in range(nb):
+            for c in range(3):
+                xs[0, c, j] = X[b0 + j, 0, c]
+                xs[last, c, j] = X[b0 + j, last, c]
         for k in range(n_nodes):
             kind = nodes[k, NODE_KIND]
             ip = nodes[k, NODE_PROXIMAL]
@@ -357,53 +380,363 @@ def decode_chain(
             idd = nodes[k, NODE_DISTAL]
             o = nodes[k, NODE_OFFSET]
             ns = nodes[k, NODE_N_STRETCH]
-            P0, P1, P2 = X[f, ip, 0], X[f, ip, 1], X[f, ip, 2]
-            v0 = X[f, idd, 0] - P0
-            v1 = X[f, idd, 1] - P1
-            v2 = X[f, idd, 2] - P2
-            m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            if m_pd > 0:
-                e0, e1, e2 = v0 / m_pd, v1 / m_pd, v2 / m_pd
-            else:
-                e0, e1, e2 = 0.0, 0.0, 1.0
-            lo_p = gr[k, _LO_P]
-            m_p = gr[k, _M_P]
-            lo_d = gr[k, _LO_D]
-            m_d = gr[k, _M_D]
-            lo_all = gr[k, _LO_ALL]
-            hi_all = gr[k, _HI_ALL]
-            if kind == KIND_PIVOT:
-                l_p, l_d = m_p, m_d
-            elif kind == KIND_STRETCH:
-                if nodes[k, NODE_VAR_DISTAL] == 1:
-                    c, slo, shi = m_p, lo_d, m_d
-                else:
-                    c, slo, shi = m_d, lo_p, m_p
-                Dc = _clip(m_pd, lo_all, hi_all)
-                rlo = _mx(slo, abs(Dc - c))
-                rhi = _mn(shi, Dc + c)
-                rlo, rhi = _ordered(rlo, rhi)
-                span = rlo + _clip(params[f, o], 0.0, 1.0) * (rhi - rlo)
-                if nodes[k, NODE_VAR_DISTAL] == 1:
-                    l_p, l_d = c, span
-                else:
-                    l_p, l_d = span, c
-            else:
-                mpd_c = _clip(m_pd, lo_all, hi_all)
-                Mt = m_p + m_d
-                cc = (m_p - m_d) / Mt
-                g = 2.0 * mpd_c / Mt
-                lam_p = lo_p / m_p
-                lam_d = lo_d / m_d
-                s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
-                s = s_lo + _clip(params[f, o], 0.0, 1.0) * (s_hi - s_lo)
-                d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
-                d = d_lo + _clip(params[f, o + 1], 0.0, 1.0) * (d_hi - d_lo)
-                l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
-                l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
-            fold = m_pd <= fold_rtol * hi_all
-            _place(
-                X, f, im, P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d,
-                params[f, o + ns], params[f, o + ns + 1], params[f, o + ns + 2], fold,
+            for j in range(nb):
+                f = b0 + j
+                for c in range(_N_GEO):
+                    gk[c, j] = geo[row[f], k, c]
+                qk[0, j] = params[f, o] if ns > 0 else 0.0
+                qk[1, j] = params[f, o + 1] if ns > 1 else 0.0
+                qk[2, j] = params[f, o + ns]
+                qk[3, j] = params[f, o + ns + 1]
+                qk[4, j] = params[f, o + ns + 2]
+            _node_block(
+                xs[ip], xs[idd], gk, qk, xm, slow, nb, kind, nodes[k, NODE_VAR_DISTAL], fold_rtol
             )
+            for c in range(3):
+                for j in range(nb):
+                    xs[im, c, j] = xm[c, j]
+        for j in range(nb):
+            for m in range(1, last):
+                for c in range(3):
+                    X[b0 + j, m, c] = xs[m, c, j]
     return X, bad
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _node_setup(
+    xp: NDArray[np.float64],
+    xd: NDArray[np.float64],
+    gk: NDArray[np.float64],
+    qk: NDArray[np.float64],
+    j: int,
+    kind: int,
+    var_distal: int,
+    fold_rtol: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, bool]:
+    """Axis and medial distances of one node in block frame ``j``.
+
+    Returns ``P (3), e (3), m_pd, l_p, l_d, fold``.
+    """
+    P0, P1, P2 = xp[0, j], xp[1, j], xp[2, j]
+    v0 = xd[0, j] - P0
+    v1 = xd[1, j] - P1
+    v2 = xd[2, j] - P2
+    m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    pos = m_pd > 0
+    e0 = v0 / m_pd if pos else 0.0
+    e1 = v1 / m_pd if pos else 0.0
+    e2 = v2 / m_pd if pos else 1.0
+    lo_p = gk[_LO_P, j]
+    m_p = gk[_M_P, j]
+    lo_d = gk[_LO_D, j]
+    m_d = gk[_M_D, j]
+    lo_all = gk[_LO_ALL, j]
+    hi_all = gk[_HI_ALL, j]
+    if kind == KIND_PIVOT:
+        l_p, l_d = m_p, m_d
+    elif kind == KIND_STRETCH:
+        vd = var_distal == 1
+        c = m_p if vd else m_d
+        slo = lo_d if vd else lo_p
+        shi = m_d if vd else m_p
+        Dc = _clip(m_pd, lo_all, hi_all)
+        rlo = _mx(slo, abs(Dc - c))
+        rhi = _mn(shi, Dc + c)
+        rlo, rhi = _ordered(rlo, rhi)
+        span = rlo + _clip(qk[0, j], 0.0, 1.0) * (rhi - rlo)
+        l_p = c if vd else span
+        l_d = span if vd else c
+    else:
+        mpd_c = _clip(m_pd, lo_all, hi_all)
+        g = 2.0 * mpd_c / (m_p + m_d)
+        cc = gk[_C, j]
+        lam_p = gk[_LAM_P, j]
+        lam_d = gk[_LAM_D, j]
+        s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
+        s = s_lo + _clip(qk[0, j], 0.0, 1.0) * (s_hi - s_lo)
+        d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
+        d = d_lo + _clip(qk[1, j], 0.0, 1.0) * (d_hi - d_lo)
+        l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
+        l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
+    fold = m_pd <= fold_rtol * hi_all
+    return P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, fold
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _node_block(
+    xp: NDArray[np.float64],
+    xd: NDArray[np.float64],
+    gk: NDArray[np.float64],
+    qk: NDArray[np.float64],
+    xm: NDArray[np.float64],
+    slow: NDArray[np.bool_],
+    nb: int,
+    kind: int,
+    var_distal: int,
+    fold_rtol: float,
+) -> None:
+    """Medials of one node for ``nb`` frames (structure of arrays, shape (k, B)).
+
+    A first, vectorisable loop places every medial by the regular formula and
+    flags the frames that need a special case (zero distance, folded sub-chain,
+    zero or axis-parallel normal); a second loop redoes those frames in full.
+    """
+    for j in range(nb):
+        P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, fold = _node_setup(
+            xp, xd, gk, qk, j, kind, var_distal, fold_rtol
+        )
+        n0, n1, n2 = qk[2, j], qk[3, j], qk[4, j]
+        ok = m_pd > 0
+        inv2m = 0.5 / m_pd
+        a = _clip((l_p * l_p - l_d * l_d + m_pd * m_pd) * inv2m, -l_p, l_p)
+        f1 = _mx(l_p + l_d - m_pd, 0.0)
+        f2 = _mx(m_pd + l_d - l_p, 0.0)
+        f3 = _mx(m_pd + l_p - l_d, 0.0)
+        h = _mn(np.sqrt(f1 * f2 * f3 * (l_p + l_d + m_pd)) * inv2m, l_p)
+        r = np.sqrt(a * a + h * h)
+        rs = l_p / _mx(r, 1e-300)
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        dne = n0 * e0 + n1 * e1 + n2 * e2
+        q0 = n0 - dne * e0
+        q1 = n1 - dne * e1
+        q2 = n2 - dne * e2
+        npn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        good = npn > 1e-12 * nn
+        slow[j] = fold or not ok or not good
+        ca = a * rs
+        ch = h * rs / npn
+        xm[0, j] = P0 + ca * e0 + ch * (e1 * q2 - e2 * q1)
+        xm[1, j] = P1 + ca * e1 + ch * (e2 * q0 - e0 * q2)
+        xm[2, j] = P2 + ca * e2 + ch * (e0 * q1 - e1 * q0)
+    for j in range(nb):
+        if slow[j]:
+            P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, fold = _node_setup(
+                xp, xd, gk, qk, j, kind, var_distal, fold_rtol
+            )
+            xm[0, j], xm[1, j], xm[2, j] = _place_values(
+                P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, qk[2, j], qk[3, j], qk[4, j], fold
+            )
+
+
+# ----------------------------------------------------------------- hand trajectories
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def decode_paths(
+    curves: NDArray[np.float64],
+    start: NDArray[np.float64],
+    end: NDArray[np.float64],
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+) -> NDArray[np.float64]:
+    """``trajectory.decode`` over flat paths (``reach_frame`` included).
+
+    Parameters
+    ----------
+    curves : ndarray, shape (N, 4, n_t)
+        Rows ``v``, ``r`` (m), ``cos phi``, ``sin phi``.
+    start, end : ndarray, shape (N, 3)
+        Ends of each path (m).
+    tau : ndarray, shape (n_t,)
+        Normalised sample times (0 to 1).
+    u0, f0 : ndarray, shape (3,)
+        Unit up and unit horizontal forward.
+    blend_lo, blend_hi : float
+        ``VERTICAL_BLEND_DEG``.
+    min_reach : float
+        ``trajectory._MIN_REACH`` (m).
+
+    Returns
+    -------
+    path : ndarray, shape (N, n_t, 3)
+    """
+    n_paths = curves.shape[0]
+    n = curves.shape[2]
+    H = np.empty((n_paths, n, 3))
+    cum = np.empty(n)
+    R = np.empty((n, 3))
+    u00, u01, u02 = u0[0], u0[1], u0[2]
+    f00, f01, f02 = f0[0], f0[1], f0[2]
+    for q in range(n_paths):
+        S0, S1, S2 = start[q, 0], start[q, 1], start[q, 2]
+        E0, E1, E2 = end[q, 0], end[q, 1], end[q, 2]
+        # ---- reach_frame
+        v0, v1, v2 = E0 - S0, E1 - S1, E2 - S2
+        L = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        if L >= min_reach:
+            e0, e1, e2 = v0 / L, v1 / L, v2 / L
+        else:
+            e0, e1, e2 = f00, f01, f02
+        cu = _clip(e0 * u00 + e1 * u01 + e2 * u02, -1.0, 1.0)
+        pu0, pu1, pu2 = u00 - cu * e0, u01 - cu * e1, u02 - cu * e2
+        npu = np.sqrt(pu0 * pu0 + pu1 * pu1 + pu2 * pu2)
+        pu_ok = npu > 1e-12
+        dv = npu if pu_ok else 1.0
+        pu0, pu1, pu2 = pu0 / dv, pu1 / dv, pu2 / dv
+        c = e0 * f00 + e1 * f01 + e2 * f02
+        k0 = f01 * e2 - f02 * e1
+        k1 = f02 * e0 - f00 * e2
+        k2 = f00 * e1 - f01 * e0
+        den = 1.0 + c
+        tr_ok = den > 1e-9
+        if tr_ok:
+            kk = (k0 * u00 + k1 * u01 + k2 * u02) / den
+            t0 = u00 * c + (k1 * u02 - k2 * u01) + k0 * kk
+            t1 = u01 * c + (k2 * u00 - k0 * u02) + k1 * kk
+            t2 = u02 * c + (k0 * u01 - k1 * u00) + k2 * kk
+        else:
+            t0, t1, t2 = pu0, pu1, pu2
+        theta = np.degrees(np.arccos(abs(cu)))
+        x = _clip((theta - blend_lo) / (blend_hi - blend_lo), 0.0, 1.0)
+        w = x * x * (3.0 - 2.0 * x) if pu_ok else 0.0
+        r0 = (1.0 - w) * t0 + w * pu0
+        r1 = (1.0 - w) * t1 + w * pu1
+        r2 = (1.0 - w) * t2 + w * pu2
+        dre = r0 * e0 + r1 * e1 + r2 * e2
+        r0, r1, r2 = r0 - dre * e0, r1 - dre * e1, r2 - dre * e2
+        nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        if nr > 1e-9:
+            a10, a11, a12 = r0 / nr, r1 / nr, r2 / nr
+        else:
+            dte = t0 * e0 + t1 * e1 + t2 * e2
+            p0, p1, p2 = t0 - dte * e0, t1 - dte * e1, t2 - dte * e2
+            np_ = _mx(np.sqrt(p0 * p0 + p1 * p1 + p2 * p2), 1e-300)
+            a10, a11, a12 = p0 / np_, p1 / np_, p2 / np_
+        a20 = e1 * a12 - e2 * a11
+        a21 = e2 * a10 - e0 * a12
+        a22 = e0 * a11 - e1 * a10
+        # ---- progress: cumulative trapezoid of v, normalised to end at 1
+        cum[0] = 0.0
+        acc = 0.0
+        for i in range(n - 1):
+            dt = tau[i + 1] - tau[i]
+            acc += 0.5 * (curves[q, 0, i + 1] + curves[q, 0, i]) * dt
+            cum[i + 1] = acc
+        # np.sum of the absolute increments (pairwise below 8 terms is sequential)
+        absint = _abs_trapezoid_sum(curves[q, 0], tau)
+        total = acc
+        ok = np.isfinite(total) and total > 1e-9 * absint and total > 1e-300
+        # ---- radial offsets
+        for i in range(n):
+            phi = np.arctan2(curves[q, 3, i], curves[q, 2, i])
+            cp = np.cos(phi)
+            sp = np.sin(phi)
+            r = curves[q, 1, i]
+            R[i, 0] = r * (cp * a10 + sp * a20)
+            R[i, 1] = r * (cp * a11 + sp * a21)
+            R[i, 2] = r * (cp * a12 + sp * a22)
+        for i in range(n):
+            p = cum[i] / total if ok else tau[i]
+            pl = p * L
+            ti = tau[i]
+            H[q, i, 0] = S0 + pl * e0 + (R[i, 0] - (1.0 - ti) * R[0, 0] - ti * R[n - 1, 0])
+            H[q, i, 1] = S1 + pl * e1 + (R[i, 1] - (1.0 - ti) * R[0, 1] - ti * R[n - 1, 1])
+            H[q, i, 2] = S2 + pl * e2 + (R[i, 2] - (1.0 - ti) * R[0, 2] - ti * R[n - 1, 2])
+        H[q, 0, 0], H[q, 0, 1], H[q, 0, 2] = S0, S1, S2
+        H[q, n - 1, 0], H[q, n - 1, 1], H[q, n - 1, 2] = E0, E1, E2
+    return H
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _abs_trapezoid_sum(v: NDArray[np.float64], tau: NDArray[np.float64]) -> float:
+    """``sum(0.5 * (|v[1:]| + |v[:-1]|) * diff(tau))`` in numpy's pairwise order."""
+    m = v.shape[0] - 1
+    terms = np.empty(m)
+    for i in range(m):
+        terms[i] = 0.5 * (abs(v[i + 1]) + abs(v[i])) * (tau[i + 1] - tau[i])
+    return float(_pairwise_long(terms, 0, m))
+
+
+# numpy's pairwise summation of any length: halves (multiples of 8) down to blocks of
+# <= 128 terms. numba cannot cache recursive functions, so the levels are spelled out.
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw0(a: NDArray[np.float64], i0: int, n: int) -> float:
+    # deepest level: blocks of <= 128 (numpy's split of more than 32768 terms is not
+    # reproduced; only sums of that many terms differ, at rounding level)
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    res = 0.0
+    for i in range(n):
+        res += a[i0 + i]
+    return res
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw1(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw0(a, i0, n2) + _pw0(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw2(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw1(a, i0, n2) + _pw1(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw3(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw2(a, i0, n2) + _pw2(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw4(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw3(a, i0, n2) + _pw3(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw5(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw4(a, i0, n2) + _pw4(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw6(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw5(a, i0, n2) + _pw5(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw7(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw6(a, i0, n2) + _pw6(a, i0 + n2, n - n2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pw8(a: NDArray[np.float64], i0: int, n: int) -> float:
+    if n <= 128:
+        return float(_pairwise_sum(a, i0, n))
+    n2 = n // 2
+    n2 -= n2 % 8
+    return float(_pw7(a, i0, n2) + _pw7(a, i0 + n2, n - n2))
+
+
+_pairwise_long = _pw8

@@ -66,6 +66,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Literal
 
 import numpy as np
@@ -74,23 +75,77 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import OutOfRangeWarning, ShapeError, SpecError, UnreachableTargetError
 
 __all__ = [
+    "DECODE_BACKEND",
     "Chain",
     "DecodeResult",
     "EncodeResult",
     "expit",
     "logit",
+    "numba_available",
     "reach_range",
     "stretch_pivot_ranges",
 ]
 
 FloatArray = NDArray[np.float64]
 NodeKind = Literal["stretch_pivot", "stretch", "pivot"]
+Backend = Literal["auto", "numpy", "numba"]
 
 #: Relative tolerance on the root span before a target counts as unreachable.
 REACH_RTOL = 1e-12
 #: A sub-chain whose ends are closer than this (relative to its length) counts as folded.
 FOLD_RTOL = 1e-11
 _TINY = 1e-300
+
+#: Default backend of :meth:`Chain.decode_full` when its ``backend`` is None:
+#: ``"auto"`` (compiled numba kernel when numba is importable, else numpy),
+#: ``"numpy"`` (the vectorised reference implementation) or ``"numba"``.
+DECODE_BACKEND: Backend = "auto"
+#: Longest chain the compiled kernel decodes (numpy's pairwise summation of the
+#: link lengths changes form above 128 terms); longer chains use numpy.
+_KERNEL_MAX_LINKS = 128
+
+_kernels_module: ModuleType | None = None
+_kernels_error: str | None = None
+
+
+def _load_kernels() -> ModuleType | None:
+    """Import :mod:`motionreg._kernels` (and so numba) once, at the first use."""
+    global _kernels_module, _kernels_error
+    if _kernels_module is None and _kernels_error is None:
+        try:
+            from . import _kernels
+        except ImportError as exc:  # numba missing or incompatible with this numpy
+            _kernels_error = f"{type(exc).__name__}: {exc}"
+        else:
+            _kernels_module = _kernels
+    return _kernels_module
+
+
+def numba_available() -> bool:
+    """Whether the compiled (numba) decode backend can be used (imports numba)."""
+    return _load_kernels() is not None
+
+
+def _resolve_backend(backend: Backend | None, n_links: int) -> ModuleType | None:
+    """The kernels module to decode with, or None for the numpy implementation."""
+    be = DECODE_BACKEND if backend is None else backend
+    if be not in ("auto", "numpy", "numba"):
+        raise SpecError(f"backend must be 'auto', 'numpy' or 'numba', got {be!r}")
+    if be == "numpy":
+        return None
+    kern = _load_kernels()
+    if be == "numba" and kern is None:
+        raise SpecError(f"backend 'numba' requested but numba cannot be used ({_kernels_error})")
+    if n_links > _KERNEL_MAX_LINKS:
+        return None
+    return kern
+
+
+def _flat(x: FloatArray, lead: tuple[int, ...], n: int, trailing: tuple[int, ...]) -> FloatArray:
+    """``x`` broadcast to ``(*lead, *trailing)`` as a C-contiguous writable ``(n, *trailing)``."""
+    if x.shape[: x.ndim - len(trailing)] != lead:
+        x = np.broadcast_to(x, (*lead, *trailing))
+    return np.require(x.reshape(n, *trailing), np.float64, ("C", "W"))
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -442,6 +497,23 @@ class Chain:
 
         build(0, len(markers) - 1, 0)
         self._nodes: tuple[_Node, ...] = tuple(nodes)
+        # the node tree as an int table for the compiled kernel (columns: _kernels.NODE_*)
+        kind_code = {"pivot": 0, "stretch": 1, "stretch_pivot": 2}
+        self._node_table: NDArray[np.int64] = np.array(
+            [
+                [
+                    kind_code[nd.kind],
+                    nd.proximal,
+                    nd.medial,
+                    nd.distal,
+                    nd.offset,
+                    nd.n_stretch,
+                    int(nd.variable_side == "distal"),
+                ]
+                for nd in nodes
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 7)
         names: list[str] = []
         mask: list[bool] = []
         for nd in self._nodes:
@@ -667,6 +739,7 @@ class Chain:
         lengths: ArrayLike,
         *,
         on_unreachable: Literal["raise", "clamp"] = "raise",
+        backend: Backend | None = None,
     ) -> FloatArray:
         """Marker positions from stretch pivot parameters.
 
@@ -686,6 +759,12 @@ class Chain:
             :class:`UnreachableTargetError`, or move it along the axis onto the
             reachable range and warn (:class:`OutOfRangeWarning`, with the
             count; :meth:`decode_full` returns the mask).
+        backend : {"auto", "numpy", "numba"}, optional
+            Implementation: the compiled numba kernel (``"numba"``; numba is
+            imported at the first use), the vectorised numpy reference
+            (``"numpy"``), or numba when importable (``"auto"``). Default: the
+            module setting ``DECODE_BACKEND`` (``"auto"``). Both give the same
+            results to rounding level.
 
         Returns
         -------
@@ -693,7 +772,9 @@ class Chain:
             Exact link lengths; first and last markers equal ``proximal`` and
             ``distal`` (the clamped distal where clamped).
         """
-        res = self.decode_full(params, proximal, distal, lengths, on_unreachable=on_unreachable)
+        res = self.decode_full(
+            params, proximal, distal, lengths, on_unreachable=on_unreachable, backend=backend
+        )
         if res.n_clamped:
             warnings.warn(
                 f"{res.n_clamped} frame(s) had a distal out of reach of chain "
@@ -711,15 +792,19 @@ class Chain:
         lengths: ArrayLike,
         *,
         on_unreachable: Literal["raise", "clamp"] = "raise",
+        backend: Backend | None = None,
     ) -> DecodeResult:
         """As :meth:`decode`, returning a :class:`DecodeResult` with the clamp mask (no warning)."""
         if on_unreachable not in ("raise", "clamp"):
             raise SpecError(f"on_unreachable must be 'raise' or 'clamp', got {on_unreachable!r}")
+        kern = _resolve_backend(backend, self.n_links)
         Q = self._check_points(params, "params", (self.n_params,))
         P0 = self._check_points(proximal, "proximal", (3,))
         D0 = self._check_points(distal, "distal", (3,))
         a = self._check_lengths(lengths)
         lead = np.broadcast_shapes(Q.shape[:-1], P0.shape[:-1], D0.shape[:-1], a.shape[:-1])
+        if kern is not None:
+            return self._decode_kernel(kern, Q, P0, D0, a, lead, on_unreachable)
         Q = np.broadcast_to(Q, (*lead, self.n_params))
         geo = self._geometry(a)
         X = np.empty((*lead, self.n_markers, 3))
@@ -768,6 +853,46 @@ class Chain:
             fold = m_pd <= FOLD_RTOL * g.hi_all
             X[..., nd.medial, :] = _place(P, e, m_pd, l_p, l_d, n, fold)
         return DecodeResult(X, np.asarray(bad, dtype=bool), int(bad.sum()))
+
+    def _decode_kernel(
+        self,
+        kern: ModuleType,
+        Q: FloatArray,
+        P0: FloatArray,
+        D0: FloatArray,
+        a: FloatArray,
+        lead: tuple[int, ...],
+        on_unreachable: Literal["raise", "clamp"],
+    ) -> DecodeResult:
+        """:meth:`decode_full` by the compiled kernel (validated inputs, broadcast ``lead``)."""
+        n = int(np.prod(lead, dtype=np.int64))
+        Qf = _flat(Q, lead, n, (self.n_params,))
+        Pf = _flat(P0, lead, n, (3,))
+        Df = _flat(D0, lead, n, (3,))
+        # lengths stay un-broadcast: one row per distinct leading index, a row map per frame
+        lead_a = a.shape[:-1]
+        A = np.require(a.reshape(-1, self.n_links), np.float64, ("C", "W"))
+        if lead_a == lead:
+            row = np.arange(n, dtype=np.int64)
+        else:
+            rows = np.arange(A.shape[0], dtype=np.int64).reshape(lead_a)
+            row = np.require(np.broadcast_to(rows, lead).reshape(n), np.int64, ("C", "W"))
+        X, bad = kern.decode_chain(
+            Qf, Pf, Df, A, row, self._node_table, self.n_markers, REACH_RTOL, FOLD_RTOL
+        )
+        n_bad = int(np.count_nonzero(bad))
+        if n_bad and on_unreachable == "raise":
+            f = int(np.argmax(bad))
+            idx = tuple(int(i) for i in np.unravel_index(f, lead))
+            m_pd = float(_norm(Df[f] - Pf[f]))
+            lo, hi = reach_range(A[row[f]])
+            raise UnreachableTargetError(
+                f"chain {self.proximal}->{self.distal} ({self.n_links} links): distal is "
+                f"{m_pd:.6g} m from proximal at frame index {idx}, reachable "
+                f"range is [{float(lo):.6g}, {float(hi):.6g}] m "
+                f"({n_bad} frame(s) out of reach)"
+            )
+        return DecodeResult(X.reshape(*lead, self.n_markers, 3), bad.reshape(lead), n_bad)
 
     def reach_range(self, lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Reachable proximal-distal distance ``(lo, hi)`` of the whole chain (m)."""

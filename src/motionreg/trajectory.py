@@ -61,6 +61,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import stretchpivot as _sp
 from .errors import ShapeError, SpecError
 
 __all__ = ["decode", "encode", "reach_frame"]
@@ -257,6 +258,7 @@ def decode(
     t: ArrayLike | None = None,
     up: ArrayLike = (0.0, 0.0, 1.0),
     forward: ArrayLike = (0.0, 1.0, 0.0),
+    backend: _sp.Backend | None = None,
 ) -> FloatArray:
     """Paths from curves ``(v, r, cos phi, sin phi)``.
 
@@ -271,6 +273,12 @@ def decode(
         Sample times, strictly increasing (rescaled to ``[0, 1]``); default uniform.
     up, forward : array_like, shape (3,)
         As in :func:`encode`.
+    backend : {"auto", "numpy", "numba"}, optional
+        Compiled numba kernel or the numpy reference, as in
+        :meth:`motionreg.stretchpivot.Chain.decode` (default: the setting
+        ``motionreg.stretchpivot.DECODE_BACKEND``). The two agree to about
+        1e-15 of the reach (``arctan2``, ``cos``, ``sin`` and ``arccos`` come
+        from different libraries).
 
     Returns
     -------
@@ -285,6 +293,26 @@ def decode(
     S = np.asarray(start, dtype=np.float64)
     E = np.asarray(end, dtype=np.float64)
     lead = np.broadcast_shapes(C.shape[:-2], S.shape[:-1], E.shape[:-1])
+    kern = _sp._resolve_backend(backend, 0)
+    if kern is not None:
+        if S.shape[-1:] != (3,) or E.shape[-1:] != (3,):
+            raise ShapeError(
+                f"Expected start and end with shape (..., 3), got {S.shape}, {E.shape}"
+            )
+        u0, f0 = _up_forward(up, forward)
+        m = int(np.prod(lead, dtype=np.int64))
+        Hk = kern.decode_paths(
+            _sp._flat(C, lead, m, (4, n)),
+            _sp._flat(S, lead, m, (3,)),
+            _sp._flat(E, lead, m, (3,)),
+            np.require(tau, np.float64, ("C", "W")),
+            u0,
+            f0,
+            float(VERTICAL_BLEND_DEG[0]),
+            float(VERTICAL_BLEND_DEG[1]),
+            _MIN_REACH,
+        )
+        return np.asarray(Hk.reshape(*lead, n, 3), dtype=np.float64)
     C = np.broadcast_to(C, (*lead, 4, n))
     S = np.broadcast_to(S, (*lead, 3))
     E = np.broadcast_to(E, (*lead, 3))
