@@ -42,7 +42,7 @@ import json
 import os
 import warnings
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -583,7 +583,11 @@ class MotionModel:
         self._order = _global_order(self._plans)
         self._midx = {m: j for j, m in enumerate(self.body_.markers)}
         # per group: coefficient columns of the curves sharing one basis, as (K_b, m_b) blocks
-        self._curve_blocks: dict[str, list[tuple[BSplineBasis, NDArray[np.intp], list[str]]]] = {}
+        self._curve_blocks: dict[str, list[tuple[BSplineBasis, NDArray[np.intp],
+                                                 NDArray[np.intp]]]] = {}
+        self._curve_index: dict[str, int] = {}
+        self._scalar_index: dict[str, int] = {}
+        self._scalar_slots: dict[str, NDArray[np.intp]] = {}
         for gk, subs in self.submodels_.items():
             reg = subs[0].reg
             by_basis: dict[BSplineBasis, list[int]] = {}
@@ -593,9 +597,28 @@ class MotionModel:
             for b, ks in by_basis.items():
                 sel = np.array([np.arange(reg.coef_slices_[k].start, reg.coef_slices_[k].stop)
                                 for k in ks], dtype=np.intp)
-                blocks.append((b, sel, [subs[0].curve_names[k] for k in ks]))
+                slots = np.array([self._curve_index.setdefault(subs[0].curve_names[k],
+                                                               len(self._curve_index))
+                                  for k in ks], dtype=np.intp)
+                blocks.append((b, sel, slots))
             self._curve_blocks[gk] = blocks
+            self._scalar_slots[gk] = np.array(
+                [self._scalar_index.setdefault(nm, len(self._scalar_index))
+                 for nm in subs[0].scalar_names], dtype=np.intp)
         self.__dict__.pop("_psi_cache", None)
+        # the input columns prediction reads (others in a table are ignored)
+        wanted = {f"{p}_{a}" for p in ("anchor", "start", "target") for a in _XYZ}
+        wanted |= set(self.body_.group_by) | set(self.length_design_.variables)
+        wanted |= {f"{t.marker}_{e}_{a}" for t in self.body_.trajectories
+                   for e in ("start", "target") for a in _XYZ}
+        wanted |= {a.length_column for a in self.body_.attachments if a.length_column}
+        for subs in self.submodels_.values():
+            wanted |= set(subs[0].reg.design_.variables)
+        if isinstance(self.local, Partition):
+            wanted.add(self.local.column)
+        elif isinstance(self.local, KernelLocal):
+            wanted |= set(self.local.columns)
+        self._input_columns = wanted
 
     def inputs_from_dataset(self, dataset: MotionDataset) -> pd.DataFrame:
         """The prediction inputs of every motion of ``dataset``, as :meth:`predict` takes them.
@@ -705,7 +728,7 @@ class MotionModel:
         return table
 
     def predict_positions(
-        self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 256
+        self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 64
     ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
         """Vectorised prediction: positions (n_rows, n_frames, n_markers, 3), durations (n_rows,).
 
@@ -722,7 +745,8 @@ class MotionModel:
             raise PredictorError("no rows to predict")
         if n_frames < 2:
             raise PredictorError(f"n_frames must be at least 2, got {n_frames}")
-        cols = {c: table[c].to_numpy() for c in table.columns}
+        wanted = self._input_columns
+        cols = {c: table[c].to_numpy() for c in table.columns if c in wanted}
         need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
                 "target_x", "target_y", "target_z"]
         missing = [c for c in need if c not in cols]
@@ -790,8 +814,10 @@ class MotionModel:
                        duration: FloatArray, n_clamped: NDArray[np.int64]) -> None:
         n = len(gidx)
         n_t = t.size
-        curves: dict[str, FloatArray] = {}
-        scalars: dict[str, FloatArray] = {}
+        # every curve of every group in one array; rows of a group fill their curves' slots
+        cidx, sidx = self._curve_index, self._scalar_index
+        c_all = np.empty((n, len(cidx), n_t))
+        s_all = np.empty((n, len(sidx)))
         rows_of: dict[str, NDArray[np.intp]] = {}
         present = np.unique(gidx)
         for g in present:
@@ -801,25 +827,19 @@ class MotionModel:
             whole = rows.size == n
             sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
             coefs, scal = self._group_coefficients(gk, sub_cols)
-            sm = self.submodels_[gk][0]
-            for (basis, sel_cols, names) in self._curve_blocks[gk]:
+            for (basis, sel_cols, slots) in self._curve_blocks[gk]:
                 block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
-                for k, name in enumerate(names):
-                    if whole:
-                        curves[name] = block[:, k]
-                    else:
-                        arr = curves.get(name)
-                        if arr is None:
-                            arr = curves[name] = np.empty((n, n_t))
-                        arr[rows] = block[:, k]
-            for k, name in enumerate(sm.scalar_names):
                 if whole:
-                    scalars[name] = scal[:, k]
+                    c_all[:, slots] = block
                 else:
-                    arr1 = scalars.get(name)
-                    if arr1 is None:
-                        arr1 = scalars[name] = np.empty(n)
-                    arr1[rows] = scal[:, k]
+                    c_all[rows[:, None], slots[None, :]] = block
+            slots_s = self._scalar_slots[gk]
+            if whole:
+                s_all[:, slots_s] = scal
+            else:
+                s_all[rows[:, None], slots_s[None, :]] = scal
+        curves = _Columns(c_all, cidx)
+        scalars = _Columns(s_all, sidx)
         xl = self.length_design_.transform_rows({v: derived[v] for v in
                                                  self.length_design_.variables}, n_rows=n)
         lengths = xl @ self.length_coef_  # (n, n_links)
@@ -1095,6 +1115,26 @@ class MotionModel:
 
 
 # ----------------------------------------------------------------- internals
+class _Columns(Mapping[str, FloatArray]):
+    """Name -> column view of a stacked array (curves (n, K, n_t) or scalars (n, K))."""
+
+    __slots__ = ("_a", "_index")
+
+    def __init__(self, a: FloatArray, index: Mapping[str, int]) -> None:
+        self._a = a
+        self._index = index
+
+    def __getitem__(self, name: str) -> FloatArray:
+        out: FloatArray = self._a[:, self._index[name]]
+        return out
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+
 def _digest(a: NDArray[Any]) -> str:
     h = hashlib.sha256()
     h.update(str(a.dtype).encode())
