@@ -78,7 +78,8 @@ def _variants(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
     variants: dict[str, Callable[[], Any]] = {
         "Huber, column weights (default)": lambda: MotionModel(BODY),
         "least squares": lambda: MotionModel(BODY, robust=None),
-        "shrinkage by inner LOSO": lambda: MotionModel(BODY, shrinkage="cv"),
+        "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
+            BODY, shrinkage=0.0),
         "local: Partition(shelf_z, [0.6, 1.2])": lambda: MotionModel(
             BODY, local=Partition("shelf_z", (0.6, 1.2))),
         "local: KernelLocal(shelf_x/y/z, 3 centres)": lambda: MotionModel(
@@ -104,8 +105,8 @@ def _variants(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
 def _methods(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
     t0 = time.time()
     methods: dict[str, Callable[[], Any]] = {
-        "motionreg (Huber, 8 B-splines)": lambda: MotionModel(BODY),
-        "motionreg, shrinkage by inner LOSO": lambda: MotionModel(BODY, shrinkage="cv"),
+        "motionreg (default, shrinkage by inner LOSO)": lambda: MotionModel(BODY),
+        "motionreg, unpenalised (paper)": lambda: MotionModel(BODY, shrinkage=0.0),
         "mean path shape (formula 1)": lambda: alt.mean_shape_model(BODY),
         "nearest neighbour, retargeted": lambda: alt.NearestNeighbourModel(BODY),
         "Cartesian regression": lambda: alt.CartesianModel(BODY),

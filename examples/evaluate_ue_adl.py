@@ -49,8 +49,8 @@ def main() -> None:
     print(f"{len(ds)} reaches of {ds.subjects.shape[0]} subjects ({time.time() - t0:.0f} s)")
 
     methods: dict[str, Callable[[], Any]] = {
-        "motionreg (Huber, 8 B-splines)": lambda: MotionModel(BODY),
-        "motionreg, shrinkage by inner LOSO": lambda: MotionModel(BODY, shrinkage="cv"),
+        "motionreg (default, shrinkage by inner LOSO)": lambda: MotionModel(BODY),
+        "motionreg, unpenalised (paper)": lambda: MotionModel(BODY, shrinkage=0.0),
         "mean path shape (formula 1)": lambda: alt.mean_shape_model(BODY),
         "nearest neighbour, retargeted": lambda: alt.NearestNeighbourModel(BODY),
         "Cartesian regression": lambda: alt.CartesianModel(BODY),
@@ -82,6 +82,8 @@ def main() -> None:
     if not args.skip_variants:
         variants: dict[str, Callable[[], Any]] = {
             "Huber, column weights (default)": lambda: MotionModel(BODY),
+            "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
+                BODY, shrinkage=0.0),
             "least squares": lambda: MotionModel(BODY, robust=None),
             "Huber, row weights": lambda: MotionModel(BODY, unit="row"),
             "n_basis 6": lambda: MotionModel(BODY, n_basis=6),
