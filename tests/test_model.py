@@ -63,7 +63,8 @@ def test_lengths_follow_stature(fitted: MotionModel, arms: MotionDataset) -> Non
     inputs = fitted.inputs_from_dataset(arms).iloc[:1].copy()
     short, tall = inputs.copy(), inputs.copy()
     short["stature_m"], tall["stature_m"] = 1.55, 1.90
-    ls = _link_lengths(fitted.predict_positions(short)[0], fitted)[0, 0]
+    with pytest.warns(OutOfRangeWarning, match="stature_m"):  # 1.55 m is below the data
+        ls = _link_lengths(fitted.predict_positions(short)[0], fitted)[0, 0]
     lt = _link_lengths(fitted.predict_positions(tall)[0], fitted)[0, 0]
     assert np.all(lt > ls)
 
