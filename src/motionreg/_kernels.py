@@ -19,6 +19,15 @@ zero distance, zero or axis-parallel normal) are flagged and redone by scalar
 code. Length-only quantities (reach ranges, ``c``, ``lam_p``, ``lam_d``) are
 computed once per distinct row of link lengths.
 
+Whole-body program
+------------------
+:func:`run_program` executes a fitted :class:`~motionreg.model.MotionModel`'s
+decode steps (anchor, trajectories, Cartesian markers, attachments, chains,
+open chains) for every row and frame of a prediction chunk in one call, from
+integer tables built by ``MotionModel._compile_program`` (columns ``PROG_*``,
+codes ``OP_*``); it calls :func:`decode_paths` and :func:`decode_chain` on the
+live rows of each step, so its results equal the step-by-step path's.
+
 Node table
 ----------
 A :class:`~motionreg.stretchpivot.Chain` is encoded once as an int64 array of
@@ -38,6 +47,7 @@ __all__ = [
     "KIND_STRETCH_PIVOT",
     "decode_chain",
     "decode_paths",
+    "run_program",
 ]
 
 KIND_PIVOT = 0
@@ -740,3 +750,256 @@ def _pw8(a: NDArray[np.float64], i0: int, n: int) -> float:
 
 
 _pairwise_long = _pw8
+
+
+# ----------------------------------------------------------------- whole-body program
+# A fitted MotionModel's decoding steps, compiled once into a table (one row per
+# step, columns PROG_* below) that :func:`run_program` executes for every row
+# and frame of a chunk. Step kinds:
+
+OP_ANCHOR_FIXED = 0
+OP_ANCHOR_CARTESIAN = 1
+OP_PRIMARY = 2
+OP_TRAJECTORY = 3
+OP_CARTESIAN = 4
+OP_ATTACHMENT = 5
+OP_CHAIN = 6
+OP_OPEN = 7
+
+PROG_OP = 0
+PROG_STEP = 1  # liveness column (one per body step; an open chain has several rows)
+PROG_MARKER = 2  # marker written (chain: -1)
+PROG_REF = 3  # reference marker (relative_to / to / previous marker of an open link)
+PROG_C0 = 4  # curve slots in c_all: PROG_C0 .. PROG_C0 + 3
+PROG_S0 = 8  # scalar slots in s_all: PROG_S0 .. PROG_S0 + 5 (trajectory offsets, length)
+PROG_LEN = 14  # link-length column (open link) or -1
+PROG_EXTRA = 15  # column of ``extra`` (attachment length column) or -1
+PROG_GIVEN = 16  # trajectory: index j of ``given[:, 2 j]`` (start), ``2 j + 1`` (target)
+PROG_CHAIN = 17  # chain index into the chain tables
+PROG_CLAMP = 18  # chain: 1 if its distal may be clamped, 0 if out of reach is an error
+N_PROG = 19
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def run_program(
+    prog: NDArray[np.int64],
+    live: NDArray[np.bool_],
+    c_all: NDArray[np.float64],
+    s_all: NDArray[np.float64],
+    lengths: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    start: NDArray[np.float64],
+    target: NDArray[np.float64],
+    given: NDArray[np.float64],
+    extra: NDArray[np.float64],
+    chain_nodes: NDArray[np.int64],
+    chain_node_off: NDArray[np.int64],
+    chain_markers: NDArray[np.int64],
+    chain_marker_off: NDArray[np.int64],
+    chain_links: NDArray[np.int64],
+    chain_link_off: NDArray[np.int64],
+    chain_params: NDArray[np.int64],
+    chain_param_off: NDArray[np.int64],
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+    reach_rtol: float,
+    fold_rtol: float,
+    pos: NDArray[np.float64],
+    n_clamped: NDArray[np.int64],
+) -> NDArray[np.bool_]:
+    """Execute a compiled decode program on a chunk of rows (``MotionModel`` prediction).
+
+    Parameters
+    ----------
+    prog : ndarray of int64, shape (n_ops, N_PROG)
+        One row per operation, columns ``PROG_*``; executed in order.
+    live : ndarray of bool, shape (n, n_steps)
+        Whether row ``i`` runs step ``prog[k, PROG_STEP]``.
+    c_all : ndarray, shape (n, K_curves, n_t)
+        Every predicted curve on ``tau``; in the slots of chain stretch
+        parameters, already ``expit`` of the curve (numpy's ``exp``, so that
+        the chain decoder's inputs equal the step path's bit for bit).
+    s_all : ndarray, shape (n, K_scalars)
+        Every predicted scalar.
+    lengths : ndarray, shape (n, n_link_columns)
+        Predicted segment lengths (m).
+    anchor, start, target : ndarray, shape (n, 3)
+        The anchor's first position and the primary's start and target (m).
+    given : ndarray, shape (n, 2 n_traj, 3)
+        Given starts and targets of secondary trajectories (NaN: predicted).
+    extra : ndarray, shape (n, n_extra)
+        Given attachment lengths (m).
+    chain_* : ndarray
+        Chains concatenated: node tables (rows ``chain_node_off[c]:[c + 1]``),
+        marker indices, link-length columns and curve slots of the parameters
+        (``*_off`` delimit chain ``c``).
+    tau : ndarray, shape (n_t,)
+        Normalised times.
+    u0, f0 : ndarray, shape (3,)
+        Unit up and horizontal forward of the body.
+    blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol : float
+        As for :func:`decode_paths` and :func:`decode_chain`.
+    pos : ndarray, shape (n, n_t, n_markers, 3)
+        Output positions (m), written in place.
+    n_clamped : ndarray of int64, shape (n,)
+        Incremented by the clamped frames of every row.
+
+    Returns
+    -------
+    reach_bad : ndarray of bool, shape (n_ops, n)
+        For chains that must not clamp: rows whose start or target (frame 0 or
+        last) lies outside the chain's reach. The program stops at the first
+        such chain, before it writes, so that the caller can raise from ``pos``.
+    """
+    n = c_all.shape[0]
+    n_t = c_all.shape[2]
+    n_ops = prog.shape[0]
+    reach_bad = np.zeros((n_ops, n), dtype=np.bool_)
+    rows = np.empty(n, dtype=np.int64)
+    last = n_t - 1
+    for k in range(n_ops):
+        op = prog[k, PROG_OP]
+        step = prog[k, PROG_STEP]
+        m = 0
+        for i in range(n):
+            if live[i, step]:
+                rows[m] = i
+                m += 1
+        if m == 0:
+            continue
+        mk = prog[k, PROG_MARKER]
+        ref = prog[k, PROG_REF]
+        c0 = prog[k, PROG_C0]
+        c1 = prog[k, PROG_C0 + 1]
+        c2 = prog[k, PROG_C0 + 2]
+        if op == OP_ANCHOR_FIXED:
+            for q in range(m):
+                i = rows[q]
+                for f in range(n_t):
+                    for a in range(3):
+                        pos[i, f, mk, a] = anchor[i, a]
+        elif op == OP_ANCHOR_CARTESIAN:
+            for q in range(m):
+                i = rows[q]
+                d00, d01, d02 = c_all[i, c0, 0], c_all[i, c1, 0], c_all[i, c2, 0]
+                for f in range(n_t):
+                    pos[i, f, mk, 0] = anchor[i, 0] + c_all[i, c0, f] - d00
+                    pos[i, f, mk, 1] = anchor[i, 1] + c_all[i, c1, f] - d01
+                    pos[i, f, mk, 2] = anchor[i, 2] + c_all[i, c2, f] - d02
+        elif op == OP_PRIMARY or op == OP_TRAJECTORY:
+            cur = np.empty((m, 4, n_t))
+            st = np.empty((m, 3))
+            en = np.empty((m, 3))
+            gj = prog[k, PROG_GIVEN]
+            for q in range(m):
+                i = rows[q]
+                for j in range(4):
+                    sl = prog[k, PROG_C0 + j]
+                    for f in range(n_t):
+                        cur[q, j, f] = c_all[i, sl, f]
+                for a in range(3):
+                    if op == OP_PRIMARY:
+                        st[q, a] = start[i, a]
+                        en[q, a] = target[i, a]
+                    else:
+                        bs = pos[i, 0, ref, a] + s_all[i, prog[k, PROG_S0 + a]]
+                        be = pos[i, last, ref, a] + s_all[i, prog[k, PROG_S0 + 3 + a]]
+                        gs = given[i, 2 * gj, a]
+                        ge = given[i, 2 * gj + 1, a]
+                        st[q, a] = gs if np.isfinite(gs) else bs
+                        en[q, a] = ge if np.isfinite(ge) else be
+            H = decode_paths(cur, st, en, tau, u0, f0, blend_lo, blend_hi, min_reach)
+            for q in range(m):
+                i = rows[q]
+                for f in range(n_t):
+                    for a in range(3):
+                        pos[i, f, mk, a] = H[q, f, a]
+        elif op == OP_CARTESIAN:
+            for q in range(m):
+                i = rows[q]
+                for f in range(n_t):
+                    pos[i, f, mk, 0] = pos[i, f, ref, 0] + c_all[i, c0, f]
+                    pos[i, f, mk, 1] = pos[i, f, ref, 1] + c_all[i, c1, f]
+                    pos[i, f, mk, 2] = pos[i, f, ref, 2] + c_all[i, c2, f]
+        elif op == OP_ATTACHMENT or op == OP_OPEN:
+            for q in range(m):
+                i = rows[q]
+                if op == OP_OPEN:
+                    ln = lengths[i, prog[k, PROG_LEN]]
+                elif prog[k, PROG_EXTRA] >= 0:
+                    ln = extra[i, prog[k, PROG_EXTRA]]
+                else:
+                    ln = s_all[i, prog[k, PROG_S0]]
+                for f in range(n_t):
+                    x0 = c_all[i, c0, f]
+                    x1 = c_all[i, c1, f]
+                    x2 = c_all[i, c2, f]
+                    nr = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                    pos[i, f, mk, 0] = pos[i, f, ref, 0] + ln * (x0 / nr)
+                    pos[i, f, mk, 1] = pos[i, f, ref, 1] + ln * (x1 / nr)
+                    pos[i, f, mk, 2] = pos[i, f, ref, 2] + ln * (x2 / nr)
+        elif op == OP_CHAIN:
+            ci = prog[k, PROG_CHAIN]
+            nodes = chain_nodes[chain_node_off[ci]:chain_node_off[ci + 1]]
+            mo = chain_marker_off[ci]
+            n_mk = chain_marker_off[ci + 1] - mo
+            lo_l = chain_link_off[ci]
+            n_l = chain_link_off[ci + 1] - lo_l
+            po = chain_param_off[ci]
+            n_p = chain_param_off[ci + 1] - po
+            i_prox = chain_markers[mo]
+            i_dist = chain_markers[mo + n_mk - 1]
+            nf = m * n_t
+            Q = np.empty((nf, n_p))
+            P = np.empty((nf, 3))
+            D = np.empty((nf, 3))
+            A = np.empty((m, n_l))
+            row = np.empty(nf, dtype=np.int64)
+            for q in range(m):
+                i = rows[q]
+                for j in range(n_l):
+                    A[q, j] = lengths[i, chain_links[lo_l + j]]
+                for f in range(n_t):
+                    g = q * n_t + f
+                    row[g] = q
+                    for j in range(n_p):
+                        # stretch values: the caller stores expit(curve) in their slots
+                        Q[g, j] = c_all[i, chain_params[po + j], f]
+                    for a in range(3):
+                        P[g, a] = pos[i, f, i_prox, a]
+                        D[g, a] = pos[i, f, i_dist, a]
+            if prog[k, PROG_CLAMP] == 0:
+                # MotionModel._check_reach: the given start and target must be in reach;
+                # if not, stop before this chain writes (the caller raises from ``pos``)
+                stop = False
+                for q in range(m):
+                    lo, hi = _reach(A[q], 0, n_l)
+                    for f in (0, last):
+                        g = q * n_t + f
+                        v0 = D[g, 0] - P[g, 0]
+                        v1 = D[g, 1] - P[g, 1]
+                        v2 = D[g, 2] - P[g, 2]
+                        dd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                        if dd > hi * (1 + 1e-12) or dd < lo * (1 - 1e-12):
+                            reach_bad[k, rows[q]] = True
+                            stop = True
+                if stop:
+                    return reach_bad
+            X, bad = decode_chain(Q, P, D, A, row, nodes, n_mk, reach_rtol, fold_rtol)
+            for q in range(m):
+                i = rows[q]
+                cnt = 0
+                for f in range(n_t):
+                    g = q * n_t + f
+                    if bad[g]:
+                        cnt += 1
+                    for j in range(1, n_mk):
+                        mj = chain_markers[mo + j]
+                        for a in range(3):
+                            pos[i, f, mj, a] = X[g, j, a]
+                n_clamped[i] += cnt
+    return reach_bad

@@ -44,6 +44,7 @@ import warnings
 import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from . import stretchpivot as _sp
 from . import trajectory
 from ._progress import track
 from .basis import BSplineBasis
@@ -86,6 +88,16 @@ SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1
 
 DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
 _TRAJ = ("v", "r", "cos", "sin")
+#: Decode predictions with the compiled whole-body program (one numba kernel per
+#: chunk) when the decode backend (``stretchpivot.DECODE_BACKEND``) allows numba;
+#: False: always the step-by-step numpy path (the reference).
+_USE_PROGRAM = True
+# operation codes and table columns of the program: the values of motionreg._kernels'
+# OP_* and PROG_* (repeated here so that building a program does not import numba;
+# tests/test_model_kernel.py checks that they agree)
+_OP = {"anchor_fixed": 0, "anchor_cartesian": 1, "primary": 2, "trajectory": 3,
+       "cartesian": 4, "attachment": 5, "chain": 6, "open": 7}
+_PROG_STEP, _PROG_C0, _PROG_S0, _PROG_EXTRA, _N_PROG = 1, 4, 8, 15, 19
 _XYZ = ("x", "y", "z")
 
 
@@ -606,6 +618,7 @@ class MotionModel:
                 [self._scalar_index.setdefault(nm, len(self._scalar_index))
                  for nm in subs[0].scalar_names], dtype=np.intp)
         self.__dict__.pop("_psi_cache", None)
+        self._program = self._compile_program()
         # the input columns prediction reads (others in a table are ignored)
         wanted = {f"{p}_{a}" for p in ("anchor", "start", "target") for a in _XYZ}
         wanted |= set(self.body_.group_by) | set(self.length_design_.variables)
@@ -737,6 +750,12 @@ class MotionModel:
         ``chunk_size`` so the working set stays in cache. The third value
         holds ``n_clamped`` per row (frames where a predicted, clamped chain
         end was moved into reach).
+
+        When numba is available (and ``motionreg.stretchpivot.DECODE_BACKEND``
+        is not ``"numpy"``), each chunk is decoded by one compiled kernel that
+        runs the body's whole decode program
+        (:func:`motionreg._kernels.run_program`); otherwise step by step in
+        numpy. Both give the same positions to rounding level.
         """
         self._check_fitted()
         body = self.body_
@@ -845,6 +864,13 @@ class MotionModel:
         lengths = xl @ self.length_coef_  # (n, n_links)
         length_of = {k: lengths[:, j] for j, k in enumerate(self.link_keys_)}
         duration[:] = np.exp(scalars["log_duration"])
+        prog = self._program
+        kern = (_sp._resolve_backend(None, prog.max_links)
+                if _USE_PROGRAM and prog.ok else None)
+        if kern is not None:
+            self._run_program(kern, prog, groups, gidx, c_all, s_all, lengths, cols, anchor,
+                              start, target, t, pos, n_clamped)
+            return
         midx = self._midx
         live: dict[tuple[str, str], list[NDArray[np.intp]]] = {}
         for gk, rows in rows_of.items():
@@ -982,6 +1008,170 @@ class MotionModel:
                 ln = length_of[_key((a_m, b_m))][sel]
                 pos[sel, :, midx[b_m]] = pos[sel, :, midx[a_m]] + ln[:, None, None] * u
 
+    # ------------------------------------------------- compiled decode program
+    def _compile_program(self) -> _Program:
+        """Translate the decode order of the fitted groups into integer tables.
+
+        One row per operation (columns ``_kernels.PROG_*``, the values set here
+        without importing numba), the chains' node tables concatenated, and the
+        liveness of every step per fitted group; see :func:`_kernels.run_program`.
+        """
+        body = self.body_
+        midx = self._midx
+        cidx, sidx = self._curve_index, self._scalar_index
+        link_col = {k: j for j, k in enumerate(self.link_keys_)}
+        step_ids = [_step_id(st) for st in self._order]
+        step_of = {sid: j for j, sid in enumerate(step_ids)}
+        group_names = list(self.submodels_)
+        group_live = np.zeros((len(group_names), len(step_ids)), dtype=np.bool_)
+        for g, gk in enumerate(group_names):
+            for st in self._plans[gk]:
+                group_live[g, step_of[_step_id(st)]] = True
+        ops: list[list[int]] = []
+        extra_cols: list[str] = []
+        given_cols: list[tuple[str, ...]] = []
+        traj_markers: list[str] = []
+        nodes: list[NDArray[np.int64]] = []
+        markers: list[int] = []
+        links: list[int] = []
+        params: list[int] = []
+        stretch: list[bool] = []
+        offs: dict[str, list[int]] = {"node": [0], "marker": [0], "link": [0], "param": [0]}
+        max_links = 0
+
+        def row(op: int, step: int, marker: int = -1, ref: int = -1,
+                curves: Sequence[str] = (), scal: Sequence[str] = (), length: int = -1,
+                extra: int = -1, given: int = -1, chain: int = -1, clamp: int = 0) -> None:
+            r = [op, step, marker, ref] + [-1] * 4 + [-1] * 6 + [length, extra, given, chain,
+                                                                  clamp]
+            for j, nm in enumerate(curves):
+                r[_PROG_C0 + j] = cidx[nm]
+            for j, nm in enumerate(scal):
+                r[_PROG_S0 + j] = sidx[nm]
+            ops.append(r)
+
+        for k, st in enumerate(self._order):
+            if st.kind == "anchor":
+                if body.anchor_motion == "cartesian":
+                    row(_OP["anchor_cartesian"], k, midx[body.anchor],
+                        curves=[f"{body.anchor}.d{a}" for a in _XYZ])
+                else:
+                    row(_OP["anchor_fixed"], k, midx[body.anchor])
+            elif st.kind == "primary":
+                row(_OP["primary"], k, midx[body.primary],
+                    curves=[f"{body.primary}.{c}" for c in _TRAJ])
+            elif st.kind == "trajectory":
+                m = st.spec.marker
+                if m not in traj_markers:
+                    traj_markers.append(m)
+                    given_cols += [tuple(f"{m}_{e}_{a}" for a in _XYZ)
+                                   for e in ("start", "target")]
+                row(_OP["trajectory"], k, midx[m], midx[st.spec.relative_to],
+                    curves=[f"{m}.{c}" for c in _TRAJ],
+                    scal=[f"{m}.{end}_d{a}" for end in ("start", "end") for a in _XYZ],
+                    given=traj_markers.index(m))
+            elif st.kind == "cartesian":
+                row(_OP["cartesian"], k, midx[st.spec.marker], midx[st.spec.relative_to],
+                    curves=[f"{st.spec.marker}.{a}" for a in _XYZ])
+            elif st.kind == "attachment":
+                m = st.spec.marker
+                if st.spec.length_column is not None:
+                    if st.spec.length_column not in extra_cols:
+                        extra_cols.append(st.spec.length_column)
+                    row(_OP["attachment"], k, midx[m], midx[st.spec.to],
+                        curves=[f"{m}.u{a}" for a in _XYZ],
+                        extra=extra_cols.index(st.spec.length_column))
+                else:
+                    row(_OP["attachment"], k, midx[m], midx[st.spec.to],
+                        curves=[f"{m}.u{a}" for a in _XYZ], scal=[f"{m}.length"])
+            elif st.kind == "chain":
+                spec: ChainSpec = st.spec
+                ch = self.chains_[spec.name]
+                nodes.append(np.asarray(ch._node_table, dtype=np.int64))
+                markers.extend(midx[mk] for mk in spec.markers)
+                links.extend(link_col[_key(lk)] for lk in spec.links)
+                params.extend(cidx[f"{spec.name}:{p}"] for p in ch.param_names)
+                stretch.extend(bool(x) for x in np.asarray(ch.stretch_mask))
+                offs["node"].append(offs["node"][-1] + len(ch._node_table))
+                offs["marker"].append(len(markers))
+                offs["link"].append(len(links))
+                offs["param"].append(len(params))
+                max_links = max(max_links, len(spec.links))
+                row(_OP["chain"], k, chain=len(nodes) - 1, clamp=int(spec.clamp))
+            elif st.kind == "open":
+                for a_m, b_m in st.spec.links:
+                    row(_OP["open"], k, midx[b_m], midx[a_m], curves=[f"{b_m}.d{a}" for a in _XYZ],
+                        length=link_col[_key((a_m, b_m))])
+        u0, f0 = trajectory._up_forward(body.up, body.forward)
+        i64 = np.int64
+        return _Program(
+            ok=True, ops=np.array(ops, dtype=i64).reshape(-1, _N_PROG),
+            group_names=group_names, group_live=group_live, extra_cols=extra_cols,
+            given_cols=given_cols,
+            nodes=(np.concatenate(nodes) if nodes else np.zeros((0, 7), dtype=i64)),
+            node_off=np.array(offs["node"], dtype=i64),
+            markers=np.array(markers, dtype=i64), marker_off=np.array(offs["marker"], dtype=i64),
+            links=np.array(links, dtype=i64), link_off=np.array(offs["link"], dtype=i64),
+            params=np.array(params, dtype=i64),
+            stretch_slots=np.unique(np.array(params, dtype=np.intp)[np.array(stretch, bool)]
+                                    if params else np.zeros(0, np.intp)),
+            param_off=np.array(offs["param"], dtype=i64), u0=u0, f0=f0, max_links=max_links)
+
+    def _run_program(self, kern: Any, prog: _Program, groups: Sequence[str],
+                     gidx: NDArray[np.intp], c_all: FloatArray, s_all: FloatArray,
+                     lengths: FloatArray, cols: Mapping[str, NDArray[Any]],
+                     anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
+                     pos: FloatArray, n_clamped: NDArray[np.int64]) -> None:
+        """Decode a chunk by the compiled program (as the step loop of :meth:`_predict_chunk`)."""
+        n = len(gidx)
+        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
+        gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.intp)
+        live = prog.group_live[gmap[gidx]]  # (n, n_steps)
+        used = np.asarray(live.any(axis=0), dtype=np.bool_)
+        extra = np.full((n, max(1, len(prog.extra_cols))), np.nan)
+        ops = prog.ops
+        for j, c in enumerate(prog.extra_cols):
+            if c in cols:
+                extra[:, j] = np.asarray(cols[c], dtype=float)
+            else:
+                for r in ops[(ops[:, _PROG_EXTRA] == j) & used[ops[:, _PROG_STEP]]]:
+                    s = self._order[int(r[_PROG_STEP])]
+                    raise PredictorError(f"prediction inputs lack column {c!r} (the length "
+                                         f"of attachment {s.spec.marker} to {s.spec.to})")
+        given = np.full((n, max(1, len(prog.given_cols)), 3), np.nan)
+        for j, names in enumerate(prog.given_cols):
+            if all(g in cols for g in names):
+                for a, g in enumerate(names):
+                    given[:, j, a] = np.asarray(cols[g], dtype=float)
+        if prog.stretch_slots.size:
+            # numpy's expit, as the step path (numba's exp differs by an ulp, which a
+            # chain at full stretch turns into ~1e-9 m)
+            c_all[:, prog.stretch_slots] = expit(c_all[:, prog.stretch_slots])
+        tau = trajectory._time_grid(t, t.size)
+        out = pos if pos.flags.c_contiguous else np.empty_like(pos)
+        counts = np.zeros(n, dtype=np.int64)
+        bad = kern.run_program(
+            ops, live, np.ascontiguousarray(c_all), np.ascontiguousarray(s_all),
+            np.ascontiguousarray(lengths, dtype=np.float64), np.ascontiguousarray(anchor),
+            np.ascontiguousarray(start), np.ascontiguousarray(target), given, extra,
+            prog.nodes, prog.node_off, prog.markers, prog.marker_off, prog.links,
+            prog.link_off, prog.params, prog.param_off, tau, prog.u0, prog.f0,
+            float(trajectory.VERTICAL_BLEND_DEG[0]), float(trajectory.VERTICAL_BLEND_DEG[1]),
+            trajectory._MIN_REACH, _sp.REACH_RTOL, _sp.FOLD_RTOL, out, counts)
+        if out is not pos:
+            pos[...] = out
+        n_clamped += counts
+        if bad.any():
+            # a non-clamp chain's start or target out of reach: the reference's error
+            midx = self._midx
+            for k in np.flatnonzero(bad.any(axis=1)):
+                spec: ChainSpec = self._order[int(ops[k, _PROG_STEP])].spec
+                sel = np.flatnonzero(live[:, ops[k, _PROG_STEP]])
+                lens = np.stack([lengths[sel, self.link_keys_.index(_key(lk))]
+                                 for lk in spec.links], -1)[:, None, :]
+                _check_reach(spec, pos[sel, :, midx[spec.markers[0]]],
+                             pos[sel, :, midx[spec.markers[-1]]], lens)
+
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save the fitted model (npz + JSON, no pickle); see ``docs/model-format.md``."""
@@ -1115,6 +1305,32 @@ class MotionModel:
 
 
 # ----------------------------------------------------------------- internals
+@dataclass
+class _Program:
+    """A fitted model's decode steps as tables for :func:`motionreg._kernels.run_program`."""
+
+    ok: bool
+    ops: NDArray[np.int64] = dataclass_field(
+        default_factory=lambda: np.zeros((0, _N_PROG), np.int64))
+    group_names: list[str] = dataclass_field(default_factory=list)
+    group_live: NDArray[np.bool_] = dataclass_field(default_factory=lambda: np.zeros((0, 0), bool))
+    extra_cols: list[str] = dataclass_field(default_factory=list)
+    given_cols: list[tuple[str, ...]] = dataclass_field(default_factory=list)
+    nodes: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros((0, 7), np.int64))
+    node_off: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(1, np.int64))
+    markers: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(0, np.int64))
+    marker_off: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(1, np.int64))
+    links: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(0, np.int64))
+    link_off: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(1, np.int64))
+    params: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(0, np.int64))
+    stretch_slots: NDArray[np.intp] = dataclass_field(
+        default_factory=lambda: np.zeros(0, np.intp))
+    param_off: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros(1, np.int64))
+    u0: FloatArray = dataclass_field(default_factory=lambda: np.zeros(3))
+    f0: FloatArray = dataclass_field(default_factory=lambda: np.zeros(3))
+    max_links: int = 0
+
+
 class _Columns(Mapping[str, FloatArray]):
     """Name -> column view of a stacked array (curves (n, K, n_t) or scalars (n, K))."""
 

@@ -1,0 +1,239 @@
+"""The compiled whole-body decode program equals the step-by-step numpy decoder.
+
+``MotionModel.predict_positions`` decodes with one numba kernel per chunk
+(:func:`motionreg._kernels.run_program`) when numba is available; the step
+loop of ``MotionModel._decode_step`` is the reference. Both are run on the
+same fitted models and inputs and must agree to 1e-12 (relative to the size
+of the positions), in durations and in the clamped-frame counts, for both
+built-in bodies, local models, rows of several groups mixed in one table,
+chunk boundaries, 2 and 50 frames, clamped chains and unreachable targets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from helpers.arm_data import make_arm_reaches
+from motionreg import MotionDataset, stretchpivot
+from motionreg import model as model_module
+from motionreg.body import load_body
+from motionreg.errors import OutOfRangeWarning, PredictorError, UnreachableTargetError
+from motionreg.model import KernelLocal, MotionModel, Partition
+from motionreg.synth import make_box_lifts
+
+pytestmark = pytest.mark.skipif(not stretchpivot.numba_available(),
+                                reason="numba is not installed: no compiled program")
+
+FORMULA = "stature_m + target_x + target_y + target_z"
+Result = tuple[np.ndarray, np.ndarray, dict[str, Any]]
+
+
+@pytest.fixture(autouse=True)
+def _quiet() -> Iterator[None]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OutOfRangeWarning)
+        yield
+
+
+def _predict(model: MotionModel, table: pd.DataFrame, *, program: bool, backend: str = "auto",
+             **kw: Any) -> Result:
+    old = (model_module._USE_PROGRAM, stretchpivot.DECODE_BACKEND)
+    model_module._USE_PROGRAM = program
+    stretchpivot.DECODE_BACKEND = backend  # type: ignore[assignment]
+    try:
+        return model.predict_positions(table, **kw)
+    finally:
+        model_module._USE_PROGRAM, stretchpivot.DECODE_BACKEND = old
+
+
+def _assert_same(got: Result, ref: Result) -> None:
+    scale = float(np.nanmax(np.abs(ref[0])))
+    assert np.array_equal(np.isnan(got[0]), np.isnan(ref[0]))
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12 * scale)
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-12)
+    np.testing.assert_array_equal(got[2]["n_clamped"], ref[2]["n_clamped"])
+
+
+def _compare(model: MotionModel, table: pd.DataFrame, *, clamped_vs_numpy: bool = True,
+             **kw: Any) -> Result:
+    """Program vs step path (numba chain kernels) vs step path (pure numpy)."""
+    got = _predict(model, table, program=True, **kw)
+    _assert_same(got, _predict(model, table, program=False, **kw))
+    ref = _predict(model, table, program=False, backend="numpy", **kw)
+    if not clamped_vs_numpy:
+        # a chain clamped to full stretch is ill-conditioned (the medial height is a
+        # square root of ~0): the rounding-level difference between the numpy and the
+        # numba decoders (their arctan2, cos, sin come from different libraries) becomes
+        # ~1e-9 m there, between the two step paths alike
+        keep = ref[2]["n_clamped"] == 0
+        assert keep.any()
+        ref = (ref[0][keep], ref[1][keep], {"n_clamped": ref[2]["n_clamped"][keep]})
+        got = (got[0][keep], got[1][keep], {"n_clamped": got[2]["n_clamped"][keep]})
+    _assert_same(got, ref)
+    return got
+
+
+# ------------------------------------------------------------------ upper limb
+@pytest.fixture(scope="module")
+def arms() -> MotionDataset:
+    return make_arm_reaches(n_subjects=6, n_targets=4, n_reps=2, seed=3)
+
+
+@pytest.mark.parametrize("local", [None, Partition("target_z", (-0.08,)),
+                                   KernelLocal(n_centres=3)])
+def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any) -> None:
+    model = MotionModel("upper-limb", formula=FORMULA, local=local).fit(arms, progress=False)
+    assert model._program.ok
+    inputs = model.inputs_from_dataset(arms)
+    for n_frames in (2, 50):
+        for chunk in (64, 7):
+            pos, _, _ = _compare(model, inputs, n_frames=n_frames, chunk_size=chunk)
+            # the exact constraints hold on the compiled path too
+            j = model.body_.markers.index("FTP")
+            np.testing.assert_allclose(pos[:, 0, j], inputs[["start_x", "start_y",
+                                                            "start_z"]].to_numpy(), atol=1e-12)
+            np.testing.assert_allclose(pos[:, -1, j], inputs[["target_x", "target_y",
+                                                             "target_z"]].to_numpy(), atol=1e-12)
+
+
+def test_unreachable_target_same_error(arms: MotionDataset) -> None:
+    model = MotionModel("upper-limb", formula=FORMULA).fit(arms, progress=False)
+    inputs = model.inputs_from_dataset(arms).iloc[:9].copy()
+    inputs.loc[inputs.index[5], "target_y"] = inputs["anchor_y"].iloc[5] + 3.0
+    messages = []
+    for program in (True, False):
+        with pytest.raises(UnreachableTargetError, match="FTP") as err:
+            _predict(model, inputs, program=program, chunk_size=4)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert "(row 1)" in messages[0]  # the row within its chunk, as the reference says
+    # a start out of reach (frame 0) too
+    near = model.inputs_from_dataset(arms).iloc[:3].copy()
+    near["start_x"] = near["anchor_x"] - 2.0
+    texts = []
+    for program in (True, False):
+        with pytest.raises(UnreachableTargetError, match="start") as err:
+            _predict(model, near, program=program)
+        texts.append(str(err.value))
+    assert texts[0] == texts[1]
+
+
+# ------------------------------------------------------------------ box lift
+@pytest.fixture(scope="module")
+def lifts() -> MotionDataset:
+    ds = make_box_lifts(n_subjects=4, n_targets=5, progress=False)
+    assert isinstance(ds, MotionDataset)
+    return ds
+
+
+@pytest.fixture(scope="module")
+def box_models(lifts: MotionDataset) -> dict[str, MotionModel]:
+    return {
+        "global": MotionModel("box-lift-23").fit(lifts, progress=False),
+        # local fits have few motions per region: a smaller formula
+        "partition": MotionModel("box-lift-23", formula="stature_m + target_z",
+                                 local=Partition("shelf_z", (0.8,))).fit(lifts, progress=False),
+        "kernel": MotionModel("box-lift-23", formula="stature_m + target_z",
+                              local=KernelLocal(n_centres=3)).fit(lifts, progress=False),
+    }
+
+
+@pytest.mark.parametrize("which", ["global", "partition", "kernel"])
+def test_box_lift_program_equals_numpy(box_models: dict[str, MotionModel],
+                                       lifts: MotionDataset, which: str) -> None:
+    model = box_models[which]
+    assert model._program.ok
+    inputs = model.inputs_from_dataset(lifts)
+    # all four phases mixed in one table, in random order, cut by chunk boundaries
+    mixed = inputs.sample(frac=1.0, random_state=1).reset_index(drop=True)
+    assert mixed["phase"].iloc[:5].nunique() > 1
+    for n_frames in (2, 50):
+        for chunk in (64, 5):
+            _compare(model, mixed, n_frames=n_frames, chunk_size=chunk)
+
+
+def test_box_lift_given_secondary_ends_and_clamping(box_models: dict[str, MotionModel],
+                                                   lifts: MotionDataset) -> None:
+    model = box_models["global"]
+    inputs = model.inputs_from_dataset(lifts).sample(frac=1.0, random_state=2)
+    inputs = inputs.reset_index(drop=True)
+    # secondary grip ends: given for some rows, NaN (predicted) for others, and far
+    # out of the left arm's reach for a few (the clamped left arm counts frames)
+    rng = np.random.default_rng(0)
+    nan_rows = rng.random(len(inputs)) < 0.3
+    far_rows = rng.random(len(inputs)) < 0.2
+    for a in ("x", "y", "z"):
+        for end in ("start", "target"):
+            col = f"LGRIP_{end}_{a}"
+            v = inputs[col].to_numpy().copy()
+            v[nan_rows] = np.nan
+            inputs[col] = v
+        far = inputs["LGRIP_target_x"].to_numpy()
+        inputs["LGRIP_target_x"] = np.where(far_rows, far - 1.5, far)
+    got = _predict(model, inputs, program=True, n_frames=50, chunk_size=16)
+    assert got[2]["n_clamped"].sum() > 0
+    _compare(model, inputs, clamped_vs_numpy=False, n_frames=50, chunk_size=16)
+    # given secondary starts are met exactly where they are finite
+    secondary = inputs["phase"].isin(["release_return", "reach_back"]).to_numpy()
+    j = model.body_.markers.index("LGRIP")
+    given = inputs[["LGRIP_start_x", "LGRIP_start_y", "LGRIP_start_z"]].to_numpy()
+    ok = secondary & ~nan_rows
+    np.testing.assert_allclose(got[0][ok, 0, j], given[ok], atol=1e-12)
+    # without the columns at all, the secondary ends are predicted (same on both paths)
+    bare = inputs.drop(columns=[c for c in inputs.columns if c.startswith("LGRIP_")])
+    _compare(model, bare, n_frames=2, chunk_size=64)
+
+
+def test_attachment_with_predicted_length(lifts: MotionDataset) -> None:
+    # the built-in attachment takes its length from a column; a body variant predicts it
+    body = load_body("box-lift-23")
+    body = dataclasses.replace(body, attachments=tuple(
+        dataclasses.replace(a, length_column=None) for a in body.attachments))
+    model = MotionModel(body).fit(lifts, progress=False)
+    inputs = model.inputs_from_dataset(lifts).drop(columns=["box_width_m"])
+    _compare(model, inputs.sample(frac=1.0, random_state=3), n_frames=50, chunk_size=9)
+
+
+def test_missing_length_column_same_error(box_models: dict[str, MotionModel],
+                                          lifts: MotionDataset) -> None:
+    model = box_models["global"]
+    inputs = model.inputs_from_dataset(lifts).drop(columns=["box_width_m"])
+    texts = []
+    for program in (True, False):
+        with pytest.raises(PredictorError, match="box_width_m") as err:
+            _predict(model, inputs, program=program)
+        texts.append(str(err.value))
+    assert texts[0] == texts[1]
+    # rows of phases without the attachment do not need the column
+    free = inputs[inputs["phase"].isin(["release_return", "reach_back"])]
+    _compare(model, free, n_frames=2)
+
+
+def test_program_codes_match_the_kernel(box_models: dict[str, MotionModel]) -> None:
+    from motionreg import _kernels
+
+    assert model_module._OP == {
+        "anchor_fixed": _kernels.OP_ANCHOR_FIXED, "anchor_cartesian": _kernels.OP_ANCHOR_CARTESIAN,
+        "primary": _kernels.OP_PRIMARY, "trajectory": _kernels.OP_TRAJECTORY,
+        "cartesian": _kernels.OP_CARTESIAN, "attachment": _kernels.OP_ATTACHMENT,
+        "chain": _kernels.OP_CHAIN, "open": _kernels.OP_OPEN}
+    assert (model_module._PROG_STEP, model_module._PROG_C0, model_module._PROG_S0,
+            model_module._PROG_EXTRA, model_module._N_PROG) == (
+        _kernels.PROG_STEP, _kernels.PROG_C0, _kernels.PROG_S0, _kernels.PROG_EXTRA,
+        _kernels.N_PROG)
+    model = box_models["global"]
+    ops = model._program.ops
+    assert ops.shape[1] == _kernels.N_PROG
+    # one row per step (an open chain: one per link), chains in the body's order
+    kinds = [s.kind for s in model._order]
+    assert int((ops[:, _kernels.PROG_OP] == _kernels.OP_CHAIN).sum()) == kinds.count("chain")
+    n_open_links = sum(len(s.spec.links) for s in model._order if s.kind == "open")
+    assert int((ops[:, _kernels.PROG_OP] == _kernels.OP_OPEN).sum()) == n_open_links
+    assert np.all(np.diff(ops[:, _kernels.PROG_STEP]) >= 0)
