@@ -764,8 +764,7 @@ class MotionModel:
             raise PredictorError("no rows to predict")
         if n_frames < 2:
             raise PredictorError(f"n_frames must be at least 2, got {n_frames}")
-        wanted = self._input_columns
-        cols = {c: table[c].to_numpy() for c in table.columns if c in wanted}
+        cols = _columns(table, self._input_columns)
         need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
                 "target_x", "target_y", "target_z"]
         missing = [c for c in need if c not in cols]
@@ -1329,6 +1328,24 @@ class _Program:
     u0: FloatArray = dataclass_field(default_factory=lambda: np.zeros(3))
     f0: FloatArray = dataclass_field(default_factory=lambda: np.zeros(3))
     max_links: int = 0
+
+
+def _columns(table: pd.DataFrame, wanted: set[str]) -> dict[str, NDArray[Any]]:
+    """The ``wanted`` columns of ``table`` as arrays (the fast path of small predictions).
+
+    Columns come straight from pandas' column storage (about 10x quicker
+    than ``table[c].to_numpy()`` for a one-row table); extension arrays
+    (e.g. strings) are converted with ``np.asarray``, as ``to_numpy`` does.
+    """
+    out: dict[str, NDArray[Any]] = {}
+    get = getattr(table, "_get_column_array", None)  # pandas' own accessor; fallback below
+    if get is None or not table.columns.is_unique:
+        return {c: table[c].to_numpy() for c in table.columns if c in wanted}
+    for i, c in enumerate(table.columns):
+        if c in wanted:
+            arr = get(i)
+            out[c] = arr if isinstance(arr, np.ndarray) else np.asarray(arr)
+    return out
 
 
 class _Columns(Mapping[str, FloatArray]):
