@@ -341,6 +341,7 @@ def run_demo(
     seed: int = 0,
     rate: float = 50.0,
     progress: bool = True,
+    backend: str = "numpy",
 ) -> DemoResult:
     """Run the demo (see the module docstring) and write its files.
 
@@ -361,11 +362,42 @@ def run_demo(
         Frame rate (Hz) of the requested person's predicted lift.
     progress : bool, default True
         Step messages and progress bars on stderr.
+    backend : {"numpy", "numba", "auto"}, default "numpy"
+        Decoder backend for the demo's predictions (see
+        :data:`motionreg.stretchpivot.DECODE_BACKEND`). The demo predicts a
+        few hundred motions, which numpy does in well under a second, while
+        the compiled kernels cost a one-time compilation of about 40 s after
+        a fresh install; so the demo uses numpy unless told otherwise.
 
     Returns
     -------
     DemoResult
     """
+    from . import stretchpivot
+
+    previous = stretchpivot.DECODE_BACKEND
+    stretchpivot.DECODE_BACKEND = backend  # type: ignore[assignment]
+    try:
+        return _run_demo(out_dir, stature_m=stature_m, age=age, sex=sex, shelf=shelf,
+                         n_subjects=n_subjects, n_targets=n_targets, seed=seed, rate=rate,
+                         progress=progress)
+    finally:
+        stretchpivot.DECODE_BACKEND = previous
+
+
+def _run_demo(
+    out_dir: str | os.PathLike[str],
+    *,
+    stature_m: float,
+    age: float,
+    sex: str,
+    shelf: Sequence[float],
+    n_subjects: int,
+    n_targets: int,
+    seed: int,
+    rate: float,
+    progress: bool,
+) -> DemoResult:
     from .evaluate import evaluate_fitted
     from .model import MotionModel
     from .preprocess import fill_gaps_dataset
