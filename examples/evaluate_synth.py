@@ -80,6 +80,8 @@ def _variants(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
         "least squares": lambda: MotionModel(BODY, robust=None),
         "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
             BODY, shrinkage=0.0),
+        "hand curves polar (the paper's)": lambda: MotionModel(BODY, hand_curves="polar"),
+        "hand curves plane": lambda: MotionModel(BODY, hand_curves="plane"),
         "local: Partition(shelf_z, [0.6, 1.2])": lambda: MotionModel(
             BODY, local=Partition("shelf_z", (0.6, 1.2))),
         "local: KernelLocal(shelf_x/y/z, 3 centres)": lambda: MotionModel(
@@ -106,27 +108,36 @@ def _methods(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
     t0 = time.time()
     methods: dict[str, Callable[[], Any]] = {
         "motionreg (default, shrinkage by inner LOSO)": lambda: MotionModel(BODY),
-        "motionreg, unpenalised (paper)": lambda: MotionModel(BODY, shrinkage=0.0),
+        "motionreg, paper's estimator (unpenalised, polar hand curves)": lambda: MotionModel(
+            BODY, shrinkage=0.0, hand_curves="polar"),
         "mean path shape (formula 1)": lambda: alt.mean_shape_model(BODY),
         "nearest neighbour, retargeted": lambda: alt.NearestNeighbourModel(BODY),
         "Cartesian regression": lambda: alt.CartesianModel(BODY),
         "FK from segment directions": lambda: alt.SegmentDirectionModel(BODY),
         "minimum-jerk line": lambda: alt.MinimumJerkModel(BODY),
     }
-    oracle = ("oracle C(subject) + C(target)", lambda: alt.oracle_model(BODY, ds))
+    # The oracle cannot choose its hand curves by leave-one-subject-out (its C(subject)
+    # cannot predict a held-out subject): both are fitted, the floor is the better.
+    oracles = {
+        "oracle C(subject) + C(target), polar hand curves":
+            lambda: alt.oracle_model(BODY, ds, hand_curves="polar"),
+        "oracle C(subject) + C(target), plane hand curves":
+            lambda: alt.oracle_model(BODY, ds, hand_curves="plane"),
+    }
     cmd = (f"python examples/evaluate_synth.py --n-subjects {args.n_subjects} --n-targets "
            f"{args.n_targets} --seed {args.seed}")
     same: dict[str, EvaluationResult] = {}
-    for name, mk in [*methods.items(), oracle]:
+    for name, mk in [*methods.items(), *oracles.items()]:
         same[name] = fit_and_evaluate(mk, ds, method=name, progress=False)
         print(f"same-data {name}: {time.time() - t0:.0f} s", flush=True)
+    _print_ratios(same, next(iter(methods)), list(oracles))
     loso: dict[str, EvaluationResult] = {}
     for name, mk in methods.items():
         loso[name] = cross_validate(mk, ds, by="subject", n_jobs=args.n_jobs, progress=False,
                                     method=name)
         print(f"loso {name}: {time.time() - t0:.0f} s", flush=True)
     loto: dict[str, EvaluationResult] = {}
-    for name in ("motionreg (Huber, 8 B-splines)", "mean path shape (formula 1)"):
+    for name in ("motionreg (default, shrinkage by inner LOSO)", "mean path shape (formula 1)"):
         loto[name] = cross_validate(methods[name], ds, by="target", n_jobs=args.n_jobs,
                                     progress=False, method=name)
         print(f"loto {name}: {time.time() - t0:.0f} s", flush=True)
@@ -142,6 +153,15 @@ def _methods(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
             print(f"  {name}: endpoint median {r.extra.get('endpoint_error_median_m')}, "
                   f"unreachable {r.extra.get('n_unreachable')}, out-of-range warnings "
                   f"{r.extra.get('n_out_of_range_warnings')}")
+
+
+def _print_ratios(same: dict[str, EvaluationResult], model: str, oracles: list[str]) -> None:
+    """Model / oracle per marker (same data), the oracle's better hand curves per marker."""
+    markers = [m for m in same[model].summary.index if m != "all"] + ["all"]
+    ratios = {m: same[model].median(m) / min(same[o].median(m) for o in oracles)
+              for m in markers}
+    print("model / oracle (same data): "
+          + ", ".join(f"{m} {r:.2f}" for m, r in ratios.items()))
 
 
 if __name__ == "__main__":

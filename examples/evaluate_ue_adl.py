@@ -50,18 +50,28 @@ def main() -> None:
 
     methods: dict[str, Callable[[], Any]] = {
         "motionreg (default, shrinkage by inner LOSO)": lambda: MotionModel(BODY),
-        "motionreg, unpenalised (paper)": lambda: MotionModel(BODY, shrinkage=0.0),
+        "motionreg, paper's estimator (unpenalised, polar hand curves)": lambda: MotionModel(
+            BODY, shrinkage=0.0, hand_curves="polar"),
         "mean path shape (formula 1)": lambda: alt.mean_shape_model(BODY),
         "nearest neighbour, retargeted": lambda: alt.NearestNeighbourModel(BODY),
         "Cartesian regression": lambda: alt.CartesianModel(BODY),
         "FK from segment directions": lambda: alt.SegmentDirectionModel(BODY),
         "minimum-jerk line": lambda: alt.MinimumJerkModel(BODY),
     }
-    oracle = ("oracle C(subject) per (task, hand)", lambda: alt.oracle_model(BODY, ds))
+    # The oracle cannot choose its hand curves by leave-one-subject-out (its C(subject)
+    # cannot predict a held-out subject): both are fitted, the floor is the better.
+    oracles = {
+        "oracle C(subject) per (task, hand), polar hand curves":
+            lambda: alt.oracle_model(BODY, ds, hand_curves="polar"),
+        "oracle C(subject) per (task, hand), plane hand curves":
+            lambda: alt.oracle_model(BODY, ds, hand_curves="plane"),
+    }
+    oracle = next(iter(oracles.items()))
 
     same: dict[str, EvaluationResult] = {}
-    for name, mk in [*methods.items(), oracle]:
+    for name, mk in [*methods.items(), *oracles.items()]:
         same[name] = fit_and_evaluate(mk, ds, method=name, progress=False)
+    _print_ratios(same, next(iter(methods)), list(oracles))
     loso: dict[str, EvaluationResult] = {}
     for name, mk in methods.items():
         loso[name] = cross_validate(mk, ds, by="subject", n_jobs=args.n_jobs, progress=False,
@@ -84,6 +94,8 @@ def main() -> None:
             "Huber, column weights (default)": lambda: MotionModel(BODY),
             "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
                 BODY, shrinkage=0.0),
+            "hand curves polar (the paper's)": lambda: MotionModel(BODY, hand_curves="polar"),
+            "hand curves plane": lambda: MotionModel(BODY, hand_curves="plane"),
             "least squares": lambda: MotionModel(BODY, robust=None),
             "Huber, row weights": lambda: MotionModel(BODY, unit="row"),
             "n_basis 6": lambda: MotionModel(BODY, n_basis=6),
@@ -113,6 +125,15 @@ def main() -> None:
         print("\n## UE-ADL, model choices, leave-one-subject-out\n")
         print(results_table(var))
     print(f"\ndone in {time.time() - t0:.0f} s; reports in {out}")
+
+
+def _print_ratios(same: dict[str, EvaluationResult], model: str, oracles: list[str]) -> None:
+    """Model / oracle per marker (same data), the oracle's better hand curves per marker."""
+    markers = [m for m in same[model].summary.index if m != "all"] + ["all"]
+    ratios = {m: same[model].median(m) / min(same[o].median(m) for o in oracles)
+              for m in markers}
+    print("model / oracle (same data): "
+          + ", ".join(f"{m} {r:.2f}" for m, r in ratios.items()))
 
 
 if __name__ == "__main__":

@@ -256,7 +256,9 @@ def test_plot_commands_write_figures(model_file: Path, lifts: Path, tmp_path: Pa
                                     capsys: pytest.CaptureFixture[str]) -> None:
     code, listing, _ = in_process(capsys, "plot", "beta", str(model_file), "--list")
     assert code == 0
-    assert "group to_shelf" in listing and "stature_m" in listing and "RGRIP.r" in listing
+    assert "group to_shelf" in listing and "stature_m" in listing and "RGRIP.v" in listing
+    # the hand's radial curves: r, cos, sin ("polar") or x1, x2 ("plane"), as chosen per group
+    assert "RGRIP.r" in listing or "RGRIP.x1" in listing
     jobs = {
         "fig1.png": ["plot", "curves", str(lifts), "--select", "target=2", "--select",
                      "phase=to_shelf"],

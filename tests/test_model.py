@@ -186,9 +186,10 @@ def test_local_models_exact_and_continuous(arms: MotionDataset, local: object) -
 def test_shrinkage_limit_is_the_mean_shape_model(arms: MotionDataset) -> None:
     """Huge ridge shrinkage of the curve slopes equals the intercept-only model's curves."""
     inputs = None
-    big = MotionModel("upper-limb", formula=FORMULA, shrinkage=1e12, robust=None).fit(
+    big = MotionModel("upper-limb", formula=FORMULA, shrinkage=1e12, robust=None,
+                      hand_curves="polar").fit(arms, progress=False)
+    mean = MotionModel("upper-limb", formula="1", robust=None, hand_curves="polar").fit(
         arms, progress=False)
-    mean = MotionModel("upper-limb", formula="1", robust=None).fit(arms, progress=False)
     inputs = big.inputs_from_dataset(arms).iloc[:5]
     gk = big.groups_[0]
     cb, sb = big._group_coefficients("|".join(gk), {c: inputs[c].to_numpy()

@@ -35,7 +35,13 @@ from numpy.typing import NDArray
 
 from .body import BodySpec, load_body
 from .design import Design
-from .errors import DatasetError, NotFittedError, PredictorError, SpecError
+from .errors import (
+    DatasetError,
+    InsufficientDataError,
+    NotFittedError,
+    PredictorError,
+    SpecError,
+)
 from .model import MotionModel, _loso_ridge_alpha
 from .motion import MotionDataset
 from .regression import FunctionalRegression, fit_huber
@@ -201,12 +207,19 @@ def _ends(table: pd.DataFrame) -> tuple[FloatArray, FloatArray, FloatArray]:
 
 
 class _CurveModel:
-    """Shared machinery: curves per motion -> FunctionalRegression per group -> decode."""
+    """Shared machinery: curves per motion -> FunctionalRegression per group -> decode.
+
+    Gaps in the body's markers up to ``max_gap`` seconds are filled by cubic
+    spline before fitting and motions with longer gaps are dropped (listed in
+    ``dropped_``), as :class:`~motionreg.model.MotionModel` does.
+    """
 
     def __init__(self, body: str | os.PathLike[str] | BodySpec = "box-lift-23", *,
                  formula: str | None = None, n_basis: int = 8, robust: str | None = "huber",
-                 length_formula: str = "stature_m", shrinkage: float | str = "cv") -> None:
+                 length_formula: str = "stature_m", shrinkage: float | str = "cv",
+                 max_gap: float | None = 0.1) -> None:
         self.shrinkage = shrinkage
+        self.max_gap = max_gap
         self.body = body
         self.formula = formula
         self.n_basis = n_basis
@@ -239,6 +252,16 @@ class _CurveModel:
         self.links_ = list(body.links)
         mk = list(body.markers)
         ia, ip = mk.index(body.anchor), mk.index(body.primary)
+        self.dropped_: list[tuple[str, str]] = []
+        if self.max_gap is not None:
+            # the same gap handling as MotionModel: short gaps filled, long ones dropped
+            from .preprocess import fill_gaps_dataset
+
+            dataset, self.dropped_ = fill_gaps_dataset(dataset, max_gap=self.max_gap,
+                                                       markers=mk)
+            if len(dataset) == 0:
+                raise InsufficientDataError("every motion has gaps longer than max_gap="
+                                            f"{self.max_gap} s; nothing left to fit")
         table = dataset.table()
         n = len(dataset)
         pos = []

@@ -245,8 +245,32 @@ class BSplineBasis:
                 f"expected at least {m} (the number of basis functions); "
                 f"{few.size} curve(s) have too few"
             )
-        for start in range(0, n_curves, _CHUNK):
-            sl = slice(start, min(start + _CHUNK, n_curves))
+        todo = np.arange(n_curves)
+        if t2 is not None and len(batch) >= 2 and batch[-1] > 1:
+            # Curves of one motion (the last batch axis) usually share their times and
+            # gaps: one QR per motion serves them all.
+            k = batch[-1]
+            obs3 = observed.reshape(-1, k, n_pts)
+            t3 = t2.reshape(-1, k, n_pts)
+            t_first = np.where(obs3[:, :1], t3[:, :1], 0.0)
+            same = ((obs3 == obs3[:, :1]).all(axis=(1, 2))
+                    & (np.where(obs3, t3, 0.0) == t_first).all(axis=(1, 2)))
+            groups = np.flatnonzero(same)
+            y3 = y2.reshape(-1, k, n_pts)
+            for start in range(0, groups.size, _CHUNK):
+                g = groups[start:start + _CHUNK]
+                obs = obs3[g, 0]
+                tc = np.where(obs, t3[g, 0], self.domain[0])
+                a = self.evaluate(tc.ravel()).reshape(g.size, n_pts, m)
+                a *= obs[:, :, None]
+                b = np.where(obs[:, None, :], y3[g], 0.0)  # (g, k, n_pts)
+                q, r = np.linalg.qr(a)
+                self._check_rank(r, g * k, batch, n_pts)
+                qtb = np.einsum("cnm,ckn->cmk", q, b)
+                out.reshape(-1, k, m)[g] = np.linalg.solve(r, qtb).transpose(0, 2, 1)
+            todo = (np.flatnonzero(~same)[:, None] * k + np.arange(k)[None, :]).ravel()
+        for start in range(0, todo.size, _CHUNK):
+            sl = todo[start:start + _CHUNK]
             obs = observed[sl]
             if t2 is None:
                 a = psi[None, :, :] * obs[:, :, None]
@@ -256,7 +280,7 @@ class BSplineBasis:
                 a *= obs[:, :, None]
             b = np.where(obs, y2[sl], 0.0)
             q, r = np.linalg.qr(a)
-            self._check_rank(r, np.arange(sl.start, sl.stop), batch, n_pts)
+            self._check_rank(r, sl, batch, n_pts)
             qtb = np.einsum("cnm,cn->cm", q, b)
             out[sl] = np.linalg.solve(r, qtb[:, :, None])[:, :, 0]
         return out.reshape((*batch, m))

@@ -719,7 +719,9 @@ def _parser() -> _Parser:
                      "--anchor 0 0 0 --start 0.25 0.3 0.9 --target 0.2 0.5 1.4 -o mean.png")
     q.add_argument("model", metavar="MODEL", help="model file")
     _point_options(q)
-    q.add_argument("--curve", default=None, help="response curve (default RGRIP.r / FTP.r)")
+    q.add_argument("--curve", default=None,
+                   help="response curve (default the primary's radial deviation: RGRIP.r, "
+                        "or RGRIP.x1 for 'plane' hand curves)")
     q.add_argument("--alpha", type=float, default=0.05)
     q.add_argument("--prediction", action="store_true",
                    help="prediction band of a new curve instead of the mean's confidence band")

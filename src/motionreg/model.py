@@ -4,9 +4,12 @@
 every motion of a dataset into curves, following the body specification
 (:mod:`motionreg.body`):
 
-- the primary end effector's path as axial velocity, radial deviation and
-  the cosine and sine of the angle around the start-target axis
-  (:mod:`motionreg.trajectory`);
+- the primary end effector's path as axial velocity and its radial
+  deviation around the start-target axis (:mod:`motionreg.trajectory`),
+  the deviation either as its two components ``x1 = r cos(phi)``,
+  ``x2 = r sin(phi)`` in the plane across the axis (``hand_curves="plane"``,
+  the default) or, as in the paper, as ``r`` and the cosine and sine of the
+  angle ``phi`` (``hand_curves="polar"``);
 - every closed chain in stretch pivot coordinates, stretch values as
   ``logit(q)`` and pivot normals as three numbers (:mod:`motionreg.stretchpivot`);
 - Cartesian offsets, attachment directions, secondary paths and open-chain
@@ -69,7 +72,13 @@ from .errors import (
 )
 from .io import atomic_path
 from .motion import Motion, MotionDataset
-from .regression import FunctionalRegression, fit_huber, fit_least_squares, ridge_penalty
+from .regression import (
+    FunctionalRegression,
+    fit_huber,
+    fit_least_squares,
+    huber_irls,
+    ridge_penalty,
+)
 from .stretchpivot import Chain, expit, logit
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "KernelLocal", "MotionModel", "Partition"]
@@ -78,7 +87,9 @@ FloatArray = NDArray[np.float64]
 
 #: Name and version written into every saved model file.
 FORMAT_NAME = "motionreg-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this release reads (1: before "plane" hand curves; its models are "polar").
+READABLE_VERSIONS = (1, 2)
 
 DEFAULT_FORMULA = (
     "stature_m + start_x + start_y + start_z + target_x + target_y + target_z"
@@ -88,6 +99,9 @@ SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1
 
 DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
 _TRAJ = ("v", "r", "cos", "sin")
+#: Regressed hand-path curves of each ``hand_curves`` choice (the decoder always reads _TRAJ).
+_HAND_CURVES = {"polar": (("v", "r", "cos", "sin"), (True, True, False, False)),
+                "plane": (("v", "x1", "x2"), (True, True, True))}
 #: Decode predictions with the compiled whole-body program (one numba kernel per
 #: chunk) when the decode backend (``stretchpivot.DECODE_BACKEND``) allows numba;
 #: False: always the step-by-step numpy path (the reference).
@@ -222,9 +236,10 @@ def _group_key(body: BodySpec, row: Mapping[str, Any]) -> tuple[str, ...]:
     return tuple(str(row[c]) for c in body.group_by)
 
 
-def _response_names(body: BodySpec, steps: Sequence[Step],
-                    chains: Mapping[str, Chain]) -> tuple[list[str], list[bool], list[str]]:
+def _response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, Chain],
+                    hand_curves: str = "polar") -> tuple[list[str], list[bool], list[str]]:
     """Curve responses (with drop_ends flags) and scalar responses of one plan."""
+    hand_names, hand_drop = _HAND_CURVES[hand_curves]
     curves: list[str] = []
     drop: list[bool] = []
     scalars: list[str] = ["log_duration"]
@@ -235,8 +250,8 @@ def _response_names(body: BodySpec, steps: Sequence[Step],
                 drop += [False] * 3
         elif s.kind in ("primary", "trajectory"):
             m = body.primary if s.kind == "primary" else s.spec.marker
-            curves += [f"{m}.{c}" for c in _TRAJ]
-            drop += [True, True, False, False]
+            curves += [f"{m}.{c}" for c in hand_names]
+            drop += list(hand_drop)
             if s.kind == "trajectory":
                 scalars += [f"{m}.{end}_d{a}" for end in ("start", "end") for a in _XYZ]
         elif s.kind == "cartesian":
@@ -309,6 +324,23 @@ class MotionModel:
         by cubic spline before fitting; motions with longer gaps are dropped
         (listed in ``dropped_``, each logged). None: no filling (motions
         must then have enough observed frames for every curve).
+    hand_curves : {"cv", "plane", "polar"}, default "cv"
+        How the radial deviation of each modelled hand path is regressed
+        (the axial velocity ``v`` is regressed in both). ``"polar"`` (the
+        paper): ``r`` (zero at the ends), ``cos(phi)`` and ``sin(phi)``, each
+        regressed on its own. ``"plane"``: its two components
+        ``x1 = r cos(phi)`` and ``x2 = r sin(phi)`` across the start-target
+        axis, both zero at the ends. The two describe the same path; they
+        differ in what a regression averages: "plane" averages offset
+        vectors (the least-squares prediction of the offset, pulled towards
+        the straight line where the angle scatters, as it does where ``r``
+        is small and at the ends, where ``phi`` is undefined), "polar"
+        averages radius and angle apart (keeps the bulge of a path whose
+        angle varies systematically). ``"cv"``: per group (and region), the
+        one whose hand paths predict better in leave-one-subject-out
+        cross-validation within the training data (median over motions of
+        the time-averaged hand distance; ties to "polar"); the choices are in
+        ``hand_curves_``.
 
     Attributes (after fit)
     ----------------------
@@ -336,7 +368,9 @@ class MotionModel:
         eps: float = 1e-4,
         shrinkage: float | str = "cv",
         max_gap: float | None = 0.1,
+        hand_curves: str = "cv",
     ) -> None:
+        self.hand_curves = hand_curves
         self.body = body
         self.formula = formula
         self.n_basis = n_basis
@@ -369,6 +403,17 @@ class MotionModel:
             A group (or region) with too few motions for its predictors.
         """
         body = self._resolve_body()
+        if self.shrinkage != "cv":
+            try:
+                bad = not float(self.shrinkage) >= 0
+            except (TypeError, ValueError):
+                bad = True
+            if bad:
+                raise PredictorError(f"shrinkage must be a number >= 0 or 'cv', got "
+                                     f"{self.shrinkage!r}")
+        if self.hand_curves not in (*_HAND_CURVES, "cv"):
+            raise PredictorError(f"hand_curves must be one of {sorted(_HAND_CURVES)} or 'cv', "
+                                 f"got {self.hand_curves!r}")
         self.body_ = body
         self.formula_ = self.formula or DEFAULT_FORMULA
         chains = self._chains()
@@ -399,17 +444,20 @@ class MotionModel:
         sub_table = dataset.subjects.set_index("subject").loc[subjects].reset_index()
         self.length_design_ = Design.from_formula(self.length_formula, sub_table)
         xl = self.length_design_.transform(sub_table)
-        if xl.shape[0] <= xl.shape[1]:
+        if xl.shape[0] < xl.shape[1]:
             raise InsufficientDataError(
                 f"segment lengths: {xl.shape[0]} subjects for {xl.shape[1]} predictors "
-                f"({self.length_formula!r}); need more subjects than predictors")
-        self.length_coef_ = (fit_huber(xl, nominal) if self.robust == "huber"
+                f"({self.length_formula!r}); need at least as many subjects as predictors")
+        # As many subjects as predictors (e.g. "C(subject)"): the exact fit; robust
+        # weights need residual degrees of freedom.
+        self.length_coef_ = (fit_huber(xl, nominal)
+                             if self.robust == "huber" and xl.shape[0] > xl.shape[1]
                              else np.linalg.lstsq(xl, nominal, rcond=None)[0])
         pos_of = {s: k for k, s in enumerate(subjects)}
         per_motion_nominal = nominal[[pos_of[s] for s in subj]]
         # Encode every motion.
         enc = _encode_dataset(body, chains, dataset, idx, links, per_motion_nominal, self.eps,
-                              progress=progress)
+                              progress=progress, hand_curves="both")
         self.n_clipped_ = enc.n_clipped
         predictors = _with_derived(table, enc.anchor0, enc.start, enc.end)
         # Group by the body's group columns.
@@ -417,6 +465,7 @@ class MotionModel:
             if body.group_by else [()] * len(predictors)
         self.groups_ = sorted(set(keys))
         self.shrinkage_: dict[str, dict[str, float]] = {}
+        self.hand_curves_: dict[str, str] = {}
         self.submodels_: dict[str, list[_SubModel]] = {}
         self.centres_: dict[str, FloatArray] = {}
         self.bandwidth_: dict[str, float] = {}
@@ -424,12 +473,19 @@ class MotionModel:
         for g in track(self.groups_, "Fitting groups", enabled=progress):
             rows = np.flatnonzero([k == g for k in keys])
             plan = body.plan(dict(zip(body.group_by, g, strict=True)))
-            names, drop, scalars = _response_names(body, plan, chains)
-            curves_list = [np.stack([enc.curves[i][n] for n in names]) for i in rows]
             t_list = [enc.t[i] for i in rows]
-            scal = np.array([[enc.scalars[i].get(n, np.nan) for n in scalars] for i in rows])
             tab = predictors.iloc[rows].reset_index(drop=True)
             gk = "|".join(g)
+            mode = self.hand_curves
+            if mode == "cv":
+                paths = [dataset.motions[i].positions[:, idx[i][list(body.markers).index(
+                    body.primary)]] for i in rows]
+                mode = self._choose_hand_curves(tab, [enc.curves[i] for i in rows], t_list,
+                                                paths, f"group {gk or '(all)'}")
+            self.hand_curves_[gk] = mode
+            names, drop, scalars = _response_names(body, plan, chains, mode)
+            curves_list = [np.stack([enc.curves[i][n] for n in names]) for i in rows]
+            scal = np.array([[enc.scalars[i].get(n, np.nan) for n in scalars] for i in rows])
             subs, centres, h = self._fit_group(tab, names, drop, scalars, curves_list, t_list,
                                                scal, gk)
             self.submodels_[gk] = subs
@@ -525,6 +581,76 @@ class MotionModel:
             for j in range(n_s)]
         return curve_alpha, scalar_alpha
 
+    def _choose_hand_curves(self, tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArray]],
+                            ts: Sequence[FloatArray], paths: Sequence[FloatArray],
+                            where: str) -> str:
+        """``"plane"`` or ``"polar"``: the better hand model by inner leave-one-subject-out.
+
+        For each choice, the primary hand's curves are fitted (the model's
+        formula, robustness and, for ``shrinkage="cv"``, ridge alphas chosen
+        on the training rows) without each subject in turn; the held-out
+        paths are decoded from their own start and target and scored by the
+        time-averaged distance to the observed path. The median over motions
+        decides; ties (and fewer than 3 subjects) go to "polar", the paper's.
+        """
+        subjects = tab["subject"].astype(str).to_numpy()
+        uniq = np.unique(subjects)
+        if uniq.size < 3:
+            return "polar"
+        body = self.body_
+        m = body.primary
+        x = Design.from_formula(self.formula_, tab).transform(tab)
+        # held-out motions decoded in batches of one frame count (shared normalised times)
+        nf = np.array([t.size for t in ts])
+        score: dict[str, float] = {}
+        for mode in ("polar", "plane"):
+            hand_names, hand_drop = _HAND_CURVES[mode]
+            cs = [np.stack([c[f"{m}.{k}"] for k in hand_names]) for c in curves]
+            probe = FunctionalRegression(self.formula_, n_basis=self.n_basis,
+                                         drop_ends=list(hand_drop))
+            try:
+                y, bases, slices = probe._coefficients(cs, list(ts), len(tab))
+            except InsufficientDataError as exc:
+                raise InsufficientDataError(f"{where}: {exc}") from None
+            alphas = (_loso_ridge_alpha(x, y, subjects, slices) if self.shrinkage == "cv"
+                      else [float(self.shrinkage)] * len(slices))
+            errs: list[FloatArray] = []
+            for sj in uniq:
+                tr, te = subjects != sj, subjects == sj
+                if tr.sum() <= x.shape[1] + 1:
+                    return "polar"
+                pen = np.zeros((y.shape[1], x.shape[1]))
+                unit_pen = ridge_penalty(x[tr], 1.0)
+                for a_k, sl in zip(alphas, slices, strict=True):
+                    pen[sl] = a_k * unit_pen
+                try:
+                    coef = (huber_irls(x[tr], y[tr], unit=self.unit,  # type: ignore[arg-type]
+                                       groups=slices, penalty=pen).coef
+                            if self.robust == "huber"
+                            else fit_least_squares(x[tr], y[tr], penalty=pen))
+                except InsufficientDataError:
+                    # a held-out subject takes a level with it (e.g. the oracle's
+                    # C(subject)): no leave-one-subject-out score; the paper's choice
+                    return "polar"
+                yhat = x[te] @ coef
+                rows_te = np.flatnonzero(te)
+                for n_fr in np.unique(nf[rows_te]):
+                    sel = rows_te[nf[rows_te] == n_fr]
+                    tt = ts[int(sel[0])]
+                    yk = yhat[np.searchsorted(rows_te, sel)]
+                    c = np.stack([yk[:, sl] @ b.evaluate(tt).T
+                                  for sl, b in zip(slices, bases, strict=True)], axis=1)
+                    if mode == "plane":
+                        c = np.stack([c[:, 0], np.hypot(c[:, 1], c[:, 2]), c[:, 1], c[:, 2]],
+                                     axis=1)
+                    obs = np.stack([paths[int(i)] for i in sel])  # (b, n_fr, 3)
+                    pred = trajectory.decode(c, obs[:, 0], obs[:, -1], t=tt, up=body.up,
+                                             forward=body.forward, backend="numpy")
+                    d = np.linalg.norm(pred - obs, axis=-1)
+                    errs.append(np.nanmean(d, axis=1))
+            score[mode] = float(np.nanmedian(np.concatenate(errs)))
+        return "plane" if score["plane"] < score["polar"] else "polar"
+
     def _fit_group(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
                    scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
                    scal: FloatArray, gk: str
@@ -617,6 +743,15 @@ class MotionModel:
             self._scalar_slots[gk] = np.array(
                 [self._scalar_index.setdefault(nm, len(self._scalar_index))
                  for nm in subs[0].scalar_names], dtype=np.intp)
+        # groups with "plane" hand curves: the decoder's r, cos, sin slots, from x1, x2
+        self._plane_slots: dict[str, list[tuple[int, int, int, int, int]]] = {}
+        ci = self._curve_index
+        for gk, subs in self.submodels_.items():
+            for m in [self.body_.primary, *(t.marker for t in self.body_.trajectories)]:
+                if f"{m}.x1" in subs[0].curve_names:
+                    r, c, s_ = (ci.setdefault(f"{m}.{k}", len(ci)) for k in ("r", "cos", "sin"))
+                    self._plane_slots.setdefault(gk, []).append(
+                        (ci[f"{m}.x1"], ci[f"{m}.x2"], r, c, s_))
         self.__dict__.pop("_psi_cache", None)
         self._program = self._compile_program()
         # the input columns prediction reads (others in a table are ignored)
@@ -851,6 +986,12 @@ class MotionModel:
                     c_all[:, slots] = block
                 else:
                     c_all[rows[:, None], slots[None, :]] = block
+            for x1, x2, r, c, s_ in self._plane_slots.get(gk, ()):
+                # phi = atan2(x2, x1), r = hypot: the decoder's radial offset is x1 a1 + x2 a2
+                rs: Any = slice(None) if whole else rows
+                c_all[rs, c] = c_all[rs, x1]
+                c_all[rs, s_] = c_all[rs, x2]
+                c_all[rs, r] = np.hypot(c_all[rs, x1], c_all[rs, x2])
             slots_s = self._scalar_slots[gk]
             if whole:
                 s_all[:, slots_s] = scal
@@ -1200,7 +1341,8 @@ class MotionModel:
                         "robust": self.robust, "unit": self.unit,
                         "local": None if self.local is None else self.local.to_dict(),
                         "length_formula": self.length_formula, "eps": self.eps,
-                        "max_gap": self.max_gap, "shrinkage": self.shrinkage},
+                        "max_gap": self.max_gap, "shrinkage": self.shrinkage,
+                        "hand_curves": self.hand_curves},
             "length_design": self.length_design_.to_dict(),
             "link_keys": self.link_keys_,
             "groups": groups,
@@ -1208,6 +1350,7 @@ class MotionModel:
             "ranges": self.ranges_,
             "n_motions": self.n_motions_,
             "n_clipped": self.n_clipped_,
+            "hand_curves": self.hand_curves_,
             "checksums": {k: _digest(v) for k, v in arrays.items()},
         }
         buf = _io.BytesIO()
@@ -1247,9 +1390,9 @@ class MotionModel:
         if header.get("format") != FORMAT_NAME:
             raise ModelFileError(f"expected format {FORMAT_NAME!r}, found "
                                  f"{header.get('format')!r}", path=p, field="format")
-        if header.get("version") != FORMAT_VERSION:
+        if header.get("version") not in READABLE_VERSIONS:
             raise ModelFileError(f"unknown model file version {header.get('version')!r}; this "
-                                 f"motionreg reads version {FORMAT_VERSION}", path=p,
+                                 f"motionreg reads versions {list(READABLE_VERSIONS)}", path=p,
                                  field="version")
         sums = header.get("checksums", {})
         if set(sums) != set(files):
@@ -1266,7 +1409,8 @@ class MotionModel:
                         robust=opts["robust"], unit=opts["unit"],
                         local=_local_from_dict(opts["local"]),
                         length_formula=opts["length_formula"], eps=float(opts["eps"]),
-                        max_gap=opts.get("max_gap"), shrinkage=opts.get("shrinkage", 0.0))
+                        max_gap=opts.get("max_gap"), shrinkage=opts.get("shrinkage", 0.0),
+                        hand_curves=opts.get("hand_curves", "polar"))
             model.body_ = body
             model.formula_ = opts["formula"]
             model.chains_ = model._chains()
@@ -1277,6 +1421,8 @@ class MotionModel:
             model.ranges_ = {k: (float(v[0]), float(v[1])) for k, v in header["ranges"].items()}
             model.n_motions_ = int(header["n_motions"])
             model.n_clipped_ = int(header["n_clipped"])
+            model.hand_curves_ = {str(k): str(v) for k, v in
+                                  header.get("hand_curves", {}).items()}
             model.submodels_, model.centres_, model.bandwidth_ = {}, {}, {}
             for gk, g in header["groups"].items():
                 subs = []
@@ -1473,7 +1619,8 @@ class _Encoded:
 
 def _encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionDataset,
                     idx: Sequence[Sequence[int]], links: Sequence[tuple[str, str]],
-                    nominal: FloatArray, eps: float, *, progress: bool) -> _Encoded:
+                    nominal: FloatArray, eps: float, *, progress: bool,
+                    hand_curves: str = "polar") -> _Encoded:
     """Encode every motion into named curves, batched by frame count (no loop over frames)."""
     n = len(dataset)
     table = dataset.table()
@@ -1516,8 +1663,13 @@ def _encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: Motion
                 mk = body.primary if s.kind == "primary" else s.spec.marker
                 path = p[:, :, midx[mk]]
                 c = _traj_encode(path, tt, body)
-                for j, k in enumerate(_TRAJ):
-                    out[f"{mk}.{k}"] = c[:, j]
+                if hand_curves != "plane":
+                    for j, k in enumerate(_TRAJ):
+                        out[f"{mk}.{k}"] = c[:, j]
+                if hand_curves != "polar":
+                    out[f"{mk}.v"] = c[:, 0]
+                    out[f"{mk}.x1"] = c[:, 1] * c[:, 2]
+                    out[f"{mk}.x2"] = c[:, 1] * c[:, 3]
                 if s.kind == "trajectory":
                     ref = p[:, :, midx[s.spec.relative_to]]
                     for end_name, fr in (("start", 0), ("end", -1)):

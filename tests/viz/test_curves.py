@@ -114,7 +114,8 @@ def test_plot_path_curves_draws_one_line_per_motion(reaches: MotionDataset,
 @pytest.fixture(scope="module")
 def arm_model() -> tuple[MotionModel, MotionDataset]:
     ds = make_arm_reaches(n_subjects=6, n_targets=4, n_reps=2, seed=3)
-    return MotionModel("upper-limb", formula=FORMULA).fit(ds, progress=False), ds
+    return MotionModel("upper-limb", formula=FORMULA, hand_curves="polar").fit(
+        ds, progress=False), ds
 
 
 def test_beta_curves_are_the_regression_beta_with_t_bands(

@@ -248,7 +248,9 @@ def _regression(model: MotionModel, gk: str, region: int = 0) -> FunctionalRegre
 def _curve_index(model: MotionModel, gk: str, curve: str | None) -> tuple[int, str]:
     names = model.submodels_[gk][0].curve_names
     if curve is None:
-        curve = f"{model.body_.primary}.r"
+        # the primary's radial deviation: r ("polar" hand curves) or its first component x1
+        m = model.body_.primary
+        curve = f"{m}.r" if f"{m}.r" in names else f"{m}.x1"
     if curve not in names:
         raise SpecError(f"group {gk!r} has no curve {curve!r}; curves: {names}")
     return names.index(curve), curve
