@@ -753,6 +753,11 @@ class MotionModel:
                     self._plane_slots.setdefault(gk, []).append(
                         (ci[f"{m}.x1"], ci[f"{m}.x2"], r, c, s_))
         self.__dict__.pop("_psi_cache", None)
+        self.__dict__.pop("_map_cache", None)
+        # every group with the same design: one design matrix per prediction chunk
+        designs = {json.dumps(subs[0].reg.design_.to_dict(), sort_keys=True, default=str)
+                   for subs in self.submodels_.values()}
+        self._shared_design = len(designs) == 1
         self._program = self._compile_program()
         # the input columns prediction reads (others in a table are ignored)
         wanted = {f"{p}_{a}" for p in ("anchor", "start", "target") for a in _XYZ}
@@ -973,19 +978,39 @@ class MotionModel:
         s_all = np.empty((n, len(sidx)))
         rows_of: dict[str, NDArray[np.intp]] = {}
         present = np.unique(gidx)
+        # the fast path needs the linear coefficients of _group_coefficients (a subclass
+        # such as the nearest-neighbour retrieval replaces them)
+        linear = (self.local is None
+                  and type(self)._group_coefficients is MotionModel._group_coefficients)
+        maps = self._curve_maps(n_t, psis) if linear else None
+        x_shared: FloatArray | None = None
         for g in present:
             gk = groups[int(g)]
             rows = np.flatnonzero(gidx == g)
             rows_of[gk] = rows
             whole = rows.size == n
-            sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
-            coefs, scal = self._group_coefficients(gk, sub_cols)
-            for (basis, sel_cols, slots) in self._curve_blocks[gk]:
-                block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
+            if maps is not None:
+                # one product per group: design rows x (coefficients . basis) in c_all's slots
+                if self._shared_design and x_shared is None:
+                    x_shared = self._design_rows(gk, derived)
+                x = (x_shared if whole else x_shared[rows]) if x_shared is not None else \
+                    self._design_rows(gk, derived if whole else
+                                      {k: v[rows] for k, v in derived.items()})
+                block = (x @ maps[gk]).reshape(rows.size, len(cidx), n_t)
                 if whole:
-                    c_all[:, slots] = block
+                    c_all[:] = block
                 else:
-                    c_all[rows[:, None], slots[None, :]] = block
+                    c_all[rows] = block
+                scal = x @ self.submodels_[gk][0].scalar_coef
+            else:
+                sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
+                coefs, scal = self._group_coefficients(gk, sub_cols)
+                for (basis, sel_cols, slots) in self._curve_blocks[gk]:
+                    block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
+                    if whole:
+                        c_all[:, slots] = block
+                    else:
+                        c_all[rows[:, None], slots[None, :]] = block
             for x1, x2, r, c, s_ in self._plane_slots.get(gk, ()):
                 # phi = atan2(x2, x1), r = hypot: the decoder's radial offset is x1 a1 + x2 a2
                 rs: Any = slice(None) if whole else rows
@@ -1026,14 +1051,41 @@ class MotionModel:
             self._decode_step(st, sel, pos, midx, curves, scalars, length_of, cols, anchor,
                               start, target, t, n_clamped)
 
+    def _curve_maps(self, n_t: int, psis: Mapping[BSplineBasis, FloatArray]
+                    ) -> dict[str, FloatArray]:
+        """Per group, coefficients times basis: (p, n_curve_slots * n_t), cached per n_t.
+
+        ``design_rows @ map`` gives every curve of the group on the time grid,
+        in the slots of ``_curve_index`` (other groups' slots zero).
+        """
+        cache = self.__dict__.setdefault("_map_cache", {})
+        if n_t not in cache:
+            n_slots = len(self._curve_index)
+            maps: dict[str, FloatArray] = {}
+            for gk, subs in self.submodels_.items():
+                coef = subs[0].reg.coef_
+                m3 = np.zeros((coef.shape[0], n_slots, n_t))
+                for (basis, sel_cols, slots) in self._curve_blocks[gk]:
+                    m3[:, slots] = coef[:, sel_cols] @ psis[basis]  # (p, K_b, n_t)
+                maps[gk] = np.ascontiguousarray(m3.reshape(coef.shape[0], -1))
+            if len(cache) > 4:
+                cache.clear()
+            cache[n_t] = maps
+        out: dict[str, FloatArray] = cache[n_t]
+        return out
+
+    def _design_rows(self, gk: str, cols: Mapping[str, NDArray[Any]]) -> FloatArray:
+        """Design matrix (n_rows, p) of group ``gk`` for the rows of ``cols``."""
+        design = self.submodels_[gk][0].reg.design_
+        n_rows = len(next(iter(cols.values())))
+        return design.transform_rows({v: cols[v] for v in design.variables if v in cols}
+                                     if all(v in cols for v in design.variables)
+                                     else _missing(design.variables, cols), n_rows=n_rows)
+
     def _group_coefficients(self, gk: str, cols: Mapping[str, NDArray[Any]]
                             ) -> tuple[FloatArray, FloatArray]:
         subs = self.submodels_[gk]
-        design = subs[0].reg.design_
-        n_rows = len(next(iter(cols.values())))
-        x = design.transform_rows({v: cols[v] for v in design.variables if v in cols}
-                                  if all(v in cols for v in design.variables)
-                                  else _missing(design.variables, cols), n_rows=n_rows)
+        x = self._design_rows(gk, cols)
         local = self.local
         if local is None:
             return x @ subs[0].reg.coef_, x @ subs[0].scalar_coef
