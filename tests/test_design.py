@@ -33,6 +33,7 @@ FORMULAS = [
     "1",
     "x",
     "x + z",
+    "0 + x + z + flag",
     "0 + C(g)",
     "x * C(g)",
     "C(g):C(h)",
@@ -155,3 +156,12 @@ def test_intercept_only_formula_gives_one_row_per_table_row() -> None:
     assert d.variables == [] and d.column_names == ["Intercept"]
     np.testing.assert_array_equal(d.transform(_table(1, n=5)), np.ones((5, 1)))
     np.testing.assert_array_equal(d.transform_rows({}, n_rows=5), np.ones((5, 1)))
+
+
+@pytest.mark.parametrize("formula", ["x + z", "x + I(z * 2)"])
+def test_non_finite_rows_name_the_factor_and_row(formula: str) -> None:
+    """Both fast paths (main effects by column copy, general) refuse NaN and say where."""
+    d = Design.from_formula(formula, _table(0))
+    rows = {"x": np.array([0.1, np.nan, 0.3]), "z": np.array([1.0, 2.0, 3.0])}
+    with pytest.raises(PredictorError, match=r"'x' is not finite in row 1"):
+        d.transform_rows(rows, n_rows=3)

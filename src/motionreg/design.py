@@ -472,6 +472,9 @@ class Design:
         self._check_levels(raw)
         if n == 1:
             return self._transform_one({k: v[0] for k, v in raw.items()})
+        plan = self._main_effects_plan()
+        if plan is not None:
+            return self._transform_main_effects(plan, raw, n)
         numeric: dict[str, FloatArray] = {}
 
         def num(name: str) -> FloatArray:
@@ -543,6 +546,54 @@ class Design:
             raise PredictorError(
                 f"fast design has {x.shape[1]} columns, expected {self.n_columns}"
             )
+        return x
+
+    def _main_effects_plan(self) -> list[tuple[str | None, float]] | None:
+        """``(column or None for the intercept, scale)`` per design column, when every term
+        is the intercept or one plain numeric column (no levels, expression or centring);
+        else None. Cached."""
+        cached = self.__dict__.get("_plan_cache", False)
+        if cached is not False:
+            return cached  # type: ignore[no-any-return]
+        plan: list[tuple[str | None, float]] | None = []
+        for term in self._terms:
+            for factors, scale in term:
+                if not factors:
+                    plan.append((None, float(scale)))  # type: ignore[union-attr]
+                    continue
+                cf = self._compiled[factors[0][0]] if len(factors) == 1 else None
+                if (cf is None or cf.levels is not None or cf.code is not None
+                        or cf.center is not None or cf.scale is not None):
+                    plan = None
+                    break
+                plan.append((cf.inner, float(scale)))  # type: ignore[union-attr]
+            if plan is None:
+                break
+        if plan is not None and len(plan) != self.n_columns:
+            plan = None
+        self.__dict__["_plan_cache"] = plan
+        return plan
+
+    def _transform_main_effects(self, plan: list[tuple[str | None, float]],
+                                raw: Mapping[str, NDArray[Any]], n: int) -> FloatArray:
+        """The design of a main-effects formula by column copies (same values as the
+        general path: each column times its scale)."""
+        x = np.empty((n, len(plan)), dtype=np.float64)
+        for j, (name, scale) in enumerate(plan):
+            if name is None:
+                x[:, j] = scale
+                continue
+            a = raw[name]
+            if a.dtype.kind not in "biuf":
+                raise PredictorError(
+                    f"column {name!r} is used as a number but holds {a.dtype} values"
+                )
+            x[:, j] = a
+            if scale != 1.0:
+                x[:, j] *= scale
+            if not np.all(np.isfinite(x[:, j])):
+                i = int(np.flatnonzero(~np.isfinite(x[:, j]))[0])
+                raise PredictorError(f"factor {name!r} is not finite in row {i}")
         return x
 
     def _transform_one(self, vals: Mapping[str, Any]) -> FloatArray:
