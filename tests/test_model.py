@@ -212,3 +212,18 @@ def test_shrinkage_cv_chooses_from_the_grid(arms: MotionDataset, tmp_path: Path)
                                   again.predict_positions(inputs)[0])
     with pytest.raises(PredictorError, match="shrinkage"):
         MotionModel("upper-limb", formula=FORMULA, shrinkage="lots").fit(arms, progress=False)
+
+
+def test_group_keys_of_small_and_large_tables_agree(fitted: MotionModel,
+                                                    arms: MotionDataset) -> None:
+    """Tables under and over 64 rows take different group-key code: same predictions."""
+    inputs = fitted.inputs_from_dataset(arms)
+    big = pd.concat([inputs] * 2, ignore_index=True)  # >= 64 rows: the vectorised keys
+    assert len(big) >= 64
+    a = fitted.predict_positions(big, n_frames=15)[0]
+    b = np.concatenate([fitted.predict_positions(big.iloc[i:i + 10], n_frames=15)[0]
+                        for i in range(0, len(big), 10)])
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    bad = big.assign(task=np.where(np.arange(len(big)) == 70, "juggle", big["task"]))
+    with pytest.raises(PredictorError, match="juggle"):
+        fitted.predict_positions(bad, n_frames=15)

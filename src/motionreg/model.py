@@ -923,13 +923,21 @@ class MotionModel:
         derived["reach_distance"] = np.linalg.norm(target - start, axis=1)
         self._warn_out_of_range(derived)
         # group index of every row
-        if body.group_by:
-            keys = ["|".join(str(v) for v in row) for row in
-                    zip(*(cols[c] for c in body.group_by), strict=True)] if n < 64 else \
-                table[list(body.group_by)].astype(str).agg("|".join, axis=1).tolist()
+        if body.group_by and n < 64:
+            keys: Any = np.asarray(["|".join(str(v) for v in row) for row in
+                                    zip(*(cols[c] for c in body.group_by), strict=True)],
+                                   dtype=object)
+        elif body.group_by:
+            # vectorised: each column as text, joined with "|" (as str() of each value)
+            parts = [np.asarray([str(v) for v in u], dtype=object)[inv] for u, inv in
+                     (np.unique(np.asarray(cols[c], dtype=object), return_inverse=True)
+                      for c in body.group_by)]
+            keys = parts[0]
+            for q in parts[1:]:
+                keys = keys + "|" + q
         else:
-            keys = [""] * n
-        uniq, gidx = np.unique(np.asarray(keys, dtype=object), return_inverse=True)
+            keys = np.full(n, "", dtype=object)
+        uniq, gidx = np.unique(keys, return_inverse=True)
         for gk in uniq:
             if gk not in self.submodels_:
                 raise PredictorError(f"no model for group {gk!r} of {list(body.group_by)}; "
