@@ -23,13 +23,17 @@ from motionreg.model import MotionModel
 from motionreg.synth import PHASES, make_box_lifts
 
 
-def _median_time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
+def _times(fn, repeats: int) -> list[float]:  # type: ignore[no-untyped-def]
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return times
+
+
+def _median_time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
+    return float(np.median(_times(fn, repeats)))
 
 
 def main() -> None:
@@ -52,7 +56,8 @@ def main() -> None:
     four = four[four["target"] == four["target"].iloc[0]].drop_duplicates("phase")
     four = four.set_index("phase").loc[list(PHASES)].reset_index()
     model.predict_positions(four, n_frames=50)  # warm up (compilation, caches)
-    single = _median_time(lambda: model.predict_positions(four, n_frames=50), 50)
+    single_times = _times(lambda: model.predict_positions(four, n_frames=50), 200)
+    single, single_min = float(np.median(single_times)), float(np.min(single_times))
     batch = inputs.sample(args.batch, replace=True, random_state=0).reset_index(drop=True)
     model.predict_positions(batch.iloc[:1000], n_frames=50)
     batch_s = _median_time(lambda: model.predict_positions(batch, n_frames=50), 3)
@@ -74,7 +79,9 @@ def main() -> None:
     for r in rows:
         print(" | ".join(c.ljust(wi) for c, wi in zip(r, w, strict=True)))
     print(f"\n(one core; paper: 10 ms for all four phases in C on an 850 MHz Pentium III; "
-          f"fit median of {args.fit_repeats}, single median of 50, batch median of 3)")
+          f"fit median of {args.fit_repeats}, single median of 200 (fastest "
+          f"{single_min * 1e3:.3f} ms: the machine's noise shows as the gap), batch median "
+          "of 3)")
 
 
 if __name__ == "__main__":
