@@ -252,6 +252,18 @@ def test_convert_round_trip_and_view_with_auto_links(model_file: Path, tmp_path:
     assert load_viewer_payload(none)["motions"][0]["links"] == []
 
 
+def test_fit_paper_options(lifts: Path, tmp_path: Path) -> None:
+    """--shrinkage 0 --hand-curves polar: the paper's estimator, recorded in the file."""
+    from motionreg.model import MotionModel
+
+    out = tmp_path / "paper.model"
+    ok(run("fit", str(lifts), "-o", str(out), "--shrinkage", "0", "--hand-curves", "polar"))
+    m = MotionModel.load(out)
+    assert m.shrinkage == 0.0 and m.hand_curves == "polar"
+    assert set(m.hand_curves_.values()) == {"polar"}
+    assert all(a == 0.0 for d in m.shrinkage_.values() for a in d.values())
+
+
 def test_plot_commands_write_figures(model_file: Path, lifts: Path, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     code, listing, _ = in_process(capsys, "plot", "beta", str(model_file), "--list")
@@ -302,6 +314,7 @@ def test_more_bad_input_in_process(model_file: Path, tmp_path: Path,
         (["fit", str(tmp_path), "-o", "m.model", "--format", "folder"], "missing table"),
         (["fit", str(tmp_path / "nope"), "-o", "m.model"], "no such"),
         (["fit", str(tmp_path), "-o", "m", "--local", "cubes:3"], "--local"),
+        (["fit", str(tmp_path), "-o", "m", "--shrinkage", "lots"], "--shrinkage"),
         (["frobnicate"], "invalid choice"),
         (["convert", str(tmp_path / "none.c3d"), str(tmp_path / "o.trc")], "none.c3d"),
         (["evaluate", str(model_file)], "MODEL DATA"),

@@ -166,7 +166,22 @@ def _make_model(args: argparse.Namespace, body: str) -> MotionModel:
     from .model import MotionModel
 
     return MotionModel(body, formula=args.formula, n_basis=args.n_basis,
-                       robust="huber" if args.robust else None, local=_parse_local(args.local))
+                       robust="huber" if args.robust else None, local=_parse_local(args.local),
+                       shrinkage=_parse_shrinkage(args.shrinkage),
+                       hand_curves=args.hand_curves)
+
+
+def _parse_shrinkage(value: str) -> float | str:
+    """``--shrinkage``: "cv" or a number >= 0."""
+    if value == "cv":
+        return value
+    try:
+        alpha = float(value)
+    except ValueError:
+        alpha = -1.0
+    if not alpha >= 0:
+        raise SpecError(f"--shrinkage must be cv or a number >= 0, got {value!r}")
+    return alpha
 
 
 def _load_model(path: str) -> MotionModel:
@@ -275,6 +290,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     import time
 
     _parse_local(args.local)  # check the options before loading data
+    _parse_shrinkage(args.shrinkage)
     ds, body = _load_data(args, args.data)
     model = _make_model(args, body)
     _say(args, f"Fitting MotionModel({body!r}) on {len(ds)} motions")
@@ -371,6 +387,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 raise SpecError(f"{paths[0]} is a file: to score a fitted model give "
                                 "MODEL DATA; to cross-validate give a dataset folder")
             _parse_local(args.local)  # check the options before the long run
+            _parse_shrinkage(args.shrinkage)
             ds, body = _load_data(args, paths[0])
             _say(args, f"Cross-validating MotionModel({body!r}) by {args.cv} on {len(ds)} "
                        "motions")
@@ -515,6 +532,14 @@ def _model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--local", default=None, metavar="SPEC",
                    help="local fits: none, partition:COLUMN:EDGE1,EDGE2 (e.g. "
                         "partition:target_z:0.8) or kernel:N (N centres in target space)")
+    p.add_argument("--shrinkage", default="cv", metavar="ALPHA",
+                   help="ridge shrinkage of the slopes: cv (chosen by leave-one-subject-out "
+                        "inside the training data, default) or a number >= 0 (0: the paper's "
+                        "unpenalised estimator)")
+    p.add_argument("--hand-curves", default="cv", choices=["cv", "plane", "polar"],
+                   help="the hand's radial deviation as r, cos, sin (polar, the paper's), as "
+                        "its two components across the start-target axis (plane), or chosen "
+                        "per group by inner cross-validation (cv, default)")
 
 
 def _point_options(p: argparse.ArgumentParser) -> None:

@@ -1411,6 +1411,7 @@ class MotionModel:
             "n_motions": self.n_motions_,
             "n_clipped": self.n_clipped_,
             "hand_curves": self.hand_curves_,
+            "shrinkage_chosen": self.shrinkage_,
             "checksums": {k: _digest(v) for k, v in arrays.items()},
         }
         buf = _io.BytesIO()
@@ -1483,6 +1484,8 @@ class MotionModel:
             model.n_clipped_ = int(header["n_clipped"])
             model.hand_curves_ = {str(k): str(v) for k, v in
                                   header.get("hand_curves", {}).items()}
+            model.shrinkage_ = {str(k): {str(r): float(a) for r, a in v.items()}
+                                for k, v in header.get("shrinkage_chosen", {}).items()}
             model.submodels_, model.centres_, model.bandwidth_ = {}, {}, {}
             for gk, g in header["groups"].items():
                 subs = []
