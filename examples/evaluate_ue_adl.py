@@ -26,6 +26,7 @@ from motionreg.evaluate import (
     EvaluationResult,
     cross_validate,
     fit_and_evaluate,
+    oracle_ratios,
     results_table,
     write_report,
 )
@@ -71,7 +72,8 @@ def main() -> None:
     same: dict[str, EvaluationResult] = {}
     for name, mk in [*methods.items(), *oracles.items()]:
         same[name] = fit_and_evaluate(mk, ds, method=name, progress=False)
-    _print_ratios(same, next(iter(methods)), list(oracles))
+    ratios = oracle_ratios(same[next(iter(methods))], [same[o] for o in oracles])
+    print("model / oracle (same data): " + ", ".join(f"{m} {r:.2f}" for m, r in ratios.items()))
     loso: dict[str, EvaluationResult] = {}
     for name, mk in methods.items():
         loso[name] = cross_validate(mk, ds, by="subject", n_jobs=args.n_jobs, progress=False,
@@ -125,15 +127,6 @@ def main() -> None:
         print("\n## UE-ADL, model choices, leave-one-subject-out\n")
         print(results_table(var))
     print(f"\ndone in {time.time() - t0:.0f} s; reports in {out}")
-
-
-def _print_ratios(same: dict[str, EvaluationResult], model: str, oracles: list[str]) -> None:
-    """Model / oracle per marker (same data), the oracle's better hand curves per marker."""
-    markers = [m for m in same[model].summary.index if m != "all"] + ["all"]
-    ratios = {m: same[model].median(m) / min(same[o].median(m) for o in oracles)
-              for m in markers}
-    print("model / oracle (same data): "
-          + ", ".join(f"{m} {r:.2f}" for m, r in ratios.items()))
 
 
 if __name__ == "__main__":

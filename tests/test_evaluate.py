@@ -243,3 +243,23 @@ def test_unreachable_target_is_counted_not_fatal(reaches: MotionDataset) -> None
     assert res.errors.loc[res.errors["motion"] == 2, "error_m"].isna().all()
     assert res.summary.loc["FTP", "n"] == len(reaches) - 1
     assert res.endpoint_error_max_m <= 1e-9
+
+
+def test_oracle_ratios(reaches: MotionDataset, model_same: EvaluationResult) -> None:
+    """Per marker: model median / the smaller oracle median; 1 against itself."""
+    from motionreg import alternatives as alt
+    from motionreg.errors import SpecError
+    from motionreg.evaluate import oracle_ratios
+
+    polar = fit_and_evaluate(lambda: alt.oracle_model(BODY, reaches, hand_curves="polar"),
+                             reaches, progress=False)
+    plane = fit_and_evaluate(lambda: alt.oracle_model(BODY, reaches, hand_curves="plane"),
+                             reaches, progress=False)
+    r = oracle_ratios(model_same, [polar, plane])
+    assert list(r) == [*(m for m in model_same.summary.index if m != "all"), "all"]
+    for m, v in r.items():
+        assert v == pytest.approx(model_same.median(m) / min(polar.median(m), plane.median(m)),
+                                  rel=1e-15)
+    assert all(v == 1.0 for v in oracle_ratios(polar, [polar]).values())
+    with pytest.raises(SpecError, match="at least one oracle"):
+        oracle_ratios(model_same, [])

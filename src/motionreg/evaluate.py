@@ -68,6 +68,7 @@ from .errors import (
     MotionRegError,
     OutOfRangeWarning,
     ShapeError,
+    SpecError,
     UnreachableTargetError,
 )
 from .io import atomic_path
@@ -81,6 +82,7 @@ __all__ = [
     "fit_and_evaluate",
     "folds",
     "motion_errors",
+    "oracle_ratios",
     "predict_dataset",
     "results_table",
     "summarise",
@@ -697,6 +699,39 @@ def _fmt_cm(x: float) -> str:
 
 def _fmt_m(x: float) -> str:
     return "-" if not np.isfinite(x) else f"{x:.1e}"
+
+
+def oracle_ratios(model: EvaluationResult, oracles: Sequence[EvaluationResult]
+                  ) -> dict[str, float]:
+    """Median error of ``model`` over the best oracle's, per marker and ``"all"``.
+
+    The paper's comparison (fit and evaluated on the same data): a ratio of
+    1.10 means the model's median error is 10 % above the floor. With several
+    oracle fits (e.g. both hand-curve choices), each marker takes the
+    smallest oracle median.
+
+    Parameters
+    ----------
+    model : EvaluationResult
+    oracles : sequence of EvaluationResult
+        At least one, scored on the same motions.
+
+    Returns
+    -------
+    dict
+        Marker name (and ``"all"``) to the ratio, for markers every result has.
+
+    Raises
+    ------
+    SpecError
+        No oracle given.
+    """
+    if not oracles:
+        raise SpecError("oracle_ratios needs at least one oracle result, got none")
+    markers = [m for m in model.summary.index
+               if m != "all" and all(m in o.summary.index for o in oracles)] + ["all"]
+    return {str(m): model.median(str(m)) / min(o.median(str(m)) for o in oracles)
+            for m in markers}
 
 
 def results_table(results: Mapping[str, EvaluationResult]) -> str:
