@@ -81,6 +81,8 @@ def _variants(ds: MotionDataset, out: Path, args: argparse.Namespace) -> None:
         "least squares": lambda: MotionModel(BODY, robust=None),
         "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
             BODY, shrinkage=0.0),
+        "shrinkage cv-each (one alpha per curve)": lambda: MotionModel(
+            BODY, shrinkage="cv-each"),
         "hand curves polar (the paper's)": lambda: MotionModel(BODY, hand_curves="polar"),
         "hand curves plane": lambda: MotionModel(BODY, hand_curves="plane"),
         "local: Partition(shelf_z, [0.6, 1.2])": lambda: MotionModel(

@@ -96,6 +96,8 @@ def main() -> None:
             "Huber, column weights (default)": lambda: MotionModel(BODY),
             "unpenalised (shrinkage=0, the paper's estimator)": lambda: MotionModel(
                 BODY, shrinkage=0.0),
+            "shrinkage cv-each (one alpha per curve)": lambda: MotionModel(
+                BODY, shrinkage="cv-each"),
             "hand curves polar (the paper's)": lambda: MotionModel(BODY, hand_curves="polar"),
             "hand curves plane": lambda: MotionModel(BODY, hand_curves="plane"),
             "least squares": lambda: MotionModel(BODY, robust=None),

@@ -227,3 +227,25 @@ def test_group_keys_of_small_and_large_tables_agree(fitted: MotionModel,
     bad = big.assign(task=np.where(np.arange(len(big)) == 70, "juggle", big["task"]))
     with pytest.raises(PredictorError, match="juggle"):
         fitted.predict_positions(bad, n_frames=15)
+
+
+def test_shrinkage_cv_one_alpha_per_group_cv_each_per_curve(arms: MotionDataset) -> None:
+    from motionreg.model import SHRINKAGE_GRID
+
+    cv = MotionModel("upper-limb", formula=FORMULA, shrinkage="cv",
+                     hand_curves="polar").fit(arms, progress=False)
+    each = MotionModel("upper-limb", formula=FORMULA, shrinkage="cv-each",
+                       hand_curves="polar").fit(arms, progress=False)
+    for model in (cv, each):
+        gk = "|".join(model.groups_[0])
+        names = model.submodels_[gk][0].curve_names
+        alphas = [model.shrinkage_[f"group {gk}"][n] for n in names]
+        assert all(a in SHRINKAGE_GRID for a in alphas)
+        if model is cv:
+            assert len(set(alphas)) == 1  # one alpha for every curve of the group
+        else:
+            each_alphas = alphas
+    # per curve, the choices differ on this data (some curves depend on the targets)
+    assert len(set(each_alphas)) > 1
+    with pytest.raises(PredictorError, match="cv-each"):
+        MotionModel("upper-limb", formula=FORMULA, shrinkage="cv-all").fit(arms, progress=False)

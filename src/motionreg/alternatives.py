@@ -42,7 +42,7 @@ from .errors import (
     PredictorError,
     SpecError,
 )
-from .model import MotionModel, _loso_ridge_alpha
+from .model import SHRINKAGE_CV, MotionModel, _cv_alphas
 from .motion import MotionDataset
 from .regression import FunctionalRegression, fit_huber
 
@@ -286,13 +286,13 @@ class _CurveModel:
             c_rows, t_rows = [curves[i] for i in rows], [ts[i] for i in rows]
             alpha: float | list[float] = 0.0
             subj_rows = table["subject"].astype(str).to_numpy()[rows]
-            if self.shrinkage == "cv" and np.unique(subj_rows).size >= 3:
+            if self.shrinkage in SHRINKAGE_CV and np.unique(subj_rows).size >= 3:
                 # the same inner leave-one-subject-out choice as MotionModel's
                 probe = FunctionalRegression(self.formula_, n_basis=self.n_basis)
                 y, _, slices = probe._coefficients(c_rows, t_rows, len(rows))
                 x = Design.from_formula(self.formula_, sub).transform(sub)
-                alpha = _loso_ridge_alpha(x, y, subj_rows, slices)
-            elif self.shrinkage != "cv":
+                alpha = _cv_alphas(x, y, subj_rows, slices, str(self.shrinkage))
+            elif self.shrinkage not in SHRINKAGE_CV:
                 alpha = float(self.shrinkage)
             reg = FunctionalRegression(self.formula_, n_basis=self.n_basis,
                                        robust=self.robust,  # type: ignore[arg-type]

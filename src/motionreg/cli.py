@@ -172,15 +172,15 @@ def _make_model(args: argparse.Namespace, body: str) -> MotionModel:
 
 
 def _parse_shrinkage(value: str) -> float | str:
-    """``--shrinkage``: "cv" or a number >= 0."""
-    if value == "cv":
+    """``--shrinkage``: "cv", "cv-each" or a number >= 0."""
+    if value in ("cv", "cv-each"):
         return value
     try:
         alpha = float(value)
     except ValueError:
         alpha = -1.0
     if not alpha >= 0:
-        raise SpecError(f"--shrinkage must be cv or a number >= 0, got {value!r}")
+        raise SpecError(f"--shrinkage must be cv, cv-each or a number >= 0, got {value!r}")
     return alpha
 
 
@@ -533,9 +533,10 @@ def _model_options(p: argparse.ArgumentParser) -> None:
                    help="local fits: none, partition:COLUMN:EDGE1,EDGE2 (e.g. "
                         "partition:target_z:0.8) or kernel:N (N centres in target space)")
     p.add_argument("--shrinkage", default="cv", metavar="ALPHA",
-                   help="ridge shrinkage of the slopes: cv (chosen by leave-one-subject-out "
-                        "inside the training data, default) or a number >= 0 (0: the paper's "
-                        "unpenalised estimator)")
+                   help="ridge shrinkage of the slopes: cv (one alpha per group, chosen by "
+                        "leave-one-subject-out inside the training data, default), cv-each "
+                        "(one per curve) or a number >= 0 (0: the paper's unpenalised "
+                        "estimator)")
     p.add_argument("--hand-curves", default="cv", choices=["cv", "plane", "polar"],
                    help="the hand's radial deviation as r, cos, sin (polar, the paper's), as "
                         "its two components across the start-target axis (plane), or chosen "

@@ -95,6 +95,8 @@ DEFAULT_FORMULA = (
     "stature_m + start_x + start_y + start_z + target_x + target_y + target_z"
 )
 #: Ridge alphas tried by ``shrinkage="cv"`` (see :func:`motionreg.regression.ridge_penalty`).
+#: The ``shrinkage`` values that choose alphas by inner cross-validation.
+SHRINKAGE_CV = ("cv", "cv-each")
 SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e4)
 
 DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
@@ -212,6 +214,14 @@ def _loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
     return out
 
 
+def _cv_alphas(x: FloatArray, y: FloatArray, subjects: NDArray[Any], blocks: Sequence[slice],
+               mode: str) -> list[float]:
+    """One alpha per block: shared by all blocks (``"cv"``) or per block (``"cv-each"``)."""
+    if mode == "cv":
+        return _loso_ridge_alpha(x, y, subjects, [slice(0, y.shape[1])]) * len(blocks)
+    return _loso_ridge_alpha(x, y, subjects, blocks)
+
+
 def _kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatArray:
     d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
     logw = -d2 / (2.0 * h * h)
@@ -309,16 +319,18 @@ class MotionModel:
         Subject-level regression of every segment length.
     eps : float, default 1e-4
         Observed stretch values are clipped to ``[eps, 1 - eps]`` before the logit.
-    shrinkage : float or "cv", default "cv"
+    shrinkage : float, "cv" or "cv-each", default "cv"
         Ridge shrinkage of every regression's slopes toward the intercept-only
         fit (:func:`motionreg.regression.ridge_penalty`). 0 is the paper's
-        unpenalised estimator; ``"cv"`` chooses one alpha per response
-        function (and scalar response), group and region by
-        leave-one-subject-out cross-validation *within the training data*
-        (ridge least squares on the standardised B-spline coefficients, over
-        the grid :data:`SHRINKAGE_GRID`); the choices are in ``shrinkage_``.
-        With few subjects, predictors beyond the intercept over-fit and the
-        chosen shrinkage is strong (see docs/results.md).
+        unpenalised estimator. ``"cv"`` chooses one alpha for all the curves
+        of a group (and region), ``"cv-each"`` one per response function;
+        both also one per scalar response (log duration, ...). The choice is
+        by leave-one-subject-out cross-validation *within the training data*
+        (ridge least squares on the B-spline coefficients, each standardised
+        by its spread, over the grid :data:`SHRINKAGE_GRID`); the alphas are in
+        ``shrinkage_``. One alpha per group is one noisy choice instead of
+        one per curve, and predicts better on both data sets of
+        docs/results.md; with few subjects the chosen shrinkage is strong.
     max_gap : float or None, default 0.1
         Gaps (NaN runs) in the body's markers up to this long (s) are filled
         by cubic spline before fitting; motions with longer gaps are dropped
@@ -403,14 +415,14 @@ class MotionModel:
             A group (or region) with too few motions for its predictors.
         """
         body = self._resolve_body()
-        if self.shrinkage != "cv":
+        if self.shrinkage not in SHRINKAGE_CV:
             try:
                 bad = not float(self.shrinkage) >= 0
             except (TypeError, ValueError):
                 bad = True
             if bad:
-                raise PredictorError(f"shrinkage must be a number >= 0 or 'cv', got "
-                                     f"{self.shrinkage!r}")
+                raise PredictorError(f"shrinkage must be a number >= 0, 'cv' or 'cv-each', "
+                                     f"got {self.shrinkage!r}")
         if self.hand_curves not in (*_HAND_CURVES, "cv"):
             raise PredictorError(f"hand_curves must be one of {sorted(_HAND_CURVES)} or 'cv', "
                                  f"got {self.hand_curves!r}")
@@ -552,10 +564,10 @@ class MotionModel:
         """Ridge alphas of one sub-model, one per curve response and per scalar response.
 
         Fixed (``shrinkage`` a number), or chosen by leave-one-subject-out
-        cross-validation within the training rows (``"cv"``).
+        cross-validation within the training rows (``"cv"``, ``"cv-each"``).
         """
         n_s = scal.shape[1]
-        if self.shrinkage != "cv":
+        if self.shrinkage not in SHRINKAGE_CV:
             try:
                 alpha = float(self.shrinkage)
             except (TypeError, ValueError):
@@ -573,7 +585,7 @@ class MotionModel:
             y, _, slices = probe._coefficients(curves, ts, len(tab))
         except InsufficientDataError as exc:
             raise InsufficientDataError(f"{where}: {exc}") from None
-        curve_alpha = _loso_ridge_alpha(x, y, subjects, slices)
+        curve_alpha = _cv_alphas(x, y, subjects, slices, str(self.shrinkage))
         scalar_alpha = [
             _loso_ridge_alpha(x[np.isfinite(scal[:, j])], scal[np.isfinite(scal[:, j]), j:j + 1],
                               subjects[np.isfinite(scal[:, j])], [slice(0, 1)])[0]
@@ -587,7 +599,7 @@ class MotionModel:
         """``"plane"`` or ``"polar"``: the better hand model by inner leave-one-subject-out.
 
         For each choice, the primary hand's curves are fitted (the model's
-        formula, robustness and, for ``shrinkage="cv"``, ridge alphas chosen
+        formula, robustness and, for ``shrinkage="cv"`` or ``"cv-each"``, ridge alphas chosen
         on the training rows) without each subject in turn; the held-out
         paths are decoded from their own start and target and scored by the
         time-averaged distance to the observed path. The median over motions
@@ -612,7 +624,8 @@ class MotionModel:
                 y, bases, slices = probe._coefficients(cs, list(ts), len(tab))
             except InsufficientDataError as exc:
                 raise InsufficientDataError(f"{where}: {exc}") from None
-            alphas = (_loso_ridge_alpha(x, y, subjects, slices) if self.shrinkage == "cv"
+            alphas = (_cv_alphas(x, y, subjects, slices, str(self.shrinkage))
+                      if self.shrinkage in SHRINKAGE_CV
                       else [float(self.shrinkage)] * len(slices))
             errs: list[FloatArray] = []
             for sj in uniq:
