@@ -212,11 +212,18 @@ class _CurveModel:
     Gaps in the body's markers up to ``max_gap`` seconds are filled by cubic
     spline before fitting and motions with longer gaps are dropped (listed in
     ``dropped_``), as :class:`~motionreg.model.MotionModel` does.
+
+    ``shrinkage`` as for :class:`~motionreg.model.MotionModel`; the default
+    here is ``"cv-each"`` (one alpha per curve), which serves these
+    per-coordinate regressions much better than one alpha per group (the
+    Cartesian model's fingertip 2.49 against 4.78 cm on UE-ADL,
+    leave-one-subject-out; docs/results.md): each alternative gets its best
+    chance.
     """
 
     def __init__(self, body: str | os.PathLike[str] | BodySpec = "box-lift-23", *,
                  formula: str | None = None, n_basis: int = 8, robust: str | None = "huber",
-                 length_formula: str = "stature_m", shrinkage: float | str = "cv",
+                 length_formula: str = "stature_m", shrinkage: float | str = "cv-each",
                  max_gap: float | None = 0.1) -> None:
         self.shrinkage = shrinkage
         self.max_gap = max_gap
