@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import time
 import warnings
 
@@ -62,6 +63,9 @@ def main() -> None:
     model.predict_positions(batch.iloc[:1000], n_frames=50)
     batch_s = _median_time(lambda: model.predict_positions(batch, n_frames=50), 3)
     rate = args.batch / batch_s
+    cores = os.cpu_count() or 1
+    par_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, n_jobs=-1), 3)
+    par_rate = args.batch / par_s
 
     rows = [
         ("fit, default synthetic set", f"{len(ds)} motions", f"{fit_s:.2f} s", "< 10 s",
@@ -70,6 +74,8 @@ def main() -> None:
          f"{single / 1e-3:.2f}x target"),
         (f"predict batch of {args.batch:,} phases", "50 frames each", f"{rate:,.0f} phases/s",
          ">= 50,000 /s", f"{50_000 / rate:.2f}x target"),
+        (f"  the same batch, n_jobs=-1 ({cores} threads)", "50 frames each",
+         f"{par_rate:,.0f} phases/s", "(not a target)", f"{par_rate / rate:.2f}x one core"),
     ]
     w = [max(len(r[i]) for r in rows) for i in range(5)]
     head = ("case", "size", "median", "target", "time / target")

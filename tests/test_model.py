@@ -249,3 +249,14 @@ def test_shrinkage_cv_one_alpha_per_group_cv_each_per_curve(arms: MotionDataset)
     assert len(set(each_alphas)) > 1
     with pytest.raises(PredictorError, match="cv-each"):
         MotionModel("upper-limb", formula=FORMULA, shrinkage="cv-all").fit(arms, progress=False)
+
+
+def test_threads_give_the_same_predictions(fitted: MotionModel, arms: MotionDataset) -> None:
+    inputs = pd.concat([fitted.inputs_from_dataset(arms)] * 3, ignore_index=True)
+    one = fitted.predict_positions(inputs, n_frames=20, chunk_size=16)
+    two = fitted.predict_positions(inputs, n_frames=20, chunk_size=16, n_jobs=2)
+    np.testing.assert_array_equal(one[0], two[0])
+    np.testing.assert_array_equal(one[1], two[1])
+    np.testing.assert_array_equal(one[2]["n_clamped"], two[2]["n_clamped"])
+    with pytest.raises(PredictorError, match="n_jobs"):
+        fitted.predict_positions(inputs, n_jobs=0)

@@ -894,7 +894,8 @@ class MotionModel:
         return table
 
     def predict_positions(
-        self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 64
+        self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 64,
+        n_jobs: int = 1,
     ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
         """Vectorised prediction: positions (n_rows, n_frames, n_markers, 3), durations (n_rows,).
 
@@ -909,8 +910,14 @@ class MotionModel:
         runs the body's whole decode program
         (:func:`motionreg._kernels.run_program`); otherwise step by step in
         numpy. Both give the same positions to rounding level.
+
+        ``n_jobs`` threads (``-1``: one per CPU) share the chunks of a large
+        table; the compiled kernel releases the GIL, and the result is the
+        same as with one thread.
         """
         self._check_fitted()
+        if not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
+            raise PredictorError(f"n_jobs must be a positive integer or -1, got {n_jobs!r}")
         body = self.body_
         n = len(table)
         if n == 0:
@@ -960,14 +967,33 @@ class MotionModel:
         pos = np.empty((n, n_frames, len(body.markers), 3))
         duration = np.empty(n)
         n_clamped = np.zeros(n, dtype=np.int64)
-        for c0 in range(0, n, max(1, chunk_size)):
-            c1 = min(n, c0 + max(1, chunk_size))
-            sl = slice(c0, c1)
-            self._predict_chunk(
-                {k: np.asarray(v)[sl] for k, v in derived.items()},
-                {k: np.asarray(v)[sl] for k, v in cols.items()},
-                [str(g) for g in uniq], gidx[sl], anchor[sl], start[sl], target[sl], t, psis,
-                pos[sl], duration[sl], n_clamped[sl])
+        step = max(1, chunk_size)
+        names = [str(g) for g in uniq]
+        dcols = {k: np.asarray(v) for k, v in derived.items()}
+        icols = {k: np.asarray(v) for k, v in cols.items()}
+
+        def run(starts: range) -> None:
+            for c0 in starts:
+                sl = slice(c0, min(n, c0 + step))
+                self._predict_chunk(
+                    {k: v[sl] for k, v in dcols.items()}, {k: v[sl] for k, v in icols.items()},
+                    names, gidx[sl], anchor[sl], start[sl], target[sl], t, psis,
+                    pos[sl], duration[sl], n_clamped[sl])
+
+        starts = range(0, n, step)
+        workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
+        if workers <= 1:
+            run(starts)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._curve_maps(n_frames, psis)  # fill the caches before the threads share them
+            per = -(-len(starts) // workers)
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                futures = [pool.submit(run, starts[k * per:(k + 1) * per])
+                           for k in range(workers)]
+                for f in futures:
+                    f.result()  # re-raises a worker's error (e.g. an unreachable target)
         return pos, duration, {"n_clamped": n_clamped}
 
     def _basis_matrices(self, n_frames: int) -> dict[BSplineBasis, FloatArray]:
