@@ -1,12 +1,20 @@
-"""The compiled whole-body decode program equals the step-by-step numpy decoder.
+"""The compiled whole-body decode paths equal the step-by-step numpy decoder.
 
-``MotionModel.predict_positions`` decodes with one numba kernel per chunk
-(:func:`motionreg._kernels.run_program`) when numba is available; the step
-loop of ``MotionModel._decode_step`` is the reference. Both are run on the
-same fitted models and inputs and must agree to 1e-12 (relative to the size
-of the positions), in durations and in the clamped-frame counts, for both
+``MotionModel.predict_positions`` predicts whole tables with the fused row
+kernel (:func:`motionreg._kernels.predict_rows`: coefficients, curves and
+decoding of one row at a time) when numba is available, or chunk by chunk with
+curves in numpy and :func:`motionreg._kernels.run_program` decoding each chunk;
+the step loop of ``MotionModel._decode_step`` is the reference. All are run on
+the same fitted models and inputs and must agree to 1e-12 (relative to the
+size of the positions), in durations and in the clamped-frame counts, for both
 built-in bodies, local models, rows of several groups mixed in one table,
 chunk boundaries, 2 and 50 frames, clamped chains and unreachable targets.
+
+The fused kernel evaluates the curves, the logistic and the chain decoder with
+its own (shorter) arithmetic, equal to the reference's to rounding; where a
+chain is clamped to full stretch, the medial height is a square root of ~0 and
+rounding-level differences grow to ~1e-9 m, so clamped rows are compared
+with a tolerance of 1e-7 m there.
 """
 
 from __future__ import annotations
@@ -43,29 +51,41 @@ def _quiet() -> Iterator[None]:
 
 
 def _predict(model: MotionModel, table: pd.DataFrame, *, program: bool, backend: str = "auto",
-             **kw: Any) -> Result:
-    old = (model_module._USE_PROGRAM, stretchpivot.DECODE_BACKEND)
+             fused: bool = True, **kw: Any) -> Result:
+    old = (model_module._USE_PROGRAM, model_module._USE_FUSED, stretchpivot.DECODE_BACKEND)
     model_module._USE_PROGRAM = program
+    model_module._USE_FUSED = fused
     stretchpivot.DECODE_BACKEND = backend  # type: ignore[assignment]
     try:
         return model.predict_positions(table, **kw)
     finally:
-        model_module._USE_PROGRAM, stretchpivot.DECODE_BACKEND = old
+        (model_module._USE_PROGRAM, model_module._USE_FUSED,
+         stretchpivot.DECODE_BACKEND) = old
 
 
-def _assert_same(got: Result, ref: Result) -> None:
+def _assert_same(got: Result, ref: Result, *, clamped_atol: float | None = None) -> None:
     scale = float(np.nanmax(np.abs(ref[0])))
     assert np.array_equal(np.isnan(got[0]), np.isnan(ref[0]))
-    np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12 * scale)
-    np.testing.assert_allclose(got[1], ref[1], rtol=1e-12)
     np.testing.assert_array_equal(got[2]["n_clamped"], ref[2]["n_clamped"])
+    free = ref[2]["n_clamped"] == 0
+    if clamped_atol is None:
+        free[:] = True
+    np.testing.assert_allclose(got[0][free], ref[0][free], rtol=1e-12, atol=1e-12 * scale)
+    if not free.all():
+        assert clamped_atol is not None
+        np.testing.assert_allclose(got[0][~free], ref[0][~free], rtol=0, atol=clamped_atol)
+    np.testing.assert_allclose(got[1], ref[1], rtol=1e-12)
 
 
 def _compare(model: MotionModel, table: pd.DataFrame, *, clamped_vs_numpy: bool = True,
              **kw: Any) -> Result:
-    """Program vs step path (numba chain kernels) vs step path (pure numpy)."""
+    """Fused kernel and chunked program vs the step path (numba chain kernels) vs the
+    step path (pure numpy)."""
     got = _predict(model, table, program=True, **kw)
-    _assert_same(got, _predict(model, table, program=False, **kw))
+    chunked = _predict(model, table, program=True, fused=False, **kw)
+    step = _predict(model, table, program=False, **kw)
+    _assert_same(chunked, step)  # the same arithmetic: 1e-12 even when clamped
+    _assert_same(got, step, clamped_atol=1e-7)
     ref = _predict(model, table, program=False, backend="numpy", **kw)
     if not clamped_vs_numpy:
         # a chain clamped to full stretch is ill-conditioned (the medial height is a
@@ -76,7 +96,10 @@ def _compare(model: MotionModel, table: pd.DataFrame, *, clamped_vs_numpy: bool 
         assert keep.any()
         ref = (ref[0][keep], ref[1][keep], {"n_clamped": ref[2]["n_clamped"][keep]})
         got = (got[0][keep], got[1][keep], {"n_clamped": got[2]["n_clamped"][keep]})
+        chunked = (chunked[0][keep], chunked[1][keep],
+                   {"n_clamped": chunked[2]["n_clamped"][keep]})
     _assert_same(got, ref)
+    _assert_same(chunked, ref)
     return got
 
 
@@ -108,21 +131,21 @@ def test_unreachable_target_same_error(arms: MotionDataset) -> None:
     inputs = model.inputs_from_dataset(arms).iloc[:9].copy()
     inputs.loc[inputs.index[5], "target_y"] = inputs["anchor_y"].iloc[5] + 3.0
     messages = []
-    for program in (True, False):
+    for program, fused in ((True, True), (True, False), (False, False)):
         with pytest.raises(UnreachableTargetError, match="FTP") as err:
-            _predict(model, inputs, program=program, chunk_size=4)
+            _predict(model, inputs, program=program, fused=fused, chunk_size=4)
         messages.append(str(err.value))
-    assert messages[0] == messages[1]
-    assert "(row 1)" in messages[0]  # the row within its chunk, as the reference says
+    assert messages[0] == messages[1] == messages[2]
+    assert "(row 5 of the prediction table)" in messages[0]  # the table's row, any chunk
     # a start out of reach (frame 0) too
     near = model.inputs_from_dataset(arms).iloc[:3].copy()
     near["start_x"] = near["anchor_x"] - 2.0
     texts = []
-    for program in (True, False):
+    for program, fused in ((True, True), (True, False), (False, False)):
         with pytest.raises(UnreachableTargetError, match="start") as err:
-            _predict(model, near, program=program)
+            _predict(model, near, program=program, fused=fused)
         texts.append(str(err.value))
-    assert texts[0] == texts[1]
+    assert texts[0] == texts[1] == texts[2]
 
 
 # ------------------------------------------------------------------ box lift
@@ -206,11 +229,11 @@ def test_missing_length_column_same_error(box_models: dict[str, MotionModel],
     model = box_models["global"]
     inputs = model.inputs_from_dataset(lifts).drop(columns=["box_width_m"])
     texts = []
-    for program in (True, False):
+    for program, fused in ((True, True), (True, False), (False, False)):
         with pytest.raises(PredictorError, match="box_width_m") as err:
-            _predict(model, inputs, program=program)
+            _predict(model, inputs, program=program, fused=fused)
         texts.append(str(err.value))
-    assert texts[0] == texts[1]
+    assert texts[0] == texts[1] == texts[2]
     # rows of phases without the attachment do not need the column
     free = inputs[inputs["phase"].isin(["release_return", "reach_back"])]
     _compare(model, free, n_frames=2)
@@ -224,10 +247,11 @@ def test_program_codes_match_the_kernel(box_models: dict[str, MotionModel]) -> N
         "primary": _kernels.OP_PRIMARY, "trajectory": _kernels.OP_TRAJECTORY,
         "cartesian": _kernels.OP_CARTESIAN, "attachment": _kernels.OP_ATTACHMENT,
         "chain": _kernels.OP_CHAIN, "open": _kernels.OP_OPEN}
-    assert (model_module._PROG_STEP, model_module._PROG_C0, model_module._PROG_S0,
-            model_module._PROG_EXTRA, model_module._N_PROG) == (
-        _kernels.PROG_STEP, _kernels.PROG_C0, _kernels.PROG_S0, _kernels.PROG_EXTRA,
-        _kernels.N_PROG)
+    assert (model_module._OP_COL, model_module._PROG_STEP, model_module._PROG_MARKER,
+            model_module._PROG_C0, model_module._PROG_S0, model_module._PROG_EXTRA,
+            model_module._PROG_CHAIN, model_module._N_PROG) == (
+        _kernels.PROG_OP, _kernels.PROG_STEP, _kernels.PROG_MARKER, _kernels.PROG_C0,
+        _kernels.PROG_S0, _kernels.PROG_EXTRA, _kernels.PROG_CHAIN, _kernels.N_PROG)
     model = box_models["global"]
     ops = model._program.ops
     assert ops.shape[1] == _kernels.N_PROG
@@ -237,3 +261,59 @@ def test_program_codes_match_the_kernel(box_models: dict[str, MotionModel]) -> N
     n_open_links = sum(len(s.spec.links) for s in model._order if s.kind == "open")
     assert int((ops[:, _kernels.PROG_OP] == _kernels.OP_OPEN).sum()) == n_open_links
     assert np.all(np.diff(ops[:, _kernels.PROG_STEP]) >= 0)
+
+
+# ------------------------------------------------------------------ fused kernel parts
+def test_fused_expit_matches_reference() -> None:
+    from motionreg import _kernels
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.linspace(-800.0, 800.0, 100_001), 5.0 * rng.standard_normal(10_000),
+                        [0.0, -0.0, np.inf, -np.inf, np.nan, 1e-300, -1e-300,
+                         707.9, -707.9, 708.1, -708.1, 36.7, -36.7]])
+    got = x.copy()
+    _kernels._expit_inplace(got, np.empty_like(x), np.empty(x.size, dtype=np.int64))
+    ref = stretchpivot.expit(x)
+    assert np.array_equal(np.isnan(got), np.isnan(ref))
+    ok = ~np.isnan(ref)
+    # within a few ulp for |x| <= 708; beyond, exp(-|x|) < 3.31e-308 is taken as 0
+    normal = ok & (np.abs(x) <= 708.0)
+    np.testing.assert_allclose(got[normal], ref[normal], rtol=4e-16, atol=0)
+    np.testing.assert_array_less(np.abs(got[ok & ~normal] - ref[ok & ~normal]), 3.31e-308)
+    assert got[x == np.inf][0] == 1.0 and got[x == -np.inf][0] == 0.0
+
+
+@pytest.mark.parametrize("n_basis", [5, 9, 12])
+def test_fused_any_number_of_basis_functions(lifts: MotionDataset, n_basis: int) -> None:
+    # the kernel sums basis functions eight at a time over zero-padded tables
+    model = MotionModel("box-lift-23", formula="stature_m + target_z",
+                        n_basis=n_basis).fit(lifts, progress=False)
+    inputs = model.inputs_from_dataset(lifts).sample(frac=1.0, random_state=4)
+    _compare(model, inputs.reset_index(drop=True), n_frames=33, chunk_size=64)
+
+
+def test_fused_threads_equal_one_thread(box_models: dict[str, MotionModel],
+                                        lifts: MotionDataset) -> None:
+    model = box_models["kernel"]
+    inputs = model.inputs_from_dataset(lifts)
+    table = pd.concat([inputs] * 3, ignore_index=True)  # enough rows for two workers
+    one = model.predict_positions(table, n_frames=50)
+    two = model.predict_positions(table, n_frames=50, n_jobs=2)
+    np.testing.assert_array_equal(one[0], two[0])
+    np.testing.assert_array_equal(one[1], two[1])
+    np.testing.assert_array_equal(one[2]["n_clamped"], two[2]["n_clamped"])
+
+
+def test_fused_clamped_rows_close(box_models: dict[str, MotionModel],
+                                  lifts: MotionDataset) -> None:
+    # the left arm clamped to full stretch: the only place the fused arithmetic's
+    # rounding differences grow beyond 1e-12; they stay far below a micrometre
+    model = box_models["global"]
+    inputs = model.inputs_from_dataset(lifts).reset_index(drop=True)
+    inputs["LGRIP_target_x"] = inputs["LGRIP_target_x"] - 1.5
+    got = _predict(model, inputs, program=True, n_frames=50)
+    step = _predict(model, inputs, program=False, n_frames=50)
+    clamped = step[2]["n_clamped"] > 0
+    assert clamped.sum() > 10
+    np.testing.assert_array_equal(got[2]["n_clamped"], step[2]["n_clamped"])
+    assert float(np.abs(got[0] - step[0]).max()) < 1e-7

@@ -12,6 +12,12 @@ decoder bit for bit, the trajectory decoder to about one ulp (its ``arctan2``,
 ``cos``, ``sin``, ``arccos`` come from libm here, from numpy's own SIMD code
 there). No fast-math: floating point contraction (FMA) is not enabled.
 
+The fused row kernel :func:`predict_rows` (below) is the fast path of
+``MotionModel.predict_positions``; it is allowed shorter arithmetic (FMA
+contraction, reciprocals of per-row constants, its own vectorised ``exp``, the
+hand-path angle by normalisation rather than ``arctan2``/``cos``/``sin``), so it
+equals the reference decoders to rounding rather than bit for bit.
+
 Layout of the chain decoder: frames in blocks of ``_BLOCK``, nodes outside,
 frames inside, on structure-of-arrays scratch, so the regular case of every
 node vectorises (AVX); frames that need a special case (folded sub-chain,
@@ -47,6 +53,7 @@ __all__ = [
     "KIND_STRETCH_PIVOT",
     "decode_chain",
     "decode_paths",
+    "predict_rows",
     "run_program",
 ]
 
@@ -1003,3 +1010,772 @@ def run_program(
                             pos[i, f, mj, a] = X[g, j, a]
                 n_clamped[i] += cnt
     return reach_bad
+
+
+# ----------------------------------------------------------------- fused row program
+# :func:`predict_rows` does all of a prediction after the design matrix, one row at a
+# time on structure-of-arrays scratch that stays in the L1/L2 cache: the row's B-spline
+# coefficients (design row x coefficients), its curves on the time grid, the logistic of
+# the stretch curves, the plane hand curves' r, cos, sin, and the decode program (as
+# :func:`run_program`), and writes the row's positions once. Frames are the inner,
+# vectorised axis everywhere; the geometry of a chain (reach ranges, ``c``, ``lam``) is
+# computed once per row.
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _path_row(
+    cur: NDArray[np.float64],
+    cv: int,
+    cr: int,
+    cc: int,
+    cs: int,
+    S0: float,
+    S1: float,
+    S2: float,
+    E0: float,
+    E1: float,
+    E2: float,
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+    out: NDArray[np.float64],
+    R: NDArray[np.float64],
+) -> None:
+    """:func:`decode_paths` of one path, curves ``cur[cv]`` (v), ``cur[cr]`` (r),
+    ``cur[cc]``, ``cur[cs]`` (cos, sin), into ``out`` (3, n_t).
+
+    The direction ``(cos phi, sin phi)`` is the curves' pair normalised by its length
+    (``(1, 0)`` for a zero pair), which equals ``cos``/``sin`` of ``arctan2`` to rounding.
+    """
+    n = tau.shape[0]
+    u00, u01, u02 = u0[0], u0[1], u0[2]
+    f00, f01, f02 = f0[0], f0[1], f0[2]
+    v0, v1, v2 = E0 - S0, E1 - S1, E2 - S2
+    L = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if L >= min_reach:
+        e0, e1, e2 = v0 / L, v1 / L, v2 / L
+    else:
+        e0, e1, e2 = f00, f01, f02
+    cu = _clip(e0 * u00 + e1 * u01 + e2 * u02, -1.0, 1.0)
+    pu0, pu1, pu2 = u00 - cu * e0, u01 - cu * e1, u02 - cu * e2
+    npu = np.sqrt(pu0 * pu0 + pu1 * pu1 + pu2 * pu2)
+    pu_ok = npu > 1e-12
+    dv = npu if pu_ok else 1.0
+    pu0, pu1, pu2 = pu0 / dv, pu1 / dv, pu2 / dv
+    c = e0 * f00 + e1 * f01 + e2 * f02
+    k0 = f01 * e2 - f02 * e1
+    k1 = f02 * e0 - f00 * e2
+    k2 = f00 * e1 - f01 * e0
+    den = 1.0 + c
+    if den > 1e-9:
+        kk = (k0 * u00 + k1 * u01 + k2 * u02) / den
+        t0 = u00 * c + (k1 * u02 - k2 * u01) + k0 * kk
+        t1 = u01 * c + (k2 * u00 - k0 * u02) + k1 * kk
+        t2 = u02 * c + (k0 * u01 - k1 * u00) + k2 * kk
+    else:
+        t0, t1, t2 = pu0, pu1, pu2
+    theta = np.degrees(np.arccos(abs(cu)))
+    x = _clip((theta - blend_lo) / (blend_hi - blend_lo), 0.0, 1.0)
+    w = x * x * (3.0 - 2.0 * x) if pu_ok else 0.0
+    r0 = (1.0 - w) * t0 + w * pu0
+    r1 = (1.0 - w) * t1 + w * pu1
+    r2 = (1.0 - w) * t2 + w * pu2
+    dre = r0 * e0 + r1 * e1 + r2 * e2
+    r0, r1, r2 = r0 - dre * e0, r1 - dre * e1, r2 - dre * e2
+    nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if nr > 1e-9:
+        a10, a11, a12 = r0 / nr, r1 / nr, r2 / nr
+    else:
+        dte = t0 * e0 + t1 * e1 + t2 * e2
+        p0, p1, p2 = t0 - dte * e0, t1 - dte * e1, t2 - dte * e2
+        np_ = _mx(np.sqrt(p0 * p0 + p1 * p1 + p2 * p2), 1e-300)
+        a10, a11, a12 = p0 / np_, p1 / np_, p2 / np_
+    a20 = e1 * a12 - e2 * a11
+    a21 = e2 * a10 - e0 * a12
+    a22 = e0 * a11 - e1 * a10
+    # progress: cumulative trapezoid of v (in out[0] for now), normalised to end at 1
+    v = cur[cv]
+    acc = 0.0
+    R[2, 0] = 0.0
+    for i in range(n - 1):
+        acc += 0.5 * (v[i + 1] + v[i]) * (tau[i + 1] - tau[i])
+        R[2, i + 1] = acc
+    absint = _abs_trapezoid_sum(v, tau)
+    total = acc
+    ok = np.isfinite(total) and total > 1e-9 * absint and total > 1e-300
+    # radial offsets: R[0], R[1] hold the two components along a1 and a2
+    rr = cur[cr]
+    ca = cur[cc]
+    sa = cur[cs]
+    for i in range(n):
+        h = np.sqrt(ca[i] * ca[i] + sa[i] * sa[i])
+        pos = h > 0
+        hh = h if pos else 1.0
+        cp = ca[i] / hh if pos else 1.0
+        sp = sa[i] / hh if pos else 0.0
+        R[0, i] = rr[i] * cp
+        R[1, i] = rr[i] * sp
+    inv = 1.0 / total if ok else 0.0
+    b00 = R[0, 0] * a10 + R[1, 0] * a20
+    b01 = R[0, 0] * a11 + R[1, 0] * a21
+    b02 = R[0, 0] * a12 + R[1, 0] * a22
+    m = n - 1
+    b10 = R[0, m] * a10 + R[1, m] * a20
+    b11 = R[0, m] * a11 + R[1, m] * a21
+    b12 = R[0, m] * a12 + R[1, m] * a22
+    for i in range(n):
+        p = R[2, i] * inv if ok else tau[i]
+        pl = p * L
+        ti = tau[i]
+        x0 = R[0, i] * a10 + R[1, i] * a20
+        x1 = R[0, i] * a11 + R[1, i] * a21
+        x2 = R[0, i] * a12 + R[1, i] * a22
+        out[0, i] = S0 + pl * e0 + (x0 - (1.0 - ti) * b00 - ti * b10)
+        out[1, i] = S1 + pl * e1 + (x1 - (1.0 - ti) * b01 - ti * b11)
+        out[2, i] = S2 + pl * e2 + (x2 - (1.0 - ti) * b02 - ti * b12)
+    out[0, 0], out[1, 0], out[2, 0] = S0, S1, S2
+    out[0, m], out[1, m], out[2, m] = E0, E1, E2
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fmx(a: float, b: float) -> float:
+    """``max`` of two floats that are not NaN (one vector instruction)."""
+    return a if a > b else b
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fmn(a: float, b: float) -> float:
+    """``min`` of two floats that are not NaN."""
+    return a if a < b else b
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _place_fast(
+    xp: NDArray[np.float64],
+    e0: float,
+    e1: float,
+    e2: float,
+    m_pd: float,
+    inv2m: float,
+    l_p: float,
+    l_d: float,
+    n0: float,
+    n1: float,
+    n2: float,
+    xm: NDArray[np.float64],
+    j: int,
+) -> bool:
+    """The regular case of :func:`_place_values`; False if frame ``j`` needs the full
+    treatment (zero or axis-parallel normal).
+
+    ``m_pd`` is finite and positive here (other frames are redone), so plain
+    ``max``/``min`` do. ``a**2 + h**2 = l_p**2`` to rounding for every ``m_pd``
+    (``a`` is clipped to ``[-l_p, l_p]`` where ``h`` is 0), so ``|PM| = l_p``
+    without the reference's renormalisation by ``r = hypot(a, h)``.
+    """
+    a = (l_p * l_p - l_d * l_d + m_pd * m_pd) * inv2m
+    a = _fmn(_fmx(a, -l_p), l_p)
+    f1 = _fmx(l_p + l_d - m_pd, 0.0)
+    f2 = _fmx(m_pd + l_d - l_p, 0.0)
+    f3 = _fmx(m_pd + l_p - l_d, 0.0)
+    h = _fmn(np.sqrt(f1 * f2 * f3 * (l_p + l_d + m_pd)) * inv2m, l_p)
+    dne = n0 * e0 + n1 * e1 + n2 * e2
+    w0 = n0 - dne * e0
+    w1 = n1 - dne * e1
+    w2 = n2 - dne * e2
+    npn2 = w0 * w0 + w1 * w1 + w2 * w2
+    ch = h / np.sqrt(npn2)
+    xm[0, j] = xp[0, j] + a * e0 + ch * (e1 * w2 - e2 * w1)
+    xm[1, j] = xp[1, j] + a * e1 + ch * (e2 * w0 - e0 * w2)
+    xm[2, j] = xp[2, j] + a * e2 + ch * (e0 * w1 - e1 * w0)
+    return npn2 > 1e-24 * (n0 * n0 + n1 * n1 + n2 * n2)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _axis(
+    xp: NDArray[np.float64], xd: NDArray[np.float64], j: int
+) -> tuple[float, float, float, float, float, bool]:
+    """Unit axis ``e`` from P to D in frame ``j``, ``|PD|``, ``0.5 / |PD|``, and ``|PD| > 0``."""
+    v0 = xd[0, j] - xp[0, j]
+    v1 = xd[1, j] - xp[1, j]
+    v2 = xd[2, j] - xp[2, j]
+    m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    ok = m_pd > 0
+    inv = 1.0 / m_pd
+    e0 = v0 * inv if ok else 0.0
+    e1 = v1 * inv if ok else 0.0
+    e2 = v2 * inv if ok else 1.0
+    return e0, e1, e2, m_pd, 0.5 * inv, ok
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _node_row(
+    xp: NDArray[np.float64],
+    xd: NDArray[np.float64],
+    q0: NDArray[np.float64],
+    q1: NDArray[np.float64],
+    nx: NDArray[np.float64],
+    ny: NDArray[np.float64],
+    nz: NDArray[np.float64],
+    geo: NDArray[np.float64],
+    xm: NDArray[np.float64],
+    slow: NDArray[np.bool_],
+    n: int,
+    kind: int,
+    var_distal: int,
+    fold_rtol: float,
+) -> None:
+    """Medials of one node for the ``n`` frames of one row (the decoder of
+    :func:`_node_block`, with the row's geometry ``geo`` (9,) as scalars).
+
+    One loop per node kind, and the quotients of length-only quantities as
+    reciprocals computed once per row, so that the loops are a few vector
+    divisions and square roots per frame; results equal :func:`_node_block`'s to
+    rounding. Frames that need a special case are redone by :func:`_place_values`.
+    """
+    lo_p = geo[_LO_P]
+    m_p = geo[_M_P]
+    lo_d = geo[_LO_D]
+    m_d = geo[_M_D]
+    lo_all = geo[_LO_ALL]
+    hi_all = geo[_HI_ALL]
+    cc = geo[_C]
+    lam_p = geo[_LAM_P]
+    lam_d = geo[_LAM_D]
+    vd = var_distal == 1
+    st_c = m_p if vd else m_d
+    st_lo = lo_d if vd else lo_p
+    st_hi = m_d if vd else m_p
+    fold_at = fold_rtol * hi_all
+    if kind == KIND_PIVOT:
+        for j in range(n):
+            e0, e1, e2, m_pd, inv2m, ok = _axis(xp, xd, j)
+            good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, m_p, m_d, nx[j], ny[j], nz[j], xm, j)
+            slow[j] = (m_pd <= fold_at) or not ok or not good
+    elif kind == KIND_STRETCH:
+        for j in range(n):
+            e0, e1, e2, m_pd, inv2m, ok = _axis(xp, xd, j)
+            Dc = _fmn(_fmx(m_pd, lo_all), hi_all)
+            rlo = _fmx(st_lo, abs(Dc - st_c))
+            rhi = _fmn(st_hi, Dc + st_c)
+            lo_gt = rlo > rhi
+            mid = 0.5 * (rlo + rhi)
+            rlo = mid if lo_gt else rlo
+            rhi = mid if lo_gt else rhi
+            span = rlo + _clip(q0[j], 0.0, 1.0) * (rhi - rlo)
+            l_p = st_c if vd else span
+            l_d = span if vd else st_c
+            good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, l_p, l_d, nx[j], ny[j], nz[j], xm, j)
+            slow[j] = (m_pd <= fold_at) or not ok or not good
+    else:
+        # stretchpivot._s_range and _d_range with the row's reciprocals
+        g_k = 2.0 / (m_p + m_d)
+        ee = -cc
+        ep = _mx(ee, 0.0)
+        en = _mn(ee, 0.0)
+        pos = ee >= 0
+        k4 = 2.0 * ep * lam_p if pos else 2.0 * en
+        r4 = 1.0 / (1.0 + ep if pos else 1.0 + en)
+        k5 = 2.0 * ep if pos else 2.0 * en * lam_d
+        r5 = 1.0 / (1.0 - ep if pos else 1.0 - en)
+        r6 = 1.0 / (1.0 + ep if pos else 1.0 - en)
+        r_pc = 1.0 / (1.0 + cc)
+        r_mc = 1.0 / (1.0 - cc)
+        r_e = 1.0 / (ee if ee != 0 else 1.0)
+        lo_sum = lam_p + lam_d
+        for j in range(n):
+            e0, e1, e2, m_pd, inv2m, ok = _axis(xp, xd, j)
+            g = _fmn(_fmx(m_pd, lo_all), hi_all) * g_k
+            lower = _fmx(lo_sum, (2.0 * lam_d - g) * r_pc)
+            lower = _fmx(lower, (2.0 * lam_p - g) * r_mc)
+            lower = _fmx(lower, (g + k4) * r4)
+            lower = _fmx(lower, (g - k5) * r5)
+            lower = _fmx(lower, g * r6)
+            lower = _fmx(lower, 0.0)
+            upper = _fmn(2.0, (2.0 + g) * r_mc)
+            upper = _fmn(upper, (2.0 + g) * r_pc)
+            lo_gt = lower > upper
+            mid = 0.5 * (lower + upper)
+            s_lo = mid if lo_gt else lower
+            s_hi = mid if lo_gt else upper
+            s = s_lo + _clip(q0[j], 0.0, 1.0) * (s_hi - s_lo)
+            cs = cc * s
+            dlo0 = _fmx(_fmx(s - 2.0, 2.0 * lam_d - s), cs - g)
+            dhi0 = _fmn(_fmn(s - 2.0 * lam_p, 2.0 - s), cs + g)
+            d_gt = dlo0 > dhi0
+            dmid = 0.5 * (dlo0 + dhi0)
+            dlo0, dhi0 = (dmid if d_gt else dlo0), (dmid if d_gt else dhi0)
+            b5 = (g - s) * r_e
+            d_lo = _fmn(_fmx(dlo0, b5), dhi0) if ee > 0 else dlo0
+            d_hi = _fmx(_fmn(dhi0, b5), dlo0) if ee < 0 else dhi0
+            d = d_lo + _clip(q1[j], 0.0, 1.0) * (d_hi - d_lo)
+            l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
+            l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
+            good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, l_p, l_d, nx[j], ny[j], nz[j], xm, j)
+            slow[j] = (m_pd <= fold_at) or not ok or not good
+    for j in range(n):
+        if slow[j]:
+            # the reference arithmetic of _node_setup and _place_values
+            P0, P1, P2 = xp[0, j], xp[1, j], xp[2, j]
+            v0 = xd[0, j] - P0
+            v1 = xd[1, j] - P1
+            v2 = xd[2, j] - P2
+            m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            ok = m_pd > 0
+            e0 = v0 / m_pd if ok else 0.0
+            e1 = v1 / m_pd if ok else 0.0
+            e2 = v2 / m_pd if ok else 1.0
+            if kind == KIND_PIVOT:
+                l_p, l_d = m_p, m_d
+            elif kind == KIND_STRETCH:
+                Dc = _clip(m_pd, lo_all, hi_all)
+                rlo = _mx(st_lo, abs(Dc - st_c))
+                rhi = _mn(st_hi, Dc + st_c)
+                rlo, rhi = _ordered(rlo, rhi)
+                span = rlo + _clip(q0[j], 0.0, 1.0) * (rhi - rlo)
+                l_p = st_c if vd else span
+                l_d = span if vd else st_c
+            else:
+                mpd_c = _clip(m_pd, lo_all, hi_all)
+                g = 2.0 * mpd_c / (m_p + m_d)
+                s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
+                s = s_lo + _clip(q0[j], 0.0, 1.0) * (s_hi - s_lo)
+                d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
+                d = d_lo + _clip(q1[j], 0.0, 1.0) * (d_hi - d_lo)
+                l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
+                l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
+            fold = m_pd <= fold_at
+            xm[0, j], xm[1, j], xm[2, j] = _place_values(
+                P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, nx[j], ny[j], nz[j], fold
+            )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _chain_row(
+    xs: NDArray[np.float64],
+    cur: NDArray[np.float64],
+    nodes: NDArray[np.int64],
+    cm: NDArray[np.int64],
+    cp: NDArray[np.int64],
+    lens: NDArray[np.float64],
+    zero: int,
+    reach_rtol: float,
+    fold_rtol: float,
+    geo: NDArray[np.float64],
+    xm: NDArray[np.float64],
+    slow: NDArray[np.bool_],
+) -> int:
+    """Decode one chain for the frames of one row on ``xs`` (n_markers, 3, n_t), in place.
+
+    ``cm``: body marker of each chain marker; ``cp``: curve slot of each parameter
+    (stretch slots already hold the logistic); ``zero``: a slot of zeros. The distal of
+    an out-of-reach frame is moved onto the reachable range (as :func:`decode_chain`).
+    Returns the number of such frames.
+    """
+    n = xs.shape[2]
+    n_nodes = nodes.shape[0]
+    for k in range(n_nodes):
+        p = nodes[k, NODE_PROXIMAL]
+        m = nodes[k, NODE_MEDIAL]
+        d = nodes[k, NODE_DISTAL]
+        geo[k, _LO_P], geo[k, _M_P] = _reach(lens, p, m)
+        geo[k, _LO_D], geo[k, _M_D] = _reach(lens, m, d)
+        geo[k, _LO_ALL], geo[k, _HI_ALL] = _reach(lens, p, d)
+        m_p = geo[k, _M_P]
+        m_d = geo[k, _M_D]
+        geo[k, _C] = (m_p - m_d) / (m_p + m_d)
+        geo[k, _LAM_P] = geo[k, _LO_P] / m_p
+        geo[k, _LAM_D] = geo[k, _LO_D] / m_d
+    ip = cm[0]
+    idist = cm[cm.shape[0] - 1]
+    lo = geo[0, _LO_ALL]
+    hi = geo[0, _HI_ALL]
+    tol = reach_rtol * hi
+    # frames out of reach (or not finite), flagged in a vectorised pass
+    xp = xs[ip]
+    xd = xs[idist]
+    n_bad = 0
+    for f in range(n):
+        v0 = xd[0, f] - xp[0, f]
+        v1 = xd[1, f] - xp[1, f]
+        v2 = xd[2, f] - xp[2, f]
+        m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        b = not (m_pd <= hi + tol and m_pd >= lo - tol and m_pd < np.inf)
+        slow[f] = b
+        n_bad += 1 if b else 0
+    for f in range(n if n_bad > 0 else 0):
+        if slow[f]:
+            p0, p1, p2 = xs[ip, 0, f], xs[ip, 1, f], xs[ip, 2, f]
+            v0 = xs[idist, 0, f] - p0
+            v1 = xs[idist, 1, f] - p1
+            v2 = xs[idist, 2, f] - p2
+            m_pd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            if m_pd > 0:
+                e0, e1, e2 = v0 / m_pd, v1 / m_pd, v2 / m_pd
+            else:
+                e0, e1, e2 = 0.0, 0.0, 1.0
+            t = _clip(m_pd, lo, hi)
+            xs[idist, 0, f] = p0 + t * e0
+            xs[idist, 1, f] = p1 + t * e1
+            xs[idist, 2, f] = p2 + t * e2
+    for k in range(n_nodes):
+        o = nodes[k, NODE_OFFSET]
+        ns = nodes[k, NODE_N_STRETCH]
+        s0 = cp[o] if ns > 0 else zero
+        s1 = cp[o + 1] if ns > 1 else zero
+        _node_row(
+            xs[cm[nodes[k, NODE_PROXIMAL]]], xs[cm[nodes[k, NODE_DISTAL]]], cur[s0], cur[s1],
+            cur[cp[o + ns]], cur[cp[o + ns + 1]], cur[cp[o + ns + 2]], geo[k], xm, slow, n,
+            nodes[k, NODE_KIND], nodes[k, NODE_VAR_DISTAL], fold_rtol,
+        )
+        im = cm[nodes[k, NODE_MEDIAL]]
+        for c in range(3):
+            for j in range(n):
+                xs[im, c, j] = xm[c, j]
+    return n_bad
+
+
+# exp(x) = 2**k exp(r), k = round(x / ln 2), r = x - k ln 2 in two parts (fdlibm's
+# constants), exp(r) by its Taylor polynomial to degree 13 (|r| <= ln(2) / 2: the
+# remainder is below 5e-18 relative)
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e00
+_EXP_TAYLOR = tuple(1.0 / float(np.prod(np.arange(1, k + 1))) for k in range(14))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _expit_inplace(c: NDArray[np.float64], p: NDArray[np.float64],
+                   bits: NDArray[np.int64]) -> None:
+    """``c[:] = expit(c)`` (``stretchpivot.expit``) in two vectorised loops.
+
+    ``exp(-|x|)`` is computed here (range reduction, polynomial, and the power
+    of two built from its exponent bits in ``bits``), within a few ulp of libm's;
+    ``p`` and ``bits`` are scratch of ``c``'s size. Arguments below -708 give 0
+    for ``exp(-|x|)`` (libm: a subnormal below 3e-308).
+    """
+    n = c.shape[0]
+    t0, t1, t2, t3, t4, t5, t6 = _EXP_TAYLOR[0:7]
+    t7, t8, t9, t10, t11, t12, t13 = _EXP_TAYLOR[7:14]
+    for f in range(n):
+        x = -abs(c[f])
+        x = x if x > -708.0 else -708.0
+        k = np.floor(x * _INV_LN2 + 0.5)
+        r = (x - k * _LN2_HI) - k * _LN2_LO
+        q = t13
+        q = q * r + t12
+        q = q * r + t11
+        q = q * r + t10
+        q = q * r + t9
+        q = q * r + t8
+        q = q * r + t7
+        q = q * r + t6
+        q = q * r + t5
+        q = q * r + t4
+        q = q * r + t3
+        q = q * r + t2
+        q = q * r + t1
+        q = q * r + t0
+        p[f] = q
+        bits[f] = (np.int64(k) + 1023) << 52
+    scale = bits.view(np.float64)
+    for f in range(n):
+        x = c[f]
+        z = p[f] * scale[f]
+        z = z if x >= -708.0 and x <= 708.0 else 0.0
+        v = 1.0 / (1.0 + z) if x >= 0 else z / (1.0 + z)
+        c[f] = v if x == x else x
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _coef_row(z: NDArray[np.float64], coef: NDArray[np.float64], a: NDArray[np.float64]) -> None:
+    """``a = z @ coef`` for one row (``coef`` (q, n_coef)); zero entries of ``z`` skipped."""
+    n_coef = a.shape[0]
+    for c in range(n_coef):
+        a[c] = 0.0
+    for j in range(z.shape[0]):
+        zj = z[j]
+        if zj != 0.0:
+            cj = coef[j]
+            for c in range(n_coef):
+                a[c] += zj * cj[c]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _curves_row(a: NDArray[np.float64], tab: NDArray[np.int64], psi_t: NDArray[np.float64],
+                cur: NDArray[np.float64]) -> None:
+    """Curves of one row on the time grid: ``cur[slot] = a[c0:c0 + m] @ psi_t[basis]``
+    for every ``(slot, basis, c0)`` of ``tab`` (n_entries, 3) up to a slot of -1.
+
+    ``psi_t`` (n_bases, m_max, n_t) is zero-padded to a multiple of 8 basis functions
+    (eight are summed per pass over the frames); coefficients beyond ``a`` count as 0.
+    """
+    n_t = psi_t.shape[2]
+    m_max = psi_t.shape[1]
+    n_coef = a.shape[0]
+    for e in range(tab.shape[0]):
+        k = tab[e, 0]
+        if k < 0:
+            break
+        b = tab[e, 1]
+        c0 = tab[e, 2]
+        ck = cur[k]
+        for j in range(0, m_max, 8):
+            a0 = a[c0 + j] if c0 + j < n_coef else 0.0
+            a1 = a[c0 + j + 1] if c0 + j + 1 < n_coef else 0.0
+            a2 = a[c0 + j + 2] if c0 + j + 2 < n_coef else 0.0
+            a3 = a[c0 + j + 3] if c0 + j + 3 < n_coef else 0.0
+            a4 = a[c0 + j + 4] if c0 + j + 4 < n_coef else 0.0
+            a5 = a[c0 + j + 5] if c0 + j + 5 < n_coef else 0.0
+            a6 = a[c0 + j + 6] if c0 + j + 6 < n_coef else 0.0
+            a7 = a[c0 + j + 7] if c0 + j + 7 < n_coef else 0.0
+            p0 = psi_t[b, j]
+            p1 = psi_t[b, j + 1]
+            p2 = psi_t[b, j + 2]
+            p3 = psi_t[b, j + 3]
+            p4 = psi_t[b, j + 4]
+            p5 = psi_t[b, j + 5]
+            p6 = psi_t[b, j + 6]
+            p7 = psi_t[b, j + 7]
+            first = j == 0
+            for f in range(n_t):
+                acc = ((a0 * p0[f] + a1 * p1[f]) + (a2 * p2[f] + a3 * p3[f])) + (
+                    (a4 * p4[f] + a5 * p5[f]) + (a6 * p6[f] + a7 * p7[f]))
+                ck[f] = acc if first else ck[f] + acc
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def predict_rows(
+    prog: NDArray[np.int64],
+    group_live: NDArray[np.bool_],
+    gidx: NDArray[np.int64],
+    z: NDArray[np.float64],
+    coef: NDArray[np.float64],
+    curve_tab: NDArray[np.int64],
+    psi_t: NDArray[np.float64],
+    plane_tab: NDArray[np.int64],
+    stretch_tab: NDArray[np.int64],
+    unwritten: NDArray[np.bool_],
+    s_all: NDArray[np.float64],
+    lengths: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    start: NDArray[np.float64],
+    target: NDArray[np.float64],
+    given: NDArray[np.float64],
+    extra: NDArray[np.float64],
+    chain_nodes: NDArray[np.int64],
+    chain_node_off: NDArray[np.int64],
+    chain_markers: NDArray[np.int64],
+    chain_marker_off: NDArray[np.int64],
+    chain_links: NDArray[np.int64],
+    chain_link_off: NDArray[np.int64],
+    chain_params: NDArray[np.int64],
+    chain_param_off: NDArray[np.int64],
+    n_slots: int,
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+    reach_rtol: float,
+    fold_rtol: float,
+    row0: int,
+    row1: int,
+    pos: NDArray[np.float64],
+    n_clamped: NDArray[np.int64],
+) -> tuple[int, int]:
+    """A whole prediction of rows ``row0:row1``, from design rows to positions.
+
+    Parameters
+    ----------
+    prog, group_live : ndarray of int64 / bool
+        The decode program (as :func:`run_program`) and, per fitted group, which
+        of its steps run, shape (n_groups, n_steps).
+    gidx : ndarray of int64, shape (n,)
+        Group of each row (an index into the group tables).
+    z : ndarray, shape (n, q)
+        Design row of each row (for local models, the design row times each
+        sub-model's weight, concatenated).
+    coef : ndarray, shape (n_groups, q, n_coef)
+        B-spline coefficients of every curve, stacked like ``z``'s columns.
+    curve_tab : ndarray of int64, shape (n_groups, n_entries, 3)
+        Per group, its curves as ``(slot, basis, first coefficient column)``;
+        a slot of -1 ends the list.
+    psi_t : ndarray, shape (n_bases, n_basis_max, n_t)
+        B-spline basis functions on the time grid (zero-padded).
+    plane_tab : ndarray of int64, shape (n_groups, n_plane, 5)
+        ``(x1, x2, r, cos, sin)`` slots of "plane" hand curves (-1 ends).
+    stretch_tab : ndarray of int64, shape (n_groups, n_stretch)
+        Slots that take the logistic (stretch parameters of chains; -1 ends).
+    unwritten : ndarray of bool, shape (n_groups, n_markers)
+        Markers that no step of the group writes (NaN in the output).
+    s_all, lengths, anchor, start, target, given, extra, chain_*
+        As for :func:`run_program`, for all ``n`` rows.
+    n_slots : int
+        Number of curve slots.
+    tau, u0, f0, blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol
+        As for :func:`run_program`.
+    row0, row1 : int
+        The rows to predict.
+    pos : ndarray, shape (n, n_t, n_markers, 3)
+        Output positions (m); rows ``row0:row1`` are written.
+    n_clamped : ndarray of int64, shape (n,)
+        Clamped frames of every row (set).
+
+    Returns
+    -------
+    bad_row, bad_op : int
+        ``-1, -1``, or the first row whose start or target lies outside the
+        reach of a chain that must not clamp, and that chain's operation; the
+        row is written up to that chain and the later rows are not.
+    """
+    n_t = tau.shape[0]
+    n_mk = pos.shape[2]
+    n_ops = prog.shape[0]
+    n_coef = coef.shape[2]
+    last = n_t - 1
+    a = np.empty(n_coef)
+    cur = np.zeros((n_slots + 1, n_t))  # the last slot stays zero
+    zero = n_slots
+    xs = np.empty((n_mk, 3, n_t))
+    R = np.empty((3, n_t))
+    xm = np.empty((3, n_t))
+    slow = np.empty(n_t, dtype=np.bool_)
+    ebits = np.empty(n_t, dtype=np.int64)
+    max_nodes = 1
+    for ci in range(chain_node_off.shape[0] - 1):
+        max_nodes = max(max_nodes, chain_node_off[ci + 1] - chain_node_off[ci])
+    geo = np.empty((max_nodes, _N_GEO))
+    lens = np.empty(max(1, chain_links.shape[0]))
+    for i in range(row0, row1):
+        g = gidx[i]
+        for mj in range(n_mk):
+            if unwritten[g, mj]:
+                xs[mj] = np.nan  # a marker no step of the group writes
+        # coefficients: design row x stacked coefficients
+        _coef_row(z[i], coef[g], a)
+        # curves on the time grid
+        _curves_row(a, curve_tab[g], psi_t, cur)
+        for e in range(plane_tab.shape[1]):
+            x1 = plane_tab[g, e, 0]
+            if x1 < 0:
+                break
+            x2 = plane_tab[g, e, 1]
+            for f in range(n_t):
+                u = cur[x1, f]
+                v = cur[x2, f]
+                cur[plane_tab[g, e, 3], f] = u
+                cur[plane_tab[g, e, 4], f] = v
+                cur[plane_tab[g, e, 2], f] = np.sqrt(u * u + v * v)
+        for e in range(stretch_tab.shape[1]):
+            k = stretch_tab[g, e]
+            if k < 0:
+                break
+            _expit_inplace(cur[k], xm[0], ebits)
+        # the decode program
+        for k in range(n_ops):
+            if not group_live[g, prog[k, PROG_STEP]]:
+                continue
+            op = prog[k, PROG_OP]
+            mk = prog[k, PROG_MARKER]
+            ref = prog[k, PROG_REF]
+            c0 = prog[k, PROG_C0]
+            c1 = prog[k, PROG_C0 + 1]
+            c2 = prog[k, PROG_C0 + 2]
+            if op == OP_ANCHOR_FIXED:
+                for ax in range(3):
+                    av = anchor[i, ax]
+                    for f in range(n_t):
+                        xs[mk, ax, f] = av
+            elif op == OP_ANCHOR_CARTESIAN:
+                for ax in range(3):
+                    cx = cur[prog[k, PROG_C0 + ax]]
+                    av = anchor[i, ax]
+                    d0 = cx[0]
+                    for f in range(n_t):
+                        xs[mk, ax, f] = av + cx[f] - d0
+            elif op == OP_PRIMARY or op == OP_TRAJECTORY:
+                if op == OP_PRIMARY:
+                    S0, S1, S2 = start[i, 0], start[i, 1], start[i, 2]
+                    E0, E1, E2 = target[i, 0], target[i, 1], target[i, 2]
+                else:
+                    gj = prog[k, PROG_GIVEN]
+                    so = PROG_S0
+                    b0 = xs[ref, 0, 0] + s_all[i, prog[k, so]]
+                    b1 = xs[ref, 1, 0] + s_all[i, prog[k, so + 1]]
+                    b2 = xs[ref, 2, 0] + s_all[i, prog[k, so + 2]]
+                    d0 = xs[ref, 0, last] + s_all[i, prog[k, so + 3]]
+                    d1 = xs[ref, 1, last] + s_all[i, prog[k, so + 4]]
+                    d2 = xs[ref, 2, last] + s_all[i, prog[k, so + 5]]
+                    g0, g1, g2 = given[i, 2 * gj, 0], given[i, 2 * gj, 1], given[i, 2 * gj, 2]
+                    h0 = given[i, 2 * gj + 1, 0]
+                    h1 = given[i, 2 * gj + 1, 1]
+                    h2 = given[i, 2 * gj + 1, 2]
+                    S0 = g0 if np.isfinite(g0) else b0
+                    S1 = g1 if np.isfinite(g1) else b1
+                    S2 = g2 if np.isfinite(g2) else b2
+                    E0 = h0 if np.isfinite(h0) else d0
+                    E1 = h1 if np.isfinite(h1) else d1
+                    E2 = h2 if np.isfinite(h2) else d2
+                _path_row(cur, c0, c1, c2, prog[k, PROG_C0 + 3], S0, S1, S2, E0, E1, E2, tau,
+                          u0, f0, blend_lo, blend_hi, min_reach, xs[mk], R)
+            elif op == OP_CARTESIAN:
+                for ax in range(3):
+                    cx = cur[prog[k, PROG_C0 + ax]]
+                    for f in range(n_t):
+                        xs[mk, ax, f] = xs[ref, ax, f] + cx[f]
+            elif op == OP_ATTACHMENT or op == OP_OPEN:
+                if op == OP_OPEN:
+                    ln = lengths[i, prog[k, PROG_LEN]]
+                elif prog[k, PROG_EXTRA] >= 0:
+                    ln = extra[i, prog[k, PROG_EXTRA]]
+                else:
+                    ln = s_all[i, prog[k, PROG_S0]]
+                for f in range(n_t):
+                    x0 = cur[c0, f]
+                    x1 = cur[c1, f]
+                    x2 = cur[c2, f]
+                    nr = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                    xs[mk, 0, f] = xs[ref, 0, f] + ln * (x0 / nr)
+                    xs[mk, 1, f] = xs[ref, 1, f] + ln * (x1 / nr)
+                    xs[mk, 2, f] = xs[ref, 2, f] + ln * (x2 / nr)
+            elif op == OP_CHAIN:
+                ci = prog[k, PROG_CHAIN]
+                nodes = chain_nodes[chain_node_off[ci]:chain_node_off[ci + 1]]
+                cm = chain_markers[chain_marker_off[ci]:chain_marker_off[ci + 1]]
+                cp = chain_params[chain_param_off[ci]:chain_param_off[ci + 1]]
+                lo_l = chain_link_off[ci]
+                n_l = chain_link_off[ci + 1] - lo_l
+                ln_row = lens[:n_l]
+                for j in range(n_l):
+                    ln_row[j] = lengths[i, chain_links[lo_l + j]]
+                if prog[k, PROG_CLAMP] == 0:
+                    # MotionModel._check_reach: the given start and target must be in reach
+                    rlo, rhi = _reach(ln_row, 0, n_l)
+                    ip = cm[0]
+                    idist = cm[cm.shape[0] - 1]
+                    out = False
+                    for f in (0, last):
+                        v0 = xs[idist, 0, f] - xs[ip, 0, f]
+                        v1 = xs[idist, 1, f] - xs[ip, 1, f]
+                        v2 = xs[idist, 2, f] - xs[ip, 2, f]
+                        dd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                        if dd > rhi * (1 + 1e-12) or dd < rlo * (1 - 1e-12):
+                            out = True
+                    if out:
+                        for f in range(n_t):
+                            for mj in range(n_mk):
+                                for ax in range(3):
+                                    pos[i, f, mj, ax] = xs[mj, ax, f]
+                        return i, k
+                n_clamped[i] += _chain_row(xs, cur, nodes, cm, cp, ln_row, zero, reach_rtol,
+                                           fold_rtol, geo, xm, slow)
+        for f in range(n_t):
+            for mj in range(n_mk):
+                for ax in range(3):
+                    pos[i, f, mj, ax] = xs[mj, ax, f]
+    return -1, -1

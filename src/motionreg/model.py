@@ -108,12 +108,18 @@ _HAND_CURVES = {"polar": (("v", "r", "cos", "sin"), (True, True, False, False)),
 #: chunk) when the decode backend (``stretchpivot.DECODE_BACKEND``) allows numba;
 #: False: always the step-by-step numpy path (the reference).
 _USE_PROGRAM = True
+#: With the program: predict whole tables by the fused row kernel
+#: (:func:`motionreg._kernels.predict_rows`: coefficients, curves and decoding of one
+#: row at a time); False: the chunked path (curves in numpy, then
+#: :func:`motionreg._kernels.run_program` per chunk).
+_USE_FUSED = True
 # operation codes and table columns of the program: the values of motionreg._kernels'
 # OP_* and PROG_* (repeated here so that building a program does not import numba;
 # tests/test_model_kernel.py checks that they agree)
 _OP = {"anchor_fixed": 0, "anchor_cartesian": 1, "primary": 2, "trajectory": 3,
        "cartesian": 4, "attachment": 5, "chain": 6, "open": 7}
-_PROG_STEP, _PROG_C0, _PROG_S0, _PROG_EXTRA, _N_PROG = 1, 4, 8, 15, 19
+_OP_COL, _PROG_STEP, _PROG_MARKER, _PROG_C0, _PROG_S0, _PROG_EXTRA, _PROG_CHAIN, _N_PROG = (
+    0, 1, 2, 4, 8, 15, 17, 19)
 _XYZ = ("x", "y", "z")
 
 
@@ -767,6 +773,7 @@ class MotionModel:
                         (ci[f"{m}.x1"], ci[f"{m}.x2"], r, c, s_))
         self.__dict__.pop("_psi_cache", None)
         self.__dict__.pop("_map_cache", None)
+        self.__dict__.pop("_fused_cache", None)
         # every group with the same design: one design matrix per prediction chunk
         designs = {json.dumps(subs[0].reg.design_.to_dict(), sort_keys=True, default=str)
                    for subs in self.submodels_.values()}
@@ -906,12 +913,17 @@ class MotionModel:
         end was moved into reach).
 
         When numba is available (and ``motionreg.stretchpivot.DECODE_BACKEND``
-        is not ``"numpy"``), each chunk is decoded by one compiled kernel that
-        runs the body's whole decode program
-        (:func:`motionreg._kernels.run_program`); otherwise step by step in
-        numpy. Both give the same positions to rounding level.
+        is not ``"numpy"``), the design matrix, scalars and segment lengths of
+        the whole table are computed in numpy and one compiled kernel
+        (:func:`motionreg._kernels.predict_rows`) does the rest row by row:
+        B-spline coefficients, curves on the time grid, and the body's whole
+        decode program, on scratch that stays in cache (``chunk_size`` is then
+        unused). Without numba, or for a subclass that replaces the
+        coefficients, chunks are decoded step by step in numpy (or by
+        :func:`motionreg._kernels.run_program`). All give the same positions to
+        rounding level (tests/test_model_kernel.py).
 
-        ``n_jobs`` threads (``-1``: one per CPU) share the chunks of a large
+        ``n_jobs`` threads (``-1``: one per CPU) share the rows of a large
         table; the compiled kernel releases the GIL, and the result is the
         same as with one thread.
         """
@@ -964,6 +976,9 @@ class MotionModel:
                                      f"fitted groups: {sorted(self.submodels_)}")
         psis = self._basis_matrices(n_frames)
         t = np.linspace(0.0, 1.0, n_frames)
+        if self._fused_ok():
+            return self._predict_fused(derived, cols, [str(g) for g in uniq], gidx, anchor,
+                                       start, target, t, psis, n_jobs)
         pos = np.empty((n, n_frames, len(body.markers), 3))
         duration = np.empty(n)
         n_clamped = np.zeros(n, dtype=np.int64)
@@ -978,7 +993,7 @@ class MotionModel:
                 self._predict_chunk(
                     {k: v[sl] for k, v in dcols.items()}, {k: v[sl] for k, v in icols.items()},
                     names, gidx[sl], anchor[sl], start[sl], target[sl], t, psis,
-                    pos[sl], duration[sl], n_clamped[sl])
+                    pos[sl], duration[sl], n_clamped[sl], row0=c0)
 
         starts = range(0, n, step)
         workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
@@ -1011,12 +1026,218 @@ class MotionModel:
         out: dict[BSplineBasis, FloatArray] = cache[n_frames]
         return out
 
+    # ------------------------------------------------- fused row kernel
+    def _fused_ok(self) -> bool:
+        """Whether :meth:`_predict_fused` applies: numba, the program, linear coefficients."""
+        if not (_USE_PROGRAM and _USE_FUSED and self._program.ok):
+            return False
+        # a subclass that replaces the coefficients (e.g. nearest-neighbour retrieval)
+        # takes the chunked path
+        if type(self)._group_coefficients is not MotionModel._group_coefficients:
+            return False
+        return _sp._resolve_backend(None, self._program.max_links) is not None
+
+    def _fused_tables(self, n_t: int, psis: Mapping[BSplineBasis, FloatArray]) -> _Fused:
+        """The coefficient, curve and basis tables of :func:`_kernels.predict_rows`, per n_t."""
+        cache = self.__dict__.setdefault("_fused_cache", {})
+        if n_t in cache:
+            out: _Fused = cache[n_t]
+            return out
+        prog = self._program
+        names = prog.group_names
+        cidx = self._curve_index
+        bases = list(psis)
+        b_of = {b: j for j, b in enumerate(bases)}
+        nb_max = -(-max(psis[b].shape[0] for b in bases) // 8) * 8  # multiple of 8
+        psi_t = np.zeros((len(bases), nb_max, n_t))
+        for b, j in b_of.items():
+            psi_t[j, :psis[b].shape[0]] = psis[b]
+        stacks = [np.vstack([sm.reg.coef_ for sm in self.submodels_[gk]]) for gk in names]
+        q = max(c.shape[0] for c in stacks)
+        n_coef = max(c.shape[1] for c in stacks)
+        coef = np.zeros((len(names), q, n_coef))
+        curves: list[list[tuple[int, int, int]]] = []
+        stretch = set(int(k) for k in prog.stretch_slots)
+        for g, gk in enumerate(names):
+            coef[g, :stacks[g].shape[0], :stacks[g].shape[1]] = stacks[g]
+            reg = self.submodels_[gk][0].reg
+            names_g = self.submodels_[gk][0].curve_names
+            curves.append([(cidx[names_g[k]], b_of[b], reg.coef_slices_[k].start)
+                           for k, b in enumerate(reg.bases_)])
+        n_e = max(len(c) for c in curves) + 1
+        curve_tab = np.full((len(names), n_e, 3), -1, dtype=np.int64)
+        n_pl = max([len(self._plane_slots.get(gk, ())) for gk in names]) + 1
+        plane_tab = np.full((len(names), n_pl, 5), -1, dtype=np.int64)
+        stretch_rows = []
+        for g, gk in enumerate(names):
+            curve_tab[g, :len(curves[g])] = curves[g]
+            for e, sl in enumerate(self._plane_slots.get(gk, ())):
+                plane_tab[g, e] = sl
+            stretch_rows.append(sorted({c[0] for c in curves[g]} & stretch))
+        stretch_tab = np.full((len(names), max(len(r) for r in stretch_rows) + 1), -1,
+                              dtype=np.int64)
+        for g, r in enumerate(stretch_rows):
+            stretch_tab[g, :len(r)] = r
+        # markers that no step of a group writes (NaN, as the step path leaves them unset)
+        unwritten = np.ones((len(names), len(self.body_.markers)), dtype=np.bool_)
+        ops = prog.ops
+        for g in range(len(names)):
+            for r in ops[prog.group_live[g, ops[:, _PROG_STEP]]]:
+                if r[_OP_COL] == _OP["chain"]:
+                    ci = int(r[_PROG_CHAIN])
+                    unwritten[g, prog.markers[prog.marker_off[ci]:prog.marker_off[ci + 1]]] = False
+                else:
+                    unwritten[g, int(r[_PROG_MARKER])] = False
+        fused = _Fused(coef=coef, curve_tab=curve_tab, psi_t=psi_t, plane_tab=plane_tab,
+                       stretch_tab=stretch_tab, unwritten=unwritten, n_slots=len(cidx))
+        if len(cache) > 4:
+            cache.clear()
+        cache[n_t] = fused
+        return fused
+
+    def _local_design(self, gk: str, cols: Mapping[str, NDArray[Any]]
+                      ) -> tuple[FloatArray, FloatArray]:
+        """Rows of ``z`` (the design row times each sub-model's weight) and the scalars.
+
+        ``z @ vstack(coefficients of the sub-models)`` equals the coefficients of
+        :meth:`_group_coefficients` (global: ``z = x``; a partition: ``x`` in
+        its region's block; kernel-local: ``w_c x`` in block ``c``).
+        """
+        subs = self.submodels_[gk]
+        x = self._design_rows(gk, cols)
+        local = self.local
+        if local is None:
+            return x, x @ subs[0].scalar_coef
+        n, p = x.shape
+        z = np.zeros((n, len(subs) * p))
+        scal = np.empty((n, subs[0].scalar_coef.shape[1]))
+        if isinstance(local, Partition):
+            region = local.regions(np.asarray(cols[local.column], dtype=float))
+            for k, sm in enumerate(subs):
+                r = region == k
+                if r.any():
+                    z[r, k * p:(k + 1) * p] = x[r]
+                    scal[r] = x[r] @ sm.scalar_coef
+            return z, scal
+        pts = np.stack([np.asarray(cols[c], dtype=float) for c in local.columns], -1)
+        w = _kernel_weights(pts, self.centres_[gk], self.bandwidth_[gk])  # (n, C)
+        scal[:] = 0.0
+        for c, sm in enumerate(subs):
+            z[:, c * p:(c + 1) * p] = w[:, c:c + 1] * x
+            scal += w[:, c:c + 1] * (x @ np.nan_to_num(sm.scalar_coef))
+        return z, scal
+
+    def _predict_fused(self, derived: Mapping[str, NDArray[Any]],
+                       cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
+                       gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
+                       target: FloatArray, t: FloatArray,
+                       psis: Mapping[BSplineBasis, FloatArray], n_jobs: int
+                       ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
+        """:meth:`predict_positions` by :func:`_kernels.predict_rows` (all rows in one call).
+
+        The design rows, scalars and segment lengths are computed for the whole
+        table in numpy; the kernel does the rest one row at a time.
+        """
+        kern: Any = _sp._resolve_backend(None, self._program.max_links)
+        prog = self._program
+        n, n_t = len(gidx), t.size
+        fused = self._fused_tables(n_t, psis)
+        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
+        gmap = np.array([gpos[gk] for gk in groups], dtype=np.int64)
+        grow = gmap[gidx]
+        q = fused.coef.shape[1]
+        z = np.zeros((n, q)) if len(groups) > 1 else np.empty((n, q))
+        s_all = np.empty((n, len(self._scalar_index)))
+        x_all: FloatArray | None = None
+        for g in range(len(groups)):
+            rows = np.flatnonzero(gidx == g) if len(groups) > 1 else np.arange(n)
+            gk = groups[g]
+            whole = rows.size == n
+            sub = derived if whole else {k: v[rows] for k, v in derived.items()}
+            if self.local is None and self._shared_design:
+                if x_all is None:
+                    x_all = self._design_rows(gk, derived)
+                zg = x_all if whole else x_all[rows]
+                scal = zg @ self.submodels_[gk][0].scalar_coef
+            else:
+                zg, scal = self._local_design(gk, sub)
+            if whole:
+                z[:, :zg.shape[1]] = zg
+                s_all[:, self._scalar_slots[gk]] = scal
+            else:
+                z[rows, :zg.shape[1]] = zg
+                s_all[rows[:, None], self._scalar_slots[gk][None, :]] = scal
+        xl = self.length_design_.transform_rows({v: derived[v] for v in
+                                                 self.length_design_.variables}, n_rows=n)
+        lengths = np.ascontiguousarray(xl @ self.length_coef_)
+        duration = np.exp(s_all[:, self._scalar_index["log_duration"]])
+        live = prog.group_live[grow]
+        used = np.asarray(live.any(axis=0), dtype=np.bool_)
+        extra = np.full((n, max(1, len(prog.extra_cols))), np.nan)
+        ops = prog.ops
+        for j, c in enumerate(prog.extra_cols):
+            if c in cols:
+                extra[:, j] = np.asarray(cols[c], dtype=float)
+            else:
+                for r in ops[(ops[:, _PROG_EXTRA] == j) & used[ops[:, _PROG_STEP]]]:
+                    s = self._order[int(r[_PROG_STEP])]
+                    raise PredictorError(f"prediction inputs lack column {c!r} (the length "
+                                         f"of attachment {s.spec.marker} to {s.spec.to})")
+        given = np.full((n, max(1, len(prog.given_cols)), 3), np.nan)
+        for j, names in enumerate(prog.given_cols):
+            if all(c in cols for c in names):
+                for a, c in enumerate(names):
+                    given[:, j, a] = np.asarray(cols[c], dtype=float)
+        tau = trajectory._time_grid(t, n_t)
+        pos = np.empty((n, n_t, len(self.body_.markers), 3))
+        n_clamped = np.zeros(n, dtype=np.int64)
+        args: tuple[Any, ...] = (
+                ops, prog.group_live, grow, z, fused.coef, fused.curve_tab, fused.psi_t,
+                fused.plane_tab, fused.stretch_tab, fused.unwritten, s_all, lengths,
+                np.ascontiguousarray(anchor), np.ascontiguousarray(start),
+                np.ascontiguousarray(target), given, extra, prog.nodes, prog.node_off,
+                prog.markers, prog.marker_off, prog.links, prog.link_off, prog.params,
+                prog.param_off, fused.n_slots, tau, prog.u0, prog.f0,
+                float(trajectory.VERTICAL_BLEND_DEG[0]),
+                float(trajectory.VERTICAL_BLEND_DEG[1]), trajectory._MIN_REACH,
+                _sp.REACH_RTOL, _sp.FOLD_RTOL)
+        workers = max(1, min(n // 64, (os.cpu_count() or 1) if n_jobs == -1 else n_jobs))
+        if workers <= 1:
+            bad = [kern.predict_rows(*args, 0, n, pos, n_clamped)]
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            edges = np.linspace(0, n, workers + 1).astype(int)
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                def part(w: int) -> tuple[int, int]:
+                    out: tuple[int, int] = kern.predict_rows(
+                        *args, int(edges[w]), int(edges[w + 1]), pos, n_clamped)
+                    return out
+
+                futures = [pool.submit(part, w) for w in range(workers)]
+                bad = [f.result() for f in futures]
+        hit = [b for b in bad if b[0] >= 0]
+        if hit:
+            i, k = min(hit)
+            # a non-clamp chain's start or target out of reach: the reference's error
+            spec: ChainSpec = self._order[int(ops[k, _PROG_STEP])].spec
+            midx = self._midx
+            lens = np.array([lengths[i, self.link_keys_.index(_key(lk))]
+                             for lk in spec.links])[None, None, :]
+            _check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
+                         pos[i:i + 1, :, midx[spec.markers[-1]]], lens,
+                         rows=np.array([i]))
+            raise AssertionError("the compiled program found a row out of reach that "
+                                 "_check_reach accepts")  # pragma: no cover
+        return pos, duration, {"n_clamped": n_clamped}
+
     def _predict_chunk(self, derived: Mapping[str, NDArray[Any]],
                        cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
                        gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
                        target: FloatArray, t: FloatArray,
                        psis: Mapping[BSplineBasis, FloatArray], pos: FloatArray,
-                       duration: FloatArray, n_clamped: NDArray[np.int64]) -> None:
+                       duration: FloatArray, n_clamped: NDArray[np.int64],
+                       row0: int = 0) -> None:
         n = len(gidx)
         n_t = t.size
         # every curve of every group in one array; rows of a group fill their curves' slots
@@ -1081,7 +1302,7 @@ class MotionModel:
                 if _USE_PROGRAM and prog.ok else None)
         if kern is not None:
             self._run_program(kern, prog, groups, gidx, c_all, s_all, lengths, cols, anchor,
-                              start, target, t, pos, n_clamped)
+                              start, target, t, pos, n_clamped, row0)
             return
         midx = self._midx
         live: dict[tuple[str, str], list[NDArray[np.intp]]] = {}
@@ -1096,7 +1317,7 @@ class MotionModel:
             rows = parts[0] if len(parts) == 1 else np.sort(np.concatenate(parts))
             sel: Any = slice(None) if rows.size == n else rows
             self._decode_step(st, sel, pos, midx, curves, scalars, length_of, cols, anchor,
-                              start, target, t, n_clamped)
+                              start, target, t, n_clamped, row0)
 
     def _curve_maps(self, n_t: int, psis: Mapping[BSplineBasis, FloatArray]
                     ) -> dict[str, FloatArray]:
@@ -1173,7 +1394,7 @@ class MotionModel:
                      curves: Mapping[str, FloatArray], scalars: Mapping[str, FloatArray],
                      length_of: Mapping[str, FloatArray], cols: Mapping[str, NDArray[Any]],
                      anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
-                     n_clamped: NDArray[np.int64]) -> None:
+                     n_clamped: NDArray[np.int64], row0: int = 0) -> None:
         body = self.body_
         if s.kind == "anchor":
             a0 = anchor[sel][:, None, :]
@@ -1226,7 +1447,7 @@ class MotionModel:
             prox = pos[sel, :, midx[spec.markers[0]]]
             dist = pos[sel, :, midx[spec.markers[-1]]]
             if not spec.clamp:
-                _check_reach(spec, prox, dist, lens)
+                _check_reach(spec, prox, dist, lens, rows=row0 + np.arange(pos.shape[0])[sel])
             res = ch.decode_full(params, prox, dist, lens, on_unreachable="clamp")
             out = res.positions
             if res.n_clamped:
@@ -1360,7 +1581,7 @@ class MotionModel:
                      gidx: NDArray[np.intp], c_all: FloatArray, s_all: FloatArray,
                      lengths: FloatArray, cols: Mapping[str, NDArray[Any]],
                      anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
-                     pos: FloatArray, n_clamped: NDArray[np.int64]) -> None:
+                     pos: FloatArray, n_clamped: NDArray[np.int64], row0: int = 0) -> None:
         """Decode a chunk by the compiled program (as the step loop of :meth:`_predict_chunk`)."""
         n = len(gidx)
         gpos = {gk: j for j, gk in enumerate(prog.group_names)}
@@ -1409,7 +1630,7 @@ class MotionModel:
                 lens = np.stack([lengths[sel, self.link_keys_.index(_key(lk))]
                                  for lk in spec.links], -1)[:, None, :]
                 _check_reach(spec, pos[sel, :, midx[spec.markers[0]]],
-                             pos[sel, :, midx[spec.markers[-1]]], lens)
+                             pos[sel, :, midx[spec.markers[-1]]], lens, rows=row0 + sel)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -1578,6 +1799,19 @@ class _Program:
     max_links: int = 0
 
 
+@dataclass
+class _Fused:
+    """Tables of :func:`motionreg._kernels.predict_rows` for one number of frames."""
+
+    coef: FloatArray  # (n_groups, q, n_coef)
+    curve_tab: NDArray[np.int64]  # (n_groups, n_entries, 3): slot, basis, first column
+    psi_t: FloatArray  # (n_bases, n_basis_max, n_t)
+    plane_tab: NDArray[np.int64]  # (n_groups, n_plane, 5)
+    stretch_tab: NDArray[np.int64]  # (n_groups, n_stretch)
+    unwritten: NDArray[np.bool_]  # (n_groups, n_markers)
+    n_slots: int
+
+
 def _columns(table: pd.DataFrame, wanted: set[str]) -> dict[str, NDArray[Any]]:
     """The ``wanted`` columns of ``table`` as arrays (the fast path of small predictions).
 
@@ -1652,8 +1886,12 @@ def _global_order(plans: Mapping[str, list[Step]]) -> list[Step]:
     return [first[sid][1] for sid in sorted(first, key=lambda k: (level[k], first[k][0]))]
 
 
-def _check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: FloatArray) -> None:
-    """Endpoints a chain cannot span are the user's error: raise naming the chain."""
+def _check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: FloatArray,
+                 rows: NDArray[np.intp] | None = None) -> None:
+    """Endpoints a chain cannot span are the user's error: raise naming the chain.
+
+    ``rows``: the table row of each of the ``n`` rows (named in the message).
+    """
     d = np.linalg.norm(dist - prox, axis=-1)  # (n, n_t)
     total = lens.sum(-1)  # (n, 1)
     lo = np.maximum(0.0, 2 * lens.max(-1) - total)
@@ -1664,7 +1902,8 @@ def _check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: Floa
             raise UnreachableTargetError(
                 f"the {label} of {spec.markers[-1]} is {d[i, frame]:.3f} m from "
                 f"{spec.markers[0]}, but chain {spec.name!r} of this person spans "
-                f"[{lo[i, 0]:.3f}, {total[i, 0]:.3f}] m (row {i})")
+                f"[{lo[i, 0]:.3f}, {total[i, 0]:.3f}] m (row {i if rows is None else rows[i]} "
+                "of the prediction table)")
 
 
 def _kmeans(points: FloatArray, k: int, seed: int) -> FloatArray:
