@@ -2,9 +2,17 @@
 
 Prints one table: fit on the default synthetic set (20 subjects x 30
 targets x 4 phases); a single prediction of all four phases of a lift (50
-frames each); a batch of 100,000 phases. Medians over repeated runs; the
-targets are shown beside each figure as ratios (this machine is shared and
-noisy, so compare ratios rather than absolute times).
+frames each); a batch of 100,000 phases, into a new output array each time
+and into a reused one (``out=``); the batch on all cores. Then the same
+smaller batch by each prediction path in one run, as ratios: the fused row
+kernel (the default), the chunked path (curves in numpy, one compiled decode
+program per chunk) and the step-by-step numpy reference. Medians over
+repeated runs; the targets are shown beside each figure as ratios (this
+machine is shared and noisy, so compare ratios rather than absolute times).
+
+The first full-size batch of a process is timed apart ("cold"): it includes
+numba's compilation check and, on this virtual machine, the host's first
+touch of 2.8 GB of output memory, which alone can cost 4 to 90 us a row.
 
     python benchmarks/bench_model.py [--subjects 20] [--targets 30] [--batch 100000]
 """
@@ -19,6 +27,8 @@ import warnings
 
 import numpy as np
 
+from motionreg import model as model_module
+from motionreg import stretchpivot as _sp
 from motionreg.errors import OutOfRangeWarning
 from motionreg.model import MotionModel
 from motionreg.synth import PHASES, make_box_lifts
@@ -43,6 +53,9 @@ def main() -> None:
     ap.add_argument("--targets", type=int, default=30)
     ap.add_argument("--batch", type=int, default=100_000)
     ap.add_argument("--fit-repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5, help="batch repeats (median)")
+    ap.add_argument("--compare", type=int, default=5000,
+                    help="phases for the comparison of prediction paths")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     warnings.simplefilter("ignore", OutOfRangeWarning)
@@ -61,11 +74,35 @@ def main() -> None:
     single, single_min = float(np.median(single_times)), float(np.min(single_times))
     batch = inputs.sample(args.batch, replace=True, random_state=0).reset_index(drop=True)
     model.predict_positions(batch.iloc[:1000], n_frames=50)
-    batch_s = _median_time(lambda: model.predict_positions(batch, n_frames=50), 3)
+    t0 = time.perf_counter()
+    out = model.predict_positions(batch, n_frames=50)[0]
+    cold_s = time.perf_counter() - t0
+    batch_s = _median_time(lambda: model.predict_positions(batch, n_frames=50), args.repeats)
     rate = args.batch / batch_s
+    reuse_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, out=out),
+                           args.repeats)
+    reuse_rate = args.batch / reuse_s
     cores = os.cpu_count() or 1
-    par_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, n_jobs=-1), 3)
+    par_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, n_jobs=-1,
+                                                         out=out), args.repeats)
     par_rate = args.batch / par_s
+    # the prediction paths on one smaller batch, in the same run
+    small = batch.iloc[:args.compare]
+    paths = {}
+    for name, program, fused, backend in (("fused row kernel (default)", True, True, "auto"),
+                                          ("chunked: numpy curves + run_program", True, False,
+                                           "auto"),
+                                          ("step path, numpy decoders", False, False,
+                                           "numpy")):
+        saved = (model_module._USE_PROGRAM, model_module._USE_FUSED, _sp.DECODE_BACKEND)
+        model_module._USE_PROGRAM, model_module._USE_FUSED = program, fused
+        _sp.DECODE_BACKEND = backend  # type: ignore[assignment]
+        try:
+            model.predict_positions(small.iloc[:200], n_frames=50)
+            paths[name] = _median_time(lambda: model.predict_positions(small, n_frames=50),
+                                       args.repeats)
+        finally:
+            model_module._USE_PROGRAM, model_module._USE_FUSED, _sp.DECODE_BACKEND = saved
 
     rows = [
         ("fit, default synthetic set", f"{len(ds)} motions", f"{fit_s:.2f} s", "< 10 s",
@@ -74,8 +111,11 @@ def main() -> None:
          f"{single / 1e-3:.2f}x target"),
         (f"predict batch of {args.batch:,} phases", "50 frames each", f"{rate:,.0f} phases/s",
          ">= 50,000 /s", f"{50_000 / rate:.2f}x target"),
-        (f"  the same batch, n_jobs=-1 ({cores} threads)", "50 frames each",
-         f"{par_rate:,.0f} phases/s", "(not a target)", f"{par_rate / rate:.2f}x one core"),
+        ("  the same, into a reused out= array", "50 frames each",
+         f"{reuse_rate:,.0f} phases/s", ">= 50,000 /s", f"{50_000 / reuse_rate:.2f}x target"),
+        (f"  the same, out=, n_jobs=-1 ({cores} threads)", "50 frames each",
+         f"{par_rate:,.0f} phases/s", "(not a target)",
+         f"{par_rate / reuse_rate:.2f}x one core"),
     ]
     w = [max(len(r[i]) for r in rows) for i in range(5)]
     head = ("case", "size", "median", "target", "time / target")
@@ -86,8 +126,14 @@ def main() -> None:
         print(" | ".join(c.ljust(wi) for c, wi in zip(r, w, strict=True)))
     print(f"\n(one core; paper: 10 ms for all four phases in C on an 850 MHz Pentium III; "
           f"fit median of {args.fit_repeats}, single median of 200 (fastest "
-          f"{single_min * 1e3:.3f} ms: the machine's noise shows as the gap), batch median "
-          "of 3)")
+          f"{single_min * 1e3:.3f} ms: the machine's noise shows as the gap), batch medians "
+          f"of {args.repeats} after a cold first batch of {args.batch / cold_s:,.0f} phases/s)")
+    print(f"\nprediction paths on the same {len(small):,} phases (one core, median of "
+          f"{args.repeats}):")
+    base = paths["fused row kernel (default)"]
+    for name, sec in paths.items():
+        print(f"  {name:38s} {len(small) / sec:>9,.0f} phases/s   {sec / base:6.2f}x the time "
+              "of the fused kernel")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ with a tolerance of 1e-7 m there.
 from __future__ import annotations
 
 import dataclasses
+import re
 import warnings
 from collections.abc import Iterator
 from typing import Any
@@ -317,3 +318,28 @@ def test_fused_clamped_rows_close(box_models: dict[str, MotionModel],
     assert clamped.sum() > 10
     np.testing.assert_array_equal(got[2]["n_clamped"], step[2]["n_clamped"])
     assert float(np.abs(got[0] - step[0]).max()) < 1e-7
+
+
+@pytest.mark.parametrize("program,fused", [(True, True), (True, False), (False, False)])
+def test_out_array_is_filled_and_checked(box_models: dict[str, MotionModel],
+                                         lifts: MotionDataset, program: bool,
+                                         fused: bool) -> None:
+    model = box_models["global"]
+    inputs = model.inputs_from_dataset(lifts)
+    fresh = _predict(model, inputs, program=program, fused=fused, n_frames=20)
+    out = np.full(fresh[0].shape, np.nan)
+    got = _predict(model, inputs, program=program, fused=fused, n_frames=20, out=out)
+    assert got[0] is out
+    np.testing.assert_array_equal(out, fresh[0])
+    for bad, why in ((np.empty(fresh[0].shape, dtype=np.float32), "float32"),
+                     (np.empty((len(inputs), 21, *fresh[0].shape[2:])), r", 21, "),
+                     (np.empty(fresh[0].shape, order="F"), "not C-contiguous")):
+        with pytest.raises(PredictorError, match=r"out must be a writeable C-contiguous") as err:
+            _predict(model, inputs, program=program, fused=fused, n_frames=20, out=bad)
+        assert re.search(why, str(err.value))
+    # an odd offset (8 but not 16-byte aligned data) is written correctly too
+    buf = np.full(out.size + 1, np.nan)
+    shifted = buf[1:].reshape(out.shape)
+    _predict(model, inputs, program=program, fused=fused, n_frames=20, out=shifted)
+    np.testing.assert_array_equal(shifted, fresh[0])
+    assert np.isnan(buf[0])

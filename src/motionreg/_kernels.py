@@ -43,8 +43,13 @@ chain's pre-order, parents before children).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 __all__ = [
@@ -1181,13 +1186,14 @@ def _place_fast(
     f1 = _fmx(l_p + l_d - m_pd, 0.0)
     f2 = _fmx(m_pd + l_d - l_p, 0.0)
     f3 = _fmx(m_pd + l_p - l_d, 0.0)
-    h = _fmn(np.sqrt(f1 * f2 * f3 * (l_p + l_d + m_pd)) * inv2m, l_p)
+    # h = min(sqrt(f1 f2 f3 (l_p + l_d + m_pd)) / (2 m_pd), l_p), and ch = h / |w| as one root
+    h2 = _fmn(f1 * f2 * f3 * (l_p + l_d + m_pd) * (inv2m * inv2m), l_p * l_p)
     dne = n0 * e0 + n1 * e1 + n2 * e2
     w0 = n0 - dne * e0
     w1 = n1 - dne * e1
     w2 = n2 - dne * e2
     npn2 = w0 * w0 + w1 * w1 + w2 * w2
-    ch = h / np.sqrt(npn2)
+    ch = np.sqrt(h2 / npn2)
     xm[0, j] = xp[0, j] + a * e0 + ch * (e1 * w2 - e2 * w1)
     xm[1, j] = xp[1, j] + a * e1 + ch * (e2 * w0 - e0 * w2)
     xm[2, j] = xp[2, j] + a * e2 + ch * (e0 * w1 - e1 * w0)
@@ -1250,11 +1256,14 @@ def _node_row(
     st_lo = lo_d if vd else lo_p
     st_hi = m_d if vd else m_p
     fold_at = fold_rtol * hi_all
+    n_slow = 0
     if kind == KIND_PIVOT:
         for j in range(n):
             e0, e1, e2, m_pd, inv2m, ok = _axis(xp, xd, j)
             good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, m_p, m_d, nx[j], ny[j], nz[j], xm, j)
-            slow[j] = (m_pd <= fold_at) or not ok or not good
+            bad = (m_pd <= fold_at) or not ok or not good
+            slow[j] = bad
+            n_slow += 1 if bad else 0
     elif kind == KIND_STRETCH:
         for j in range(n):
             e0, e1, e2, m_pd, inv2m, ok = _axis(xp, xd, j)
@@ -1269,7 +1278,9 @@ def _node_row(
             l_p = st_c if vd else span
             l_d = span if vd else st_c
             good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, l_p, l_d, nx[j], ny[j], nz[j], xm, j)
-            slow[j] = (m_pd <= fold_at) or not ok or not good
+            bad = (m_pd <= fold_at) or not ok or not good
+            slow[j] = bad
+            n_slow += 1 if bad else 0
     else:
         # stretchpivot._s_range and _d_range with the row's reciprocals
         g_k = 2.0 / (m_p + m_d)
@@ -1315,8 +1326,10 @@ def _node_row(
             l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
             l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
             good = _place_fast(xp, e0, e1, e2, m_pd, inv2m, l_p, l_d, nx[j], ny[j], nz[j], xm, j)
-            slow[j] = (m_pd <= fold_at) or not ok or not good
-    for j in range(n):
+            bad = (m_pd <= fold_at) or not ok or not good
+            slow[j] = bad
+            n_slow += 1 if bad else 0
+    for j in range(n if n_slow > 0 else 0):
         if slow[j]:
             # the reference arithmetic of _node_setup and _place_values
             P0, P1, P2 = xp[0, j], xp[1, j], xp[2, j]
@@ -1353,6 +1366,17 @@ def _node_row(
             )
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _reach1(a: NDArray[np.float64], i: int, j: int) -> tuple[float, float]:
+    """:func:`_reach` in one pass (a sequential sum: the same below 8 links)."""
+    hi = 0.0
+    mxa = a[i]
+    for k in range(i, j):
+        hi += a[k]
+        mxa = _mx(mxa, a[k])
+    return _mx(0.0, 2.0 * mxa - hi), hi
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def _chain_row(
     xs: NDArray[np.float64],
@@ -1381,9 +1405,9 @@ def _chain_row(
         p = nodes[k, NODE_PROXIMAL]
         m = nodes[k, NODE_MEDIAL]
         d = nodes[k, NODE_DISTAL]
-        geo[k, _LO_P], geo[k, _M_P] = _reach(lens, p, m)
-        geo[k, _LO_D], geo[k, _M_D] = _reach(lens, m, d)
-        geo[k, _LO_ALL], geo[k, _HI_ALL] = _reach(lens, p, d)
+        geo[k, _LO_P], geo[k, _M_P] = _reach1(lens, p, m)
+        geo[k, _LO_D], geo[k, _M_D] = _reach1(lens, m, d)
+        geo[k, _LO_ALL], geo[k, _HI_ALL] = _reach1(lens, p, d)
         m_p = geo[k, _M_P]
         m_d = geo[k, _M_D]
         geo[k, _C] = (m_p - m_d) / (m_p + m_d)
@@ -1447,7 +1471,7 @@ _INV_LN2 = 1.44269504088896338700e00
 _EXP_TAYLOR = tuple(1.0 / float(np.prod(np.arange(1, k + 1))) for k in range(14))
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def _expit_inplace(c: NDArray[np.float64], p: NDArray[np.float64],
                    bits: NDArray[np.int64]) -> None:
     """``c[:] = expit(c)`` (``stretchpivot.expit``) in two vectorised loops.
@@ -1455,7 +1479,7 @@ def _expit_inplace(c: NDArray[np.float64], p: NDArray[np.float64],
     ``exp(-|x|)`` is computed here (range reduction, polynomial, and the power
     of two built from its exponent bits in ``bits``), within a few ulp of libm's;
     ``p`` and ``bits`` are scratch of ``c``'s size. Arguments below -708 give 0
-    for ``exp(-|x|)`` (libm: a subnormal below 3e-308).
+    for ``exp(-|x|)`` (libm: a subnormal below 3.31e-308).
     """
     n = c.shape[0]
     t0, t1, t2, t3, t4, t5, t6 = _EXP_TAYLOR[0:7]
@@ -1491,9 +1515,20 @@ def _expit_inplace(c: NDArray[np.float64], p: NDArray[np.float64],
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def _expit_slots(cur: NDArray[np.float64], slots: NDArray[np.int64], p: NDArray[np.float64],
+                 bits: NDArray[np.int64]) -> None:
+    """:func:`_expit_inplace` on the rows ``cur[k]`` of ``slots`` (up to a -1)."""
+    for e in range(slots.shape[0]):
+        k = slots[e]
+        if k < 0:
+            break
+        _expit_inplace(cur[k], p, bits)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def _coef_row(z: NDArray[np.float64], coef: NDArray[np.float64], a: NDArray[np.float64]) -> None:
-    """``a = z @ coef`` for one row (``coef`` (q, n_coef)); zero entries of ``z`` skipped."""
-    n_coef = a.shape[0]
+    """``a[:n_coef] = z @ coef`` for one row (``coef`` (q, n_coef)); zeros of ``z`` skipped."""
+    n_coef = coef.shape[1]
     for c in range(n_coef):
         a[c] = 0.0
     for j in range(z.shape[0]):
@@ -1511,11 +1546,10 @@ def _curves_row(a: NDArray[np.float64], tab: NDArray[np.int64], psi_t: NDArray[n
     for every ``(slot, basis, c0)`` of ``tab`` (n_entries, 3) up to a slot of -1.
 
     ``psi_t`` (n_bases, m_max, n_t) is zero-padded to a multiple of 8 basis functions
-    (eight are summed per pass over the frames); coefficients beyond ``a`` count as 0.
+    (eight are summed per pass over the frames); ``a`` has ``m_max`` zeros at its end.
     """
     n_t = psi_t.shape[2]
     m_max = psi_t.shape[1]
-    n_coef = a.shape[0]
     for e in range(tab.shape[0]):
         k = tab[e, 0]
         if k < 0:
@@ -1524,14 +1558,8 @@ def _curves_row(a: NDArray[np.float64], tab: NDArray[np.int64], psi_t: NDArray[n
         c0 = tab[e, 2]
         ck = cur[k]
         for j in range(0, m_max, 8):
-            a0 = a[c0 + j] if c0 + j < n_coef else 0.0
-            a1 = a[c0 + j + 1] if c0 + j + 1 < n_coef else 0.0
-            a2 = a[c0 + j + 2] if c0 + j + 2 < n_coef else 0.0
-            a3 = a[c0 + j + 3] if c0 + j + 3 < n_coef else 0.0
-            a4 = a[c0 + j + 4] if c0 + j + 4 < n_coef else 0.0
-            a5 = a[c0 + j + 5] if c0 + j + 5 < n_coef else 0.0
-            a6 = a[c0 + j + 6] if c0 + j + 6 < n_coef else 0.0
-            a7 = a[c0 + j + 7] if c0 + j + 7 < n_coef else 0.0
+            a0, a1, a2, a3 = a[c0 + j], a[c0 + j + 1], a[c0 + j + 2], a[c0 + j + 3]
+            a4, a5, a6, a7 = a[c0 + j + 4], a[c0 + j + 5], a[c0 + j + 6], a[c0 + j + 7]
             p0 = psi_t[b, j]
             p1 = psi_t[b, j + 1]
             p2 = psi_t[b, j + 2]
@@ -1545,6 +1573,69 @@ def _curves_row(a: NDArray[np.float64], tab: NDArray[np.int64], psi_t: NDArray[n
                 acc = ((a0 * p0[f] + a1 * p1[f]) + (a2 * p2[f] + a3 * p3[f])) + (
                     (a4 * p4[f] + a5 * p5[f]) + (a6 * p6[f] + a7 * p7[f]))
                 ck[f] = acc if first else ck[f] + acc
+
+
+def _stream2_typer(typingctx: Any, arr: Any, idx: Any, a: Any, b: Any) -> Any:
+    """Store ``a, b`` at ``arr[idx], arr[idx + 1]`` (a 16-byte aligned pair) with a
+    non-temporal hint: the output rows of a large batch go to memory without being
+    read into the cache first."""
+    sig = types.void(arr, idx, a, b)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> None:
+        arrv, idxv, av, bv = args
+        ary = context.make_array(signature.args[0])(context, builder, arrv)
+        ptr = builder.gep(ary.data, [idxv])
+        vty = ir.VectorType(ir.DoubleType(), 2)
+        vec = ir.Constant(vty, ir.Undefined)
+        vec = builder.insert_element(vec, av, ir.Constant(ir.IntType(32), 0))
+        vec = builder.insert_element(vec, bv, ir.Constant(ir.IntType(32), 1))
+        st = builder.store(vec, builder.bitcast(ptr, vty.as_pointer()), align=16)
+        st.set_metadata("nontemporal", builder.module.add_metadata(
+            [ir.Constant(ir.IntType(32), 1)]))
+
+    return sig, codegen
+
+
+_stream2: Any = intrinsic(_stream2_typer)
+
+
+def _fence_typer(typingctx: Any) -> Any:
+    """A sequentially consistent fence (orders the non-temporal stores before returning)."""
+    sig = types.void()
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> None:
+        builder.fence("seq_cst")
+
+    return sig, codegen
+
+
+_fence: Any = intrinsic(_fence_typer)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _write_row(xs: NDArray[np.float64], buf: NDArray[np.float64], out: NDArray[np.float64],
+               start: int, odd: bool) -> None:
+    """Row positions ``xs`` (n_markers, 3, n_t) into ``out[start:start + size]`` in the
+    output's (n_t, n_markers, 3) order, through ``buf``; ``odd``: ``out[start]`` is not
+    16-byte aligned (written alone, then aligned pairs)."""
+    n_mk = xs.shape[0]
+    n_t = xs.shape[2]
+    w = 0
+    for f in range(n_t):
+        for mj in range(n_mk):
+            buf[w] = xs[mj, 0, f]
+            buf[w + 1] = xs[mj, 1, f]
+            buf[w + 2] = xs[mj, 2, f]
+            w += 3
+    k = 0
+    if odd:
+        out[start] = buf[0]
+        k = 1
+    while k + 1 < w:
+        _stream2(out, start + k, buf[k], buf[k + 1])
+        k += 2
+    if k < w:
+        out[start + k] = buf[k]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -1586,6 +1677,7 @@ def predict_rows(
     row0: int,
     row1: int,
     pos: NDArray[np.float64],
+    odd0: int,
     n_clamped: NDArray[np.int64],
 ) -> tuple[int, int]:
     """A whole prediction of rows ``row0:row1``, from design rows to positions.
@@ -1622,7 +1714,10 @@ def predict_rows(
     row0, row1 : int
         The rows to predict.
     pos : ndarray, shape (n, n_t, n_markers, 3)
-        Output positions (m); rows ``row0:row1`` are written.
+        Output positions (m), C-contiguous; rows ``row0:row1`` are written (with
+        non-temporal stores: a large output does not pass through the cache).
+    odd0 : int
+        1 if ``pos``'s data is 8 but not 16-byte aligned, else 0.
     n_clamped : ndarray of int64, shape (n,)
         Clamped frames of every row (set).
 
@@ -1638,7 +1733,7 @@ def predict_rows(
     n_ops = prog.shape[0]
     n_coef = coef.shape[2]
     last = n_t - 1
-    a = np.empty(n_coef)
+    a = np.zeros(n_coef + psi_t.shape[1])  # zeros past the coefficients (_curves_row)
     cur = np.zeros((n_slots + 1, n_t))  # the last slot stays zero
     zero = n_slots
     xs = np.empty((n_mk, 3, n_t))
@@ -1646,6 +1741,9 @@ def predict_rows(
     xm = np.empty((3, n_t))
     slow = np.empty(n_t, dtype=np.bool_)
     ebits = np.empty(n_t, dtype=np.int64)
+    row_size = n_t * n_mk * 3
+    rowbuf = np.empty(row_size)
+    flat = pos.reshape(pos.size)
     max_nodes = 1
     for ci in range(chain_node_off.shape[0] - 1):
         max_nodes = max(max_nodes, chain_node_off[ci + 1] - chain_node_off[ci])
@@ -1671,11 +1769,7 @@ def predict_rows(
                 cur[plane_tab[g, e, 3], f] = u
                 cur[plane_tab[g, e, 4], f] = v
                 cur[plane_tab[g, e, 2], f] = np.sqrt(u * u + v * v)
-        for e in range(stretch_tab.shape[1]):
-            k = stretch_tab[g, e]
-            if k < 0:
-                break
-            _expit_inplace(cur[k], xm[0], ebits)
+        _expit_slots(cur, stretch_tab[g], xm[0], ebits)
         # the decode program
         for k in range(n_ops):
             if not group_live[g, prog[k, PROG_STEP]]:
@@ -1767,6 +1861,7 @@ def predict_rows(
                         if dd > rhi * (1 + 1e-12) or dd < rlo * (1 - 1e-12):
                             out = True
                     if out:
+                        _fence()
                         for f in range(n_t):
                             for mj in range(n_mk):
                                 for ax in range(3):
@@ -1774,8 +1869,6 @@ def predict_rows(
                         return i, k
                 n_clamped[i] += _chain_row(xs, cur, nodes, cm, cp, ln_row, zero, reach_rtol,
                                            fold_rtol, geo, xm, slow)
-        for f in range(n_t):
-            for mj in range(n_mk):
-                for ax in range(3):
-                    pos[i, f, mj, ax] = xs[mj, ax, f]
+        _write_row(xs, rowbuf, flat, i * row_size, (i * row_size + odd0) % 2 == 1)
+    _fence()
     return -1, -1

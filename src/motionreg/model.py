@@ -902,7 +902,7 @@ class MotionModel:
 
     def predict_positions(
         self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 64,
-        n_jobs: int = 1,
+        n_jobs: int = 1, out: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
         """Vectorised prediction: positions (n_rows, n_frames, n_markers, 3), durations (n_rows,).
 
@@ -926,6 +926,11 @@ class MotionModel:
         ``n_jobs`` threads (``-1``: one per CPU) share the rows of a large
         table; the compiled kernel releases the GIL, and the result is the
         same as with one thread.
+
+        ``out``: a C-contiguous float64 array of shape (n_rows, n_frames,
+        n_markers, 3) to write the positions into (and return) instead of a
+        new one; for repeated large batches, reusing it saves allocating and
+        first touching gigabytes of memory each time.
         """
         self._check_fitted()
         if not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
@@ -936,6 +941,17 @@ class MotionModel:
             raise PredictorError("no rows to predict")
         if n_frames < 2:
             raise PredictorError(f"n_frames must be at least 2, got {n_frames}")
+        shape = (n, n_frames, len(body.markers), 3)
+        if out is not None and not (isinstance(out, np.ndarray) and out.shape == shape
+                                    and out.dtype == np.float64
+                                    and out.flags.c_contiguous and out.flags.writeable):
+            found = (f"{type(out).__name__} {getattr(out, 'dtype', '')} of shape "
+                     f"{getattr(out, 'shape', '?')}" + (
+                         "" if not isinstance(out, np.ndarray) or
+                         (out.flags.c_contiguous and out.flags.writeable)
+                         else " (not C-contiguous and writeable)"))
+            raise PredictorError(f"out must be a writeable C-contiguous float64 array of shape "
+                                 f"{shape} (rows, frames, markers, xyz), got {found}")
         cols = _columns(table, self._input_columns)
         need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
                 "target_x", "target_y", "target_z"]
@@ -978,8 +994,8 @@ class MotionModel:
         t = np.linspace(0.0, 1.0, n_frames)
         if self._fused_ok():
             return self._predict_fused(derived, cols, [str(g) for g in uniq], gidx, anchor,
-                                       start, target, t, psis, n_jobs)
-        pos = np.empty((n, n_frames, len(body.markers), 3))
+                                       start, target, t, psis, n_jobs, out)
+        pos = np.empty(shape) if out is None else out
         duration = np.empty(n)
         n_clamped = np.zeros(n, dtype=np.int64)
         step = max(1, chunk_size)
@@ -1131,7 +1147,8 @@ class MotionModel:
                        cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
                        gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
                        target: FloatArray, t: FloatArray,
-                       psis: Mapping[BSplineBasis, FloatArray], n_jobs: int
+                       psis: Mapping[BSplineBasis, FloatArray], n_jobs: int,
+                       out: FloatArray | None = None,
                        ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
         """:meth:`predict_positions` by :func:`_kernels.predict_rows` (all rows in one call).
 
@@ -1146,27 +1163,30 @@ class MotionModel:
         gmap = np.array([gpos[gk] for gk in groups], dtype=np.int64)
         grow = gmap[gidx]
         q = fused.coef.shape[1]
-        z = np.zeros((n, q)) if len(groups) > 1 else np.empty((n, q))
         s_all = np.empty((n, len(self._scalar_index)))
-        x_all: FloatArray | None = None
-        for g in range(len(groups)):
-            rows = np.flatnonzero(gidx == g) if len(groups) > 1 else np.arange(n)
-            gk = groups[g]
-            whole = rows.size == n
-            sub = derived if whole else {k: v[rows] for k, v in derived.items()}
-            if self.local is None and self._shared_design:
-                if x_all is None:
-                    x_all = self._design_rows(gk, derived)
-                zg = x_all if whole else x_all[rows]
-                scal = zg @ self.submodels_[gk][0].scalar_coef
-            else:
-                zg, scal = self._local_design(gk, sub)
-            if whole:
-                z[:, :zg.shape[1]] = zg
-                s_all[:, self._scalar_slots[gk]] = scal
-            else:
-                z[rows, :zg.shape[1]] = zg
-                s_all[rows[:, None], self._scalar_slots[gk][None, :]] = scal
+        several = len(groups) > 1
+        if self.local is None and self._shared_design:
+            # one design matrix for every row; the scalars per group
+            z = np.ascontiguousarray(self._design_rows(groups[0], derived))
+            for g, gk in enumerate(groups):
+                if several:
+                    rows = np.flatnonzero(gidx == g)
+                    s_all[rows[:, None], self._scalar_slots[gk][None, :]] = \
+                        z[rows] @ self.submodels_[gk][0].scalar_coef
+                else:
+                    s_all[:, self._scalar_slots[gk]] = z @ self.submodels_[gk][0].scalar_coef
+        else:
+            z = np.zeros((n, q))
+            for g, gk in enumerate(groups):
+                if several:
+                    rows = np.flatnonzero(gidx == g)
+                    zg, scal = self._local_design(gk, {k: v[rows] for k, v in derived.items()})
+                    z[rows, :zg.shape[1]] = zg
+                    s_all[rows[:, None], self._scalar_slots[gk][None, :]] = scal
+                else:
+                    zg, scal = self._local_design(gk, derived)
+                    z[:, :zg.shape[1]] = zg
+                    s_all[:, self._scalar_slots[gk]] = scal
         xl = self.length_design_.transform_rows({v: derived[v] for v in
                                                  self.length_design_.variables}, n_rows=n)
         lengths = np.ascontiguousarray(xl @ self.length_coef_)
@@ -1189,7 +1209,8 @@ class MotionModel:
                 for a, c in enumerate(names):
                     given[:, j, a] = np.asarray(cols[c], dtype=float)
         tau = trajectory._time_grid(t, n_t)
-        pos = np.empty((n, n_t, len(self.body_.markers), 3))
+        pos = np.empty((n, n_t, len(self.body_.markers), 3)) if out is None else out
+        odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
         n_clamped = np.zeros(n, dtype=np.int64)
         args: tuple[Any, ...] = (
                 ops, prog.group_live, grow, z, fused.coef, fused.curve_tab, fused.psi_t,
@@ -1203,7 +1224,7 @@ class MotionModel:
                 _sp.REACH_RTOL, _sp.FOLD_RTOL)
         workers = max(1, min(n // 64, (os.cpu_count() or 1) if n_jobs == -1 else n_jobs))
         if workers <= 1:
-            bad = [kern.predict_rows(*args, 0, n, pos, n_clamped)]
+            bad = [kern.predict_rows(*args, 0, n, pos, odd0, n_clamped)]
         else:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -1211,7 +1232,7 @@ class MotionModel:
             with ThreadPoolExecutor(max_workers=workers) as pool:
                 def part(w: int) -> tuple[int, int]:
                     out: tuple[int, int] = kern.predict_rows(
-                        *args, int(edges[w]), int(edges[w + 1]), pos, n_clamped)
+                        *args, int(edges[w]), int(edges[w + 1]), pos, odd0, n_clamped)
                     return out
 
                 futures = [pool.submit(part, w) for w in range(workers)]
