@@ -1450,15 +1450,13 @@ def _chain_row(
         ns = nodes[k, NODE_N_STRETCH]
         s0 = cp[o] if ns > 0 else zero
         s1 = cp[o + 1] if ns > 1 else zero
+        # the medial is written in place: it is neither the node's proximal nor its distal
         _node_row(
             xs[cm[nodes[k, NODE_PROXIMAL]]], xs[cm[nodes[k, NODE_DISTAL]]], cur[s0], cur[s1],
-            cur[cp[o + ns]], cur[cp[o + ns + 1]], cur[cp[o + ns + 2]], geo[k], xm, slow, n,
-            nodes[k, NODE_KIND], nodes[k, NODE_VAR_DISTAL], fold_rtol,
+            cur[cp[o + ns]], cur[cp[o + ns + 1]], cur[cp[o + ns + 2]], geo[k],
+            xs[cm[nodes[k, NODE_MEDIAL]]], slow, n, nodes[k, NODE_KIND],
+            nodes[k, NODE_VAR_DISTAL], fold_rtol,
         )
-        im = cm[nodes[k, NODE_MEDIAL]]
-        for c in range(3):
-            for j in range(n):
-                xs[im, c, j] = xm[c, j]
     return n_bad
 
 
@@ -1650,7 +1648,8 @@ def predict_rows(
     plane_tab: NDArray[np.int64],
     stretch_tab: NDArray[np.int64],
     unwritten: NDArray[np.bool_],
-    s_all: NDArray[np.float64],
+    scoef: NDArray[np.float64],
+    dur_slot: int,
     lengths: NDArray[np.float64],
     anchor: NDArray[np.float64],
     start: NDArray[np.float64],
@@ -1678,6 +1677,7 @@ def predict_rows(
     row1: int,
     pos: NDArray[np.float64],
     odd0: int,
+    duration: NDArray[np.float64],
     n_clamped: NDArray[np.int64],
 ) -> tuple[int, int]:
     """A whole prediction of rows ``row0:row1``, from design rows to positions.
@@ -1705,7 +1705,12 @@ def predict_rows(
         Slots that take the logistic (stretch parameters of chains; -1 ends).
     unwritten : ndarray of bool, shape (n_groups, n_markers)
         Markers that no step of the group writes (NaN in the output).
-    s_all, lengths, anchor, start, target, given, extra, chain_*
+    scoef : ndarray, shape (n_groups, q, n_scalars)
+        Coefficients of every scalar (stacked like ``z``'s columns, each in its
+        slot's column; ``z @ scoef[g]`` is the row's scalars).
+    dur_slot : int
+        The scalar slot of the log duration.
+    lengths, anchor, start, target, given, extra, chain_*
         As for :func:`run_program`, for all ``n`` rows.
     n_slots : int
         Number of curve slots.
@@ -1718,8 +1723,10 @@ def predict_rows(
         non-temporal stores: a large output does not pass through the cache).
     odd0 : int
         1 if ``pos``'s data is 8 but not 16-byte aligned, else 0.
+    duration : ndarray, shape (n,)
+        Predicted durations (s), ``exp`` of the log-duration scalar (set).
     n_clamped : ndarray of int64, shape (n,)
-        Clamped frames of every row (set).
+        Clamped frames of every row (incremented).
 
     Returns
     -------
@@ -1734,6 +1741,7 @@ def predict_rows(
     n_coef = coef.shape[2]
     last = n_t - 1
     a = np.zeros(n_coef + psi_t.shape[1])  # zeros past the coefficients (_curves_row)
+    srow = np.zeros(max(1, scoef.shape[2]))
     cur = np.zeros((n_slots + 1, n_t))  # the last slot stays zero
     zero = n_slots
     xs = np.empty((n_mk, 3, n_t))
@@ -1754,8 +1762,10 @@ def predict_rows(
         for mj in range(n_mk):
             if unwritten[g, mj]:
                 xs[mj] = np.nan  # a marker no step of the group writes
-        # coefficients: design row x stacked coefficients
+        # coefficients: design row x stacked coefficients; the same for the scalars
         _coef_row(z[i], coef[g], a)
+        _coef_row(z[i], scoef[g], srow)
+        duration[i] = np.exp(srow[dur_slot])
         # curves on the time grid
         _curves_row(a, curve_tab[g], psi_t, cur)
         for e in range(plane_tab.shape[1]):
@@ -1799,12 +1809,12 @@ def predict_rows(
                 else:
                     gj = prog[k, PROG_GIVEN]
                     so = PROG_S0
-                    b0 = xs[ref, 0, 0] + s_all[i, prog[k, so]]
-                    b1 = xs[ref, 1, 0] + s_all[i, prog[k, so + 1]]
-                    b2 = xs[ref, 2, 0] + s_all[i, prog[k, so + 2]]
-                    d0 = xs[ref, 0, last] + s_all[i, prog[k, so + 3]]
-                    d1 = xs[ref, 1, last] + s_all[i, prog[k, so + 4]]
-                    d2 = xs[ref, 2, last] + s_all[i, prog[k, so + 5]]
+                    b0 = xs[ref, 0, 0] + srow[prog[k, so]]
+                    b1 = xs[ref, 1, 0] + srow[prog[k, so + 1]]
+                    b2 = xs[ref, 2, 0] + srow[prog[k, so + 2]]
+                    d0 = xs[ref, 0, last] + srow[prog[k, so + 3]]
+                    d1 = xs[ref, 1, last] + srow[prog[k, so + 4]]
+                    d2 = xs[ref, 2, last] + srow[prog[k, so + 5]]
                     g0, g1, g2 = given[i, 2 * gj, 0], given[i, 2 * gj, 1], given[i, 2 * gj, 2]
                     h0 = given[i, 2 * gj + 1, 0]
                     h1 = given[i, 2 * gj + 1, 1]
@@ -1828,7 +1838,7 @@ def predict_rows(
                 elif prog[k, PROG_EXTRA] >= 0:
                     ln = extra[i, prog[k, PROG_EXTRA]]
                 else:
-                    ln = s_all[i, prog[k, PROG_S0]]
+                    ln = srow[prog[k, PROG_S0]]
                 for f in range(n_t):
                     x0 = cur[c0, f]
                     x1 = cur[c1, f]

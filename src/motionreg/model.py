@@ -976,16 +976,31 @@ class MotionModel:
                                     zip(*(cols[c] for c in body.group_by), strict=True)],
                                    dtype=object)
         elif body.group_by:
-            # vectorised: each column as text, joined with "|" (as str() of each value)
-            parts = [np.asarray([str(v) for v in u], dtype=object)[inv] for u, inv in
-                     (np.unique(np.asarray(cols[c], dtype=object), return_inverse=True)
-                      for c in body.group_by)]
-            keys = parts[0]
-            for q in parts[1:]:
-                keys = keys + "|" + q
+            # vectorised: codes of each column by hashing (pandas' factorize), combined;
+            # the text key ("|".join of str() of the values) only for each distinct row
+            code = np.zeros(n, dtype=np.int64)
+            labels: list[Any] = []
+            for c in body.group_by:
+                cc, uc = pd.factorize(np.asarray(cols[c], dtype=object), use_na_sentinel=False)
+                code = code * len(uc) + cc
+                labels.append(uc)
+            ucode, inv = np.unique(code, return_inverse=True)
+            texts = []
+            for u in ucode.tolist():
+                vals = []
+                for uc in reversed(labels):
+                    u, d = divmod(u, len(uc))
+                    vals.append(str(uc[d]))
+                texts.append("|".join(reversed(vals)))
+            order = np.argsort(np.asarray(texts, dtype=object))
+            rank = np.empty(len(texts), dtype=np.intp)
+            rank[order] = np.arange(len(texts))
+            keys = None
+            uniq, gidx = np.asarray(texts, dtype=object)[order], rank[inv.reshape(-1)]
         else:
             keys = np.full(n, "", dtype=object)
-        uniq, gidx = np.unique(keys, return_inverse=True)
+        if keys is not None:
+            uniq, gidx = np.unique(keys, return_inverse=True)
         for gk in uniq:
             if gk not in self.submodels_:
                 raise PredictorError(f"no model for group {gk!r} of {list(body.group_by)}; "
@@ -1072,6 +1087,14 @@ class MotionModel:
         q = max(c.shape[0] for c in stacks)
         n_coef = max(c.shape[1] for c in stacks)
         coef = np.zeros((len(names), q, n_coef))
+        # scalars: each in its slot's column (kernel-local fits weight NaN-free coefficients,
+        # as _group_coefficients does)
+        scoef = np.zeros((len(names), q, len(self._scalar_index)))
+        kernel_local = isinstance(self.local, KernelLocal)
+        for g, gk in enumerate(names):
+            sc = np.vstack([np.nan_to_num(sm.scalar_coef) if kernel_local else sm.scalar_coef
+                            for sm in self.submodels_[gk]])
+            scoef[g, :sc.shape[0], self._scalar_slots[gk]] = sc.T
         curves: list[list[tuple[int, int, int]]] = []
         stretch = set(int(k) for k in prog.stretch_slots)
         for g, gk in enumerate(names):
@@ -1105,7 +1128,8 @@ class MotionModel:
                 else:
                     unwritten[g, int(r[_PROG_MARKER])] = False
         fused = _Fused(coef=coef, curve_tab=curve_tab, psi_t=psi_t, plane_tab=plane_tab,
-                       stretch_tab=stretch_tab, unwritten=unwritten, n_slots=len(cidx))
+                       stretch_tab=stretch_tab, unwritten=unwritten, scoef=scoef,
+                       n_slots=len(cidx))
         if len(cache) > 4:
             cache.clear()
         cache[n_t] = fused
@@ -1163,36 +1187,23 @@ class MotionModel:
         gmap = np.array([gpos[gk] for gk in groups], dtype=np.int64)
         grow = gmap[gidx]
         q = fused.coef.shape[1]
-        s_all = np.empty((n, len(self._scalar_index)))
-        several = len(groups) > 1
         if self.local is None and self._shared_design:
-            # one design matrix for every row; the scalars per group
-            z = np.ascontiguousarray(self._design_rows(groups[0], derived))
-            for g, gk in enumerate(groups):
-                if several:
-                    rows = np.flatnonzero(gidx == g)
-                    s_all[rows[:, None], self._scalar_slots[gk][None, :]] = \
-                        z[rows] @ self.submodels_[gk][0].scalar_coef
-                else:
-                    s_all[:, self._scalar_slots[gk]] = z @ self.submodels_[gk][0].scalar_coef
+            z = np.ascontiguousarray(self._design_rows(groups[0], derived))  # every row
         else:
             z = np.zeros((n, q))
             for g, gk in enumerate(groups):
-                if several:
+                if len(groups) > 1:
                     rows = np.flatnonzero(gidx == g)
-                    zg, scal = self._local_design(gk, {k: v[rows] for k, v in derived.items()})
+                    zg = self._local_design(gk, {k: v[rows] for k, v in derived.items()})[0]
                     z[rows, :zg.shape[1]] = zg
-                    s_all[rows[:, None], self._scalar_slots[gk][None, :]] = scal
                 else:
-                    zg, scal = self._local_design(gk, derived)
+                    zg = self._local_design(gk, derived)[0]
                     z[:, :zg.shape[1]] = zg
-                    s_all[:, self._scalar_slots[gk]] = scal
         xl = self.length_design_.transform_rows({v: derived[v] for v in
                                                  self.length_design_.variables}, n_rows=n)
         lengths = np.ascontiguousarray(xl @ self.length_coef_)
-        duration = np.exp(s_all[:, self._scalar_index["log_duration"]])
-        live = prog.group_live[grow]
-        used = np.asarray(live.any(axis=0), dtype=np.bool_)
+        duration = np.empty(n)
+        used = np.asarray(prog.group_live[gmap].any(axis=0), dtype=np.bool_)
         extra = np.full((n, max(1, len(prog.extra_cols))), np.nan)
         ops = prog.ops
         for j, c in enumerate(prog.extra_cols):
@@ -1214,7 +1225,8 @@ class MotionModel:
         n_clamped = np.zeros(n, dtype=np.int64)
         args: tuple[Any, ...] = (
                 ops, prog.group_live, grow, z, fused.coef, fused.curve_tab, fused.psi_t,
-                fused.plane_tab, fused.stretch_tab, fused.unwritten, s_all, lengths,
+                fused.plane_tab, fused.stretch_tab, fused.unwritten, fused.scoef,
+                self._scalar_index["log_duration"], lengths,
                 np.ascontiguousarray(anchor), np.ascontiguousarray(start),
                 np.ascontiguousarray(target), given, extra, prog.nodes, prog.node_off,
                 prog.markers, prog.marker_off, prog.links, prog.link_off, prog.params,
@@ -1224,7 +1236,7 @@ class MotionModel:
                 _sp.REACH_RTOL, _sp.FOLD_RTOL)
         workers = max(1, min(n // 64, (os.cpu_count() or 1) if n_jobs == -1 else n_jobs))
         if workers <= 1:
-            bad = [kern.predict_rows(*args, 0, n, pos, odd0, n_clamped)]
+            bad = [kern.predict_rows(*args, 0, n, pos, odd0, duration, n_clamped)]
         else:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -1232,7 +1244,8 @@ class MotionModel:
             with ThreadPoolExecutor(max_workers=workers) as pool:
                 def part(w: int) -> tuple[int, int]:
                     out: tuple[int, int] = kern.predict_rows(
-                        *args, int(edges[w]), int(edges[w + 1]), pos, odd0, n_clamped)
+                        *args, int(edges[w]), int(edges[w + 1]), pos, odd0, duration,
+                        n_clamped)
                     return out
 
                 futures = [pool.submit(part, w) for w in range(workers)]
@@ -1830,6 +1843,7 @@ class _Fused:
     plane_tab: NDArray[np.int64]  # (n_groups, n_plane, 5)
     stretch_tab: NDArray[np.int64]  # (n_groups, n_stretch)
     unwritten: NDArray[np.bool_]  # (n_groups, n_markers)
+    scoef: FloatArray  # (n_groups, q, n_scalars)
     n_slots: int
 
 
