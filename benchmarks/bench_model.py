@@ -77,15 +77,30 @@ def main() -> None:
     t0 = time.perf_counter()
     out = model.predict_positions(batch, n_frames=50)[0]
     cold_s = time.perf_counter() - t0
-    batch_s = _median_time(lambda: model.predict_positions(batch, n_frames=50), args.repeats)
-    rate = args.batch / batch_s
-    reuse_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, out=out),
-                           args.repeats)
-    reuse_rate = args.batch / reuse_s
+    shape = out.shape
+
+    def fresh() -> None:
+        model.predict_positions(batch, n_frames=50)
+
+    def reuse() -> None:
+        model.predict_positions(batch, n_frames=50, out=out)
+
+    def threads() -> None:
+        model.predict_positions(batch, n_frames=50, n_jobs=-1, out=out)
+
+    def alloc_fill() -> None:  # the memory floor of a fresh output, without any model
+        a = np.empty(shape)
+        a.fill(0.0)
+
+    # interleaved rounds, so that the machine's drifts hit every case alike
+    cases = {"fresh": fresh, "reuse": reuse, "threads": threads, "alloc": alloc_fill}
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(args.repeats):
+        for k, fn in cases.items():
+            times[k] += _times(fn, 1)
+    batch_s, reuse_s, par_s, alloc_s = (float(np.median(times[k])) for k in cases)
+    rate, reuse_rate, par_rate = args.batch / batch_s, args.batch / reuse_s, args.batch / par_s
     cores = os.cpu_count() or 1
-    par_s = _median_time(lambda: model.predict_positions(batch, n_frames=50, n_jobs=-1,
-                                                         out=out), args.repeats)
-    par_rate = args.batch / par_s
     # the prediction paths on one smaller batch, in the same run
     small = batch.iloc[:args.compare]
     paths = {}
@@ -111,6 +126,9 @@ def main() -> None:
          f"{single / 1e-3:.2f}x target"),
         (f"predict batch of {args.batch:,} phases", "50 frames each", f"{rate:,.0f} phases/s",
          ">= 50,000 /s", f"{50_000 / rate:.2f}x target"),
+        ("  (no model: np.empty + fill of the output)", f"{out.nbytes / 1e9:.2f} GB",
+         f"{args.batch / alloc_s:,.0f} phases/s", "(memory floor)",
+         f"{alloc_s / batch_s:.2f} of the batch time"),
         ("  the same, into a reused out= array", "50 frames each",
          f"{reuse_rate:,.0f} phases/s", ">= 50,000 /s", f"{50_000 / reuse_rate:.2f}x target"),
         (f"  the same, out=, n_jobs=-1 ({cores} threads)", "50 frames each",
@@ -127,7 +145,8 @@ def main() -> None:
     print(f"\n(one core; paper: 10 ms for all four phases in C on an 850 MHz Pentium III; "
           f"fit median of {args.fit_repeats}, single median of 200 (fastest "
           f"{single_min * 1e3:.3f} ms: the machine's noise shows as the gap), batch medians "
-          f"of {args.repeats} after a cold first batch of {args.batch / cold_s:,.0f} phases/s)")
+          f"of {args.repeats} interleaved rounds after a cold first batch of "
+          f"{args.batch / cold_s:,.0f} phases/s)")
     print(f"\nprediction paths on the same {len(small):,} phases (one core, median of "
           f"{args.repeats}):")
     base = paths["fused row kernel (default)"]
