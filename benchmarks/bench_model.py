@@ -105,7 +105,7 @@ def main() -> None:
     small = batch.iloc[:args.compare]
     paths = {}
     for name, program, fused, backend in (("fused row kernel (default)", True, True, "auto"),
-                                          ("chunked: numpy curves + run_program", True, False,
+                                          ("chunked: numpy curves + decode_rows", True, False,
                                            "auto"),
                                           ("step path, numpy decoders", False, False,
                                            "numpy")):

@@ -2,19 +2,19 @@
 
 ``MotionModel.predict_positions`` predicts whole tables with the fused row
 kernel (:func:`motionreg._kernels.predict_rows`: coefficients, curves and
-decoding of one row at a time) when numba is available, or chunk by chunk with
-curves in numpy and :func:`motionreg._kernels.run_program` decoding each chunk;
-the step loop of ``MotionModel._decode_step`` is the reference. All are run on
-the same fitted models and inputs and must agree to 1e-12 (relative to the
-size of the positions), in durations and in the clamped-frame counts, for both
+decoding of one row at a time) when numba is available; for models whose
+coefficients come from Python, chunk by chunk with curves in numpy and
+:func:`motionreg._kernels.decode_rows` (the same compiled row decoder). The
+step loop of ``MotionModel._decode_step`` is the reference. All are run on the
+same fitted models and inputs and must agree to 1e-12 (relative to the size of
+the positions), in durations and in the clamped-frame counts, for both
 built-in bodies, local models, rows of several groups mixed in one table,
 chunk boundaries, 2 and 50 frames, clamped chains and unreachable targets.
 
-The fused kernel evaluates the curves, the logistic and the chain decoder with
-its own (shorter) arithmetic, equal to the reference's to rounding; where a
-chain is clamped to full stretch, the medial height is a square root of ~0 and
-rounding-level differences grow to ~1e-9 m, so clamped rows are compared
-with a tolerance of 1e-7 m there.
+The compiled row decoder has its own (shorter) arithmetic, equal to the
+reference's to rounding; where a chain is clamped to full stretch, the medial
+height is a square root of ~0 and rounding-level differences grow to ~1e-9 m,
+so clamped rows are compared with a tolerance of 1e-7 m there.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def _compare(model: MotionModel, table: pd.DataFrame, *, clamped_vs_numpy: bool 
     got = _predict(model, table, program=True, **kw)
     chunked = _predict(model, table, program=True, fused=False, **kw)
     step = _predict(model, table, program=False, **kw)
-    _assert_same(chunked, step)  # the same arithmetic: 1e-12 even when clamped
+    _assert_same(chunked, step, clamped_atol=1e-7)
     _assert_same(got, step, clamped_atol=1e-7)
     ref = _predict(model, table, program=False, backend="numpy", **kw)
     if not clamped_vs_numpy:

@@ -27,12 +27,15 @@ computed once per distinct row of link lengths.
 
 Whole-body program
 ------------------
-:func:`run_program` executes a fitted :class:`~motionreg.model.MotionModel`'s
-decode steps (anchor, trajectories, Cartesian markers, attachments, chains,
-open chains) for every row and frame of a prediction chunk in one call, from
-integer tables built by ``MotionModel._compile_program`` (columns ``PROG_*``,
-codes ``OP_*``); it calls :func:`decode_paths` and :func:`decode_chain` on the
-live rows of each step, so its results equal the step-by-step path's.
+A fitted :class:`~motionreg.model.MotionModel`'s decode steps (anchor,
+trajectories, Cartesian markers, attachments, chains, open chains) are
+compiled into integer tables by ``MotionModel._compile_program`` (columns
+``PROG_*``, codes ``OP_*``). :func:`predict_rows` runs a whole prediction from
+the design rows, one row at a time (coefficients, curves, the program);
+:func:`decode_rows` runs the program from curves computed in Python (for
+models whose coefficients come from Python). Both decode a row by
+:func:`_decode_row`, with the shorter arithmetic described above, so their
+results equal the step-by-step numpy path's to rounding.
 
 Node table
 ----------
@@ -58,8 +61,8 @@ __all__ = [
     "KIND_STRETCH_PIVOT",
     "decode_chain",
     "decode_paths",
+    "decode_rows",
     "predict_rows",
-    "run_program",
 ]
 
 KIND_PIVOT = 0
@@ -425,6 +428,47 @@ def decode_chain(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _node_lengths(
+    m_pd: float,
+    lo_p: float,
+    m_p: float,
+    lo_d: float,
+    m_d: float,
+    lo_all: float,
+    hi_all: float,
+    cc: float,
+    lam_p: float,
+    lam_d: float,
+    q0: float,
+    q1: float,
+    kind: int,
+    var_distal: int,
+) -> tuple[float, float]:
+    """Medial distances ``l_p, l_d`` of one node at end-to-end distance ``m_pd``
+    (the reference arithmetic of ``stretchpivot``'s decoder)."""
+    if kind == KIND_PIVOT:
+        return m_p, m_d
+    if kind == KIND_STRETCH:
+        vd = var_distal == 1
+        c = m_p if vd else m_d
+        slo = lo_d if vd else lo_p
+        shi = m_d if vd else m_p
+        Dc = _clip(m_pd, lo_all, hi_all)
+        rlo = _mx(slo, abs(Dc - c))
+        rhi = _mn(shi, Dc + c)
+        rlo, rhi = _ordered(rlo, rhi)
+        span = rlo + _clip(q0, 0.0, 1.0) * (rhi - rlo)
+        return (c, span) if vd else (span, c)
+    mpd_c = _clip(m_pd, lo_all, hi_all)
+    g = 2.0 * mpd_c / (m_p + m_d)
+    s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
+    s = s_lo + _clip(q0, 0.0, 1.0) * (s_hi - s_lo)
+    d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
+    d = d_lo + _clip(q1, 0.0, 1.0) * (d_hi - d_lo)
+    return _clip(0.5 * (s - d) * m_p, lo_p, m_p), _clip(0.5 * (s + d) * m_d, lo_d, m_d)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _node_setup(
     xp: NDArray[np.float64],
     xd: NDArray[np.float64],
@@ -448,39 +492,10 @@ def _node_setup(
     e0 = v0 / m_pd if pos else 0.0
     e1 = v1 / m_pd if pos else 0.0
     e2 = v2 / m_pd if pos else 1.0
-    lo_p = gk[_LO_P, j]
-    m_p = gk[_M_P, j]
-    lo_d = gk[_LO_D, j]
-    m_d = gk[_M_D, j]
-    lo_all = gk[_LO_ALL, j]
-    hi_all = gk[_HI_ALL, j]
-    if kind == KIND_PIVOT:
-        l_p, l_d = m_p, m_d
-    elif kind == KIND_STRETCH:
-        vd = var_distal == 1
-        c = m_p if vd else m_d
-        slo = lo_d if vd else lo_p
-        shi = m_d if vd else m_p
-        Dc = _clip(m_pd, lo_all, hi_all)
-        rlo = _mx(slo, abs(Dc - c))
-        rhi = _mn(shi, Dc + c)
-        rlo, rhi = _ordered(rlo, rhi)
-        span = rlo + _clip(qk[0, j], 0.0, 1.0) * (rhi - rlo)
-        l_p = c if vd else span
-        l_d = span if vd else c
-    else:
-        mpd_c = _clip(m_pd, lo_all, hi_all)
-        g = 2.0 * mpd_c / (m_p + m_d)
-        cc = gk[_C, j]
-        lam_p = gk[_LAM_P, j]
-        lam_d = gk[_LAM_D, j]
-        s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
-        s = s_lo + _clip(qk[0, j], 0.0, 1.0) * (s_hi - s_lo)
-        d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
-        d = d_lo + _clip(qk[1, j], 0.0, 1.0) * (d_hi - d_lo)
-        l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
-        l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
-    fold = m_pd <= fold_rtol * hi_all
+    l_p, l_d = _node_lengths(m_pd, gk[_LO_P, j], gk[_M_P, j], gk[_LO_D, j], gk[_M_D, j],
+                             gk[_LO_ALL, j], gk[_HI_ALL, j], gk[_C, j], gk[_LAM_P, j],
+                             gk[_LAM_D, j], qk[0, j], qk[1, j], kind, var_distal)
+    fold = m_pd <= fold_rtol * gk[_HI_ALL, j]
     return P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, fold
 
 
@@ -543,6 +558,73 @@ def _node_block(
 # ----------------------------------------------------------------- hand trajectories
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _path_frame(
+    S0: float,
+    S1: float,
+    S2: float,
+    E0: float,
+    E1: float,
+    E2: float,
+    u00: float,
+    u01: float,
+    u02: float,
+    f00: float,
+    f01: float,
+    f02: float,
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """``trajectory.reach_frame`` of one path: ``L``, the axis ``e`` and the references
+    ``a1``, ``a2`` across it (``L, e0, e1, e2, a10, a11, a12, a20, a21, a22``)."""
+    v0, v1, v2 = E0 - S0, E1 - S1, E2 - S2
+    L = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if L >= min_reach:
+        e0, e1, e2 = v0 / L, v1 / L, v2 / L
+    else:
+        e0, e1, e2 = f00, f01, f02
+    cu = _clip(e0 * u00 + e1 * u01 + e2 * u02, -1.0, 1.0)
+    pu0, pu1, pu2 = u00 - cu * e0, u01 - cu * e1, u02 - cu * e2
+    npu = np.sqrt(pu0 * pu0 + pu1 * pu1 + pu2 * pu2)
+    pu_ok = npu > 1e-12
+    dv = npu if pu_ok else 1.0
+    pu0, pu1, pu2 = pu0 / dv, pu1 / dv, pu2 / dv
+    c = e0 * f00 + e1 * f01 + e2 * f02
+    k0 = f01 * e2 - f02 * e1
+    k1 = f02 * e0 - f00 * e2
+    k2 = f00 * e1 - f01 * e0
+    den = 1.0 + c
+    tr_ok = den > 1e-9
+    if tr_ok:
+        kk = (k0 * u00 + k1 * u01 + k2 * u02) / den
+        t0 = u00 * c + (k1 * u02 - k2 * u01) + k0 * kk
+        t1 = u01 * c + (k2 * u00 - k0 * u02) + k1 * kk
+        t2 = u02 * c + (k0 * u01 - k1 * u00) + k2 * kk
+    else:
+        t0, t1, t2 = pu0, pu1, pu2
+    theta = np.degrees(np.arccos(abs(cu)))
+    x = _clip((theta - blend_lo) / (blend_hi - blend_lo), 0.0, 1.0)
+    w = x * x * (3.0 - 2.0 * x) if pu_ok else 0.0
+    r0 = (1.0 - w) * t0 + w * pu0
+    r1 = (1.0 - w) * t1 + w * pu1
+    r2 = (1.0 - w) * t2 + w * pu2
+    dre = r0 * e0 + r1 * e1 + r2 * e2
+    r0, r1, r2 = r0 - dre * e0, r1 - dre * e1, r2 - dre * e2
+    nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if nr > 1e-9:
+        a10, a11, a12 = r0 / nr, r1 / nr, r2 / nr
+    else:
+        dte = t0 * e0 + t1 * e1 + t2 * e2
+        p0, p1, p2 = t0 - dte * e0, t1 - dte * e1, t2 - dte * e2
+        np_ = _mx(np.sqrt(p0 * p0 + p1 * p1 + p2 * p2), 1e-300)
+        a10, a11, a12 = p0 / np_, p1 / np_, p2 / np_
+    a20 = e1 * a12 - e2 * a11
+    a21 = e2 * a10 - e0 * a12
+    a22 = e0 * a11 - e1 * a10
+    return L, e0, e1, e2, a10, a11, a12, a20, a21, a22
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def decode_paths(
     curves: NDArray[np.float64],
@@ -587,50 +669,9 @@ def decode_paths(
         S0, S1, S2 = start[q, 0], start[q, 1], start[q, 2]
         E0, E1, E2 = end[q, 0], end[q, 1], end[q, 2]
         # ---- reach_frame
-        v0, v1, v2 = E0 - S0, E1 - S1, E2 - S2
-        L = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-        if L >= min_reach:
-            e0, e1, e2 = v0 / L, v1 / L, v2 / L
-        else:
-            e0, e1, e2 = f00, f01, f02
-        cu = _clip(e0 * u00 + e1 * u01 + e2 * u02, -1.0, 1.0)
-        pu0, pu1, pu2 = u00 - cu * e0, u01 - cu * e1, u02 - cu * e2
-        npu = np.sqrt(pu0 * pu0 + pu1 * pu1 + pu2 * pu2)
-        pu_ok = npu > 1e-12
-        dv = npu if pu_ok else 1.0
-        pu0, pu1, pu2 = pu0 / dv, pu1 / dv, pu2 / dv
-        c = e0 * f00 + e1 * f01 + e2 * f02
-        k0 = f01 * e2 - f02 * e1
-        k1 = f02 * e0 - f00 * e2
-        k2 = f00 * e1 - f01 * e0
-        den = 1.0 + c
-        tr_ok = den > 1e-9
-        if tr_ok:
-            kk = (k0 * u00 + k1 * u01 + k2 * u02) / den
-            t0 = u00 * c + (k1 * u02 - k2 * u01) + k0 * kk
-            t1 = u01 * c + (k2 * u00 - k0 * u02) + k1 * kk
-            t2 = u02 * c + (k0 * u01 - k1 * u00) + k2 * kk
-        else:
-            t0, t1, t2 = pu0, pu1, pu2
-        theta = np.degrees(np.arccos(abs(cu)))
-        x = _clip((theta - blend_lo) / (blend_hi - blend_lo), 0.0, 1.0)
-        w = x * x * (3.0 - 2.0 * x) if pu_ok else 0.0
-        r0 = (1.0 - w) * t0 + w * pu0
-        r1 = (1.0 - w) * t1 + w * pu1
-        r2 = (1.0 - w) * t2 + w * pu2
-        dre = r0 * e0 + r1 * e1 + r2 * e2
-        r0, r1, r2 = r0 - dre * e0, r1 - dre * e1, r2 - dre * e2
-        nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        if nr > 1e-9:
-            a10, a11, a12 = r0 / nr, r1 / nr, r2 / nr
-        else:
-            dte = t0 * e0 + t1 * e1 + t2 * e2
-            p0, p1, p2 = t0 - dte * e0, t1 - dte * e1, t2 - dte * e2
-            np_ = _mx(np.sqrt(p0 * p0 + p1 * p1 + p2 * p2), 1e-300)
-            a10, a11, a12 = p0 / np_, p1 / np_, p2 / np_
-        a20 = e1 * a12 - e2 * a11
-        a21 = e2 * a10 - e0 * a12
-        a22 = e0 * a11 - e1 * a10
+        L, e0, e1, e2, a10, a11, a12, a20, a21, a22 = _path_frame(
+            S0, S1, S2, E0, E1, E2, u00, u01, u02, f00, f01, f02, blend_lo, blend_hi, min_reach
+        )
         # ---- progress: cumulative trapezoid of v, normalised to end at 1
         cum[0] = 0.0
         acc = 0.0
@@ -766,8 +807,8 @@ _pairwise_long = _pw8
 
 # ----------------------------------------------------------------- whole-body program
 # A fitted MotionModel's decoding steps, compiled once into a table (one row per
-# step, columns PROG_* below) that :func:`run_program` executes for every row
-# and frame of a chunk. Step kinds:
+# step, columns PROG_* below) that :func:`_decode_row` executes for every row. Step
+# kinds:
 
 OP_ANCHOR_FIXED = 0
 OP_ANCHOR_CARTESIAN = 1
@@ -792,237 +833,12 @@ PROG_CLAMP = 18  # chain: 1 if its distal may be clamped, 0 if out of reach is a
 N_PROG = 19
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def run_program(
-    prog: NDArray[np.int64],
-    live: NDArray[np.bool_],
-    c_all: NDArray[np.float64],
-    s_all: NDArray[np.float64],
-    lengths: NDArray[np.float64],
-    anchor: NDArray[np.float64],
-    start: NDArray[np.float64],
-    target: NDArray[np.float64],
-    given: NDArray[np.float64],
-    extra: NDArray[np.float64],
-    chain_nodes: NDArray[np.int64],
-    chain_node_off: NDArray[np.int64],
-    chain_markers: NDArray[np.int64],
-    chain_marker_off: NDArray[np.int64],
-    chain_links: NDArray[np.int64],
-    chain_link_off: NDArray[np.int64],
-    chain_params: NDArray[np.int64],
-    chain_param_off: NDArray[np.int64],
-    tau: NDArray[np.float64],
-    u0: NDArray[np.float64],
-    f0: NDArray[np.float64],
-    blend_lo: float,
-    blend_hi: float,
-    min_reach: float,
-    reach_rtol: float,
-    fold_rtol: float,
-    pos: NDArray[np.float64],
-    n_clamped: NDArray[np.int64],
-) -> NDArray[np.bool_]:
-    """Execute a compiled decode program on a chunk of rows (``MotionModel`` prediction).
-
-    Parameters
-    ----------
-    prog : ndarray of int64, shape (n_ops, N_PROG)
-        One row per operation, columns ``PROG_*``; executed in order.
-    live : ndarray of bool, shape (n, n_steps)
-        Whether row ``i`` runs step ``prog[k, PROG_STEP]``.
-    c_all : ndarray, shape (n, K_curves, n_t)
-        Every predicted curve on ``tau``; in the slots of chain stretch
-        parameters, already ``expit`` of the curve (numpy's ``exp``, so that
-        the chain decoder's inputs equal the step path's bit for bit).
-    s_all : ndarray, shape (n, K_scalars)
-        Every predicted scalar.
-    lengths : ndarray, shape (n, n_link_columns)
-        Predicted segment lengths (m).
-    anchor, start, target : ndarray, shape (n, 3)
-        The anchor's first position and the primary's start and target (m).
-    given : ndarray, shape (n, 2 n_traj, 3)
-        Given starts and targets of secondary trajectories (NaN: predicted).
-    extra : ndarray, shape (n, n_extra)
-        Given attachment lengths (m).
-    chain_* : ndarray
-        Chains concatenated: node tables (rows ``chain_node_off[c]:[c + 1]``),
-        marker indices, link-length columns and curve slots of the parameters
-        (``*_off`` delimit chain ``c``).
-    tau : ndarray, shape (n_t,)
-        Normalised times.
-    u0, f0 : ndarray, shape (3,)
-        Unit up and horizontal forward of the body.
-    blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol : float
-        As for :func:`decode_paths` and :func:`decode_chain`.
-    pos : ndarray, shape (n, n_t, n_markers, 3)
-        Output positions (m), written in place.
-    n_clamped : ndarray of int64, shape (n,)
-        Incremented by the clamped frames of every row.
-
-    Returns
-    -------
-    reach_bad : ndarray of bool, shape (n_ops, n)
-        For chains that must not clamp: rows whose start or target (frame 0 or
-        last) lies outside the chain's reach. The program stops at the first
-        such chain, before it writes, so that the caller can raise from ``pos``.
-    """
-    n = c_all.shape[0]
-    n_t = c_all.shape[2]
-    n_ops = prog.shape[0]
-    reach_bad = np.zeros((n_ops, n), dtype=np.bool_)
-    rows = np.empty(n, dtype=np.int64)
-    last = n_t - 1
-    for k in range(n_ops):
-        op = prog[k, PROG_OP]
-        step = prog[k, PROG_STEP]
-        m = 0
-        for i in range(n):
-            if live[i, step]:
-                rows[m] = i
-                m += 1
-        if m == 0:
-            continue
-        mk = prog[k, PROG_MARKER]
-        ref = prog[k, PROG_REF]
-        c0 = prog[k, PROG_C0]
-        c1 = prog[k, PROG_C0 + 1]
-        c2 = prog[k, PROG_C0 + 2]
-        if op == OP_ANCHOR_FIXED:
-            for q in range(m):
-                i = rows[q]
-                for f in range(n_t):
-                    for a in range(3):
-                        pos[i, f, mk, a] = anchor[i, a]
-        elif op == OP_ANCHOR_CARTESIAN:
-            for q in range(m):
-                i = rows[q]
-                d00, d01, d02 = c_all[i, c0, 0], c_all[i, c1, 0], c_all[i, c2, 0]
-                for f in range(n_t):
-                    pos[i, f, mk, 0] = anchor[i, 0] + c_all[i, c0, f] - d00
-                    pos[i, f, mk, 1] = anchor[i, 1] + c_all[i, c1, f] - d01
-                    pos[i, f, mk, 2] = anchor[i, 2] + c_all[i, c2, f] - d02
-        elif op == OP_PRIMARY or op == OP_TRAJECTORY:
-            cur = np.empty((m, 4, n_t))
-            st = np.empty((m, 3))
-            en = np.empty((m, 3))
-            gj = prog[k, PROG_GIVEN]
-            for q in range(m):
-                i = rows[q]
-                for j in range(4):
-                    sl = prog[k, PROG_C0 + j]
-                    for f in range(n_t):
-                        cur[q, j, f] = c_all[i, sl, f]
-                for a in range(3):
-                    if op == OP_PRIMARY:
-                        st[q, a] = start[i, a]
-                        en[q, a] = target[i, a]
-                    else:
-                        bs = pos[i, 0, ref, a] + s_all[i, prog[k, PROG_S0 + a]]
-                        be = pos[i, last, ref, a] + s_all[i, prog[k, PROG_S0 + 3 + a]]
-                        gs = given[i, 2 * gj, a]
-                        ge = given[i, 2 * gj + 1, a]
-                        st[q, a] = gs if np.isfinite(gs) else bs
-                        en[q, a] = ge if np.isfinite(ge) else be
-            H = decode_paths(cur, st, en, tau, u0, f0, blend_lo, blend_hi, min_reach)
-            for q in range(m):
-                i = rows[q]
-                for f in range(n_t):
-                    for a in range(3):
-                        pos[i, f, mk, a] = H[q, f, a]
-        elif op == OP_CARTESIAN:
-            for q in range(m):
-                i = rows[q]
-                for f in range(n_t):
-                    pos[i, f, mk, 0] = pos[i, f, ref, 0] + c_all[i, c0, f]
-                    pos[i, f, mk, 1] = pos[i, f, ref, 1] + c_all[i, c1, f]
-                    pos[i, f, mk, 2] = pos[i, f, ref, 2] + c_all[i, c2, f]
-        elif op == OP_ATTACHMENT or op == OP_OPEN:
-            for q in range(m):
-                i = rows[q]
-                if op == OP_OPEN:
-                    ln = lengths[i, prog[k, PROG_LEN]]
-                elif prog[k, PROG_EXTRA] >= 0:
-                    ln = extra[i, prog[k, PROG_EXTRA]]
-                else:
-                    ln = s_all[i, prog[k, PROG_S0]]
-                for f in range(n_t):
-                    x0 = c_all[i, c0, f]
-                    x1 = c_all[i, c1, f]
-                    x2 = c_all[i, c2, f]
-                    nr = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-                    pos[i, f, mk, 0] = pos[i, f, ref, 0] + ln * (x0 / nr)
-                    pos[i, f, mk, 1] = pos[i, f, ref, 1] + ln * (x1 / nr)
-                    pos[i, f, mk, 2] = pos[i, f, ref, 2] + ln * (x2 / nr)
-        elif op == OP_CHAIN:
-            ci = prog[k, PROG_CHAIN]
-            nodes = chain_nodes[chain_node_off[ci]:chain_node_off[ci + 1]]
-            mo = chain_marker_off[ci]
-            n_mk = chain_marker_off[ci + 1] - mo
-            lo_l = chain_link_off[ci]
-            n_l = chain_link_off[ci + 1] - lo_l
-            po = chain_param_off[ci]
-            n_p = chain_param_off[ci + 1] - po
-            i_prox = chain_markers[mo]
-            i_dist = chain_markers[mo + n_mk - 1]
-            nf = m * n_t
-            Q = np.empty((nf, n_p))
-            P = np.empty((nf, 3))
-            D = np.empty((nf, 3))
-            A = np.empty((m, n_l))
-            row = np.empty(nf, dtype=np.int64)
-            for q in range(m):
-                i = rows[q]
-                for j in range(n_l):
-                    A[q, j] = lengths[i, chain_links[lo_l + j]]
-                for f in range(n_t):
-                    g = q * n_t + f
-                    row[g] = q
-                    for j in range(n_p):
-                        # stretch values: the caller stores expit(curve) in their slots
-                        Q[g, j] = c_all[i, chain_params[po + j], f]
-                    for a in range(3):
-                        P[g, a] = pos[i, f, i_prox, a]
-                        D[g, a] = pos[i, f, i_dist, a]
-            if prog[k, PROG_CLAMP] == 0:
-                # MotionModel._check_reach: the given start and target must be in reach;
-                # if not, stop before this chain writes (the caller raises from ``pos``)
-                stop = False
-                for q in range(m):
-                    lo, hi = _reach(A[q], 0, n_l)
-                    for f in (0, last):
-                        g = q * n_t + f
-                        v0 = D[g, 0] - P[g, 0]
-                        v1 = D[g, 1] - P[g, 1]
-                        v2 = D[g, 2] - P[g, 2]
-                        dd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-                        if dd > hi * (1 + 1e-12) or dd < lo * (1 - 1e-12):
-                            reach_bad[k, rows[q]] = True
-                            stop = True
-                if stop:
-                    return reach_bad
-            X, bad = decode_chain(Q, P, D, A, row, nodes, n_mk, reach_rtol, fold_rtol)
-            for q in range(m):
-                i = rows[q]
-                cnt = 0
-                for f in range(n_t):
-                    g = q * n_t + f
-                    if bad[g]:
-                        cnt += 1
-                    for j in range(1, n_mk):
-                        mj = chain_markers[mo + j]
-                        for a in range(3):
-                            pos[i, f, mj, a] = X[g, j, a]
-                n_clamped[i] += cnt
-    return reach_bad
-
-
 # ----------------------------------------------------------------- fused row program
 # :func:`predict_rows` does all of a prediction after the design matrix, one row at a
 # time on structure-of-arrays scratch that stays in the L1/L2 cache: the row's B-spline
 # coefficients (design row x coefficients), its curves on the time grid, the logistic of
-# the stretch curves, the plane hand curves' r, cos, sin, and the decode program (as
-# :func:`run_program`), and writes the row's positions once. Frames are the inner,
+# the stretch curves, the plane hand curves' r, cos, sin, and the decode program
+# (:func:`_decode_row`), and writes the row's positions once. Frames are the inner,
 # vectorised axis everywhere; the geometry of a chain (reach ranges, ``c``, ``lam``) is
 # computed once per row.
 
@@ -1058,50 +874,10 @@ def _path_row(
     n = tau.shape[0]
     u00, u01, u02 = u0[0], u0[1], u0[2]
     f00, f01, f02 = f0[0], f0[1], f0[2]
-    v0, v1, v2 = E0 - S0, E1 - S1, E2 - S2
-    L = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    if L >= min_reach:
-        e0, e1, e2 = v0 / L, v1 / L, v2 / L
-    else:
-        e0, e1, e2 = f00, f01, f02
-    cu = _clip(e0 * u00 + e1 * u01 + e2 * u02, -1.0, 1.0)
-    pu0, pu1, pu2 = u00 - cu * e0, u01 - cu * e1, u02 - cu * e2
-    npu = np.sqrt(pu0 * pu0 + pu1 * pu1 + pu2 * pu2)
-    pu_ok = npu > 1e-12
-    dv = npu if pu_ok else 1.0
-    pu0, pu1, pu2 = pu0 / dv, pu1 / dv, pu2 / dv
-    c = e0 * f00 + e1 * f01 + e2 * f02
-    k0 = f01 * e2 - f02 * e1
-    k1 = f02 * e0 - f00 * e2
-    k2 = f00 * e1 - f01 * e0
-    den = 1.0 + c
-    if den > 1e-9:
-        kk = (k0 * u00 + k1 * u01 + k2 * u02) / den
-        t0 = u00 * c + (k1 * u02 - k2 * u01) + k0 * kk
-        t1 = u01 * c + (k2 * u00 - k0 * u02) + k1 * kk
-        t2 = u02 * c + (k0 * u01 - k1 * u00) + k2 * kk
-    else:
-        t0, t1, t2 = pu0, pu1, pu2
-    theta = np.degrees(np.arccos(abs(cu)))
-    x = _clip((theta - blend_lo) / (blend_hi - blend_lo), 0.0, 1.0)
-    w = x * x * (3.0 - 2.0 * x) if pu_ok else 0.0
-    r0 = (1.0 - w) * t0 + w * pu0
-    r1 = (1.0 - w) * t1 + w * pu1
-    r2 = (1.0 - w) * t2 + w * pu2
-    dre = r0 * e0 + r1 * e1 + r2 * e2
-    r0, r1, r2 = r0 - dre * e0, r1 - dre * e1, r2 - dre * e2
-    nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    if nr > 1e-9:
-        a10, a11, a12 = r0 / nr, r1 / nr, r2 / nr
-    else:
-        dte = t0 * e0 + t1 * e1 + t2 * e2
-        p0, p1, p2 = t0 - dte * e0, t1 - dte * e1, t2 - dte * e2
-        np_ = _mx(np.sqrt(p0 * p0 + p1 * p1 + p2 * p2), 1e-300)
-        a10, a11, a12 = p0 / np_, p1 / np_, p2 / np_
-    a20 = e1 * a12 - e2 * a11
-    a21 = e2 * a10 - e0 * a12
-    a22 = e0 * a11 - e1 * a10
-    # progress: cumulative trapezoid of v (in out[0] for now), normalised to end at 1
+    L, e0, e1, e2, a10, a11, a12, a20, a21, a22 = _path_frame(
+        S0, S1, S2, E0, E1, E2, u00, u01, u02, f00, f01, f02, blend_lo, blend_hi, min_reach
+    )
+    # progress: cumulative trapezoid of v (in R[2]), normalised to end at 1
     v = cur[cv]
     acc = 0.0
     R[2, 0] = 0.0
@@ -1341,25 +1117,8 @@ def _node_row(
             e0 = v0 / m_pd if ok else 0.0
             e1 = v1 / m_pd if ok else 0.0
             e2 = v2 / m_pd if ok else 1.0
-            if kind == KIND_PIVOT:
-                l_p, l_d = m_p, m_d
-            elif kind == KIND_STRETCH:
-                Dc = _clip(m_pd, lo_all, hi_all)
-                rlo = _mx(st_lo, abs(Dc - st_c))
-                rhi = _mn(st_hi, Dc + st_c)
-                rlo, rhi = _ordered(rlo, rhi)
-                span = rlo + _clip(q0[j], 0.0, 1.0) * (rhi - rlo)
-                l_p = st_c if vd else span
-                l_d = span if vd else st_c
-            else:
-                mpd_c = _clip(m_pd, lo_all, hi_all)
-                g = 2.0 * mpd_c / (m_p + m_d)
-                s_lo, s_hi = _s_range(cc, g, lam_p, lam_d)
-                s = s_lo + _clip(q0[j], 0.0, 1.0) * (s_hi - s_lo)
-                d_lo, d_hi = _d_range(cc, g, lam_p, lam_d, s)
-                d = d_lo + _clip(q1[j], 0.0, 1.0) * (d_hi - d_lo)
-                l_p = _clip(0.5 * (s - d) * m_p, lo_p, m_p)
-                l_d = _clip(0.5 * (s + d) * m_d, lo_d, m_d)
+            l_p, l_d = _node_lengths(m_pd, lo_p, m_p, lo_d, m_d, lo_all, hi_all, cc, lam_p,
+                                     lam_d, q0[j], q1[j], kind, var_distal)
             fold = m_pd <= fold_at
             xm[0, j], xm[1, j], xm[2, j] = _place_values(
                 P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, nx[j], ny[j], nz[j], fold
@@ -1637,6 +1396,163 @@ def _write_row(xs: NDArray[np.float64], buf: NDArray[np.float64], out: NDArray[n
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _decode_row(
+    i: int,
+    g: int,
+    prog: NDArray[np.int64],
+    group_live: NDArray[np.bool_],
+    cur: NDArray[np.float64],
+    zero: int,
+    srow: NDArray[np.float64],
+    lengths: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    start: NDArray[np.float64],
+    target: NDArray[np.float64],
+    given: NDArray[np.float64],
+    extra: NDArray[np.float64],
+    chain_nodes: NDArray[np.int64],
+    chain_node_off: NDArray[np.int64],
+    chain_markers: NDArray[np.int64],
+    chain_marker_off: NDArray[np.int64],
+    chain_links: NDArray[np.int64],
+    chain_link_off: NDArray[np.int64],
+    chain_params: NDArray[np.int64],
+    chain_param_off: NDArray[np.int64],
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+    reach_rtol: float,
+    fold_rtol: float,
+    xs: NDArray[np.float64],
+    R: NDArray[np.float64],
+    xm: NDArray[np.float64],
+    slow: NDArray[np.bool_],
+    geo: NDArray[np.float64],
+    lens: NDArray[np.float64],
+) -> tuple[int, int]:
+    """The decode program of row ``i`` (group ``g``) on ``xs`` (n_markers, 3, n_t).
+
+    ``cur`` (n_slots + 1, n_t) holds the row's curves (the logistic already in
+    the stretch slots; slot ``zero`` is zeros), ``srow`` its scalars; the other
+    inputs as for :func:`predict_rows`; ``R``, ``xm``, ``slow``, ``geo``,
+    ``lens`` are scratch. Returns ``(bad_op, n_clamped)``: ``bad_op`` is -1, or
+    the operation of the first chain that must not clamp whose start or target
+    lies out of reach (the row is decoded up to that chain); ``n_clamped``
+    counts the clamped frames.
+    """
+    n_t = tau.shape[0]
+    last = n_t - 1
+    n_ops = prog.shape[0]
+    n_cl = 0
+    for k in range(n_ops):
+        if not group_live[g, prog[k, PROG_STEP]]:
+            continue
+        op = prog[k, PROG_OP]
+        mk = prog[k, PROG_MARKER]
+        ref = prog[k, PROG_REF]
+        c0 = prog[k, PROG_C0]
+        c1 = prog[k, PROG_C0 + 1]
+        c2 = prog[k, PROG_C0 + 2]
+        if op == OP_ANCHOR_FIXED:
+            for ax in range(3):
+                av = anchor[i, ax]
+                for f in range(n_t):
+                    xs[mk, ax, f] = av
+        elif op == OP_ANCHOR_CARTESIAN:
+            for ax in range(3):
+                cx = cur[prog[k, PROG_C0 + ax]]
+                av = anchor[i, ax]
+                d0 = cx[0]
+                for f in range(n_t):
+                    xs[mk, ax, f] = av + cx[f] - d0
+        elif op == OP_PRIMARY or op == OP_TRAJECTORY:
+            if op == OP_PRIMARY:
+                S0, S1, S2 = start[i, 0], start[i, 1], start[i, 2]
+                E0, E1, E2 = target[i, 0], target[i, 1], target[i, 2]
+            else:
+                gj = prog[k, PROG_GIVEN]
+                so = PROG_S0
+                b0 = xs[ref, 0, 0] + srow[prog[k, so]]
+                b1 = xs[ref, 1, 0] + srow[prog[k, so + 1]]
+                b2 = xs[ref, 2, 0] + srow[prog[k, so + 2]]
+                d0 = xs[ref, 0, last] + srow[prog[k, so + 3]]
+                d1 = xs[ref, 1, last] + srow[prog[k, so + 4]]
+                d2 = xs[ref, 2, last] + srow[prog[k, so + 5]]
+                g0, g1, g2 = given[i, 2 * gj, 0], given[i, 2 * gj, 1], given[i, 2 * gj, 2]
+                h0 = given[i, 2 * gj + 1, 0]
+                h1 = given[i, 2 * gj + 1, 1]
+                h2 = given[i, 2 * gj + 1, 2]
+                S0 = g0 if np.isfinite(g0) else b0
+                S1 = g1 if np.isfinite(g1) else b1
+                S2 = g2 if np.isfinite(g2) else b2
+                E0 = h0 if np.isfinite(h0) else d0
+                E1 = h1 if np.isfinite(h1) else d1
+                E2 = h2 if np.isfinite(h2) else d2
+            _path_row(cur, c0, c1, c2, prog[k, PROG_C0 + 3], S0, S1, S2, E0, E1, E2, tau,
+                      u0, f0, blend_lo, blend_hi, min_reach, xs[mk], R)
+        elif op == OP_CARTESIAN:
+            for ax in range(3):
+                cx = cur[prog[k, PROG_C0 + ax]]
+                for f in range(n_t):
+                    xs[mk, ax, f] = xs[ref, ax, f] + cx[f]
+        elif op == OP_ATTACHMENT or op == OP_OPEN:
+            if op == OP_OPEN:
+                ln = lengths[i, prog[k, PROG_LEN]]
+            elif prog[k, PROG_EXTRA] >= 0:
+                ln = extra[i, prog[k, PROG_EXTRA]]
+            else:
+                ln = srow[prog[k, PROG_S0]]
+            for f in range(n_t):
+                x0 = cur[c0, f]
+                x1 = cur[c1, f]
+                x2 = cur[c2, f]
+                nr = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                xs[mk, 0, f] = xs[ref, 0, f] + ln * (x0 / nr)
+                xs[mk, 1, f] = xs[ref, 1, f] + ln * (x1 / nr)
+                xs[mk, 2, f] = xs[ref, 2, f] + ln * (x2 / nr)
+        elif op == OP_CHAIN:
+            ci = prog[k, PROG_CHAIN]
+            nodes = chain_nodes[chain_node_off[ci]:chain_node_off[ci + 1]]
+            cm = chain_markers[chain_marker_off[ci]:chain_marker_off[ci + 1]]
+            cp = chain_params[chain_param_off[ci]:chain_param_off[ci + 1]]
+            lo_l = chain_link_off[ci]
+            n_l = chain_link_off[ci + 1] - lo_l
+            ln_row = lens[:n_l]
+            for j in range(n_l):
+                ln_row[j] = lengths[i, chain_links[lo_l + j]]
+            if prog[k, PROG_CLAMP] == 0:
+                # MotionModel._check_reach: the given start and target must be in reach
+                rlo, rhi = _reach(ln_row, 0, n_l)
+                ip = cm[0]
+                idist = cm[cm.shape[0] - 1]
+                out = False
+                for f in (0, last):
+                    v0 = xs[idist, 0, f] - xs[ip, 0, f]
+                    v1 = xs[idist, 1, f] - xs[ip, 1, f]
+                    v2 = xs[idist, 2, f] - xs[ip, 2, f]
+                    dd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                    if dd > rhi * (1 + 1e-12) or dd < rlo * (1 - 1e-12):
+                        out = True
+                if out:
+                    return k, n_cl
+            n_cl += _chain_row(xs, cur, nodes, cm, cp, ln_row, zero, reach_rtol, fold_rtol,
+                               geo, xm, slow)
+    return -1, n_cl
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _copy_row(xs: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """``out[f, m, a] = xs[m, a, f]``: a row's positions in the output's order."""
+    for f in range(xs.shape[2]):
+        for mj in range(xs.shape[0]):
+            for ax in range(3):
+                out[f, mj, ax] = xs[mj, ax, f]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def predict_rows(
     prog: NDArray[np.int64],
     group_live: NDArray[np.bool_],
@@ -1685,8 +1601,9 @@ def predict_rows(
     Parameters
     ----------
     prog, group_live : ndarray of int64 / bool
-        The decode program (as :func:`run_program`) and, per fitted group, which
-        of its steps run, shape (n_groups, n_steps).
+        The decode program, shape (n_ops, N_PROG): one row per operation,
+        columns ``PROG_*``, executed in order; and per fitted group, which of
+        its steps run, shape (n_groups, n_steps).
     gidx : ndarray of int64, shape (n,)
         Group of each row (an index into the group tables).
     z : ndarray, shape (n, q)
@@ -1710,12 +1627,26 @@ def predict_rows(
         slot's column; ``z @ scoef[g]`` is the row's scalars).
     dur_slot : int
         The scalar slot of the log duration.
-    lengths, anchor, start, target, given, extra, chain_*
-        As for :func:`run_program`, for all ``n`` rows.
+    lengths : ndarray, shape (n, n_link_columns)
+        Predicted segment lengths (m).
+    anchor, start, target : ndarray, shape (n, 3)
+        The anchor's first position and the primary's start and target (m).
+    given : ndarray, shape (n, 2 n_traj, 3)
+        Given starts and targets of secondary trajectories (NaN: predicted).
+    extra : ndarray, shape (n, n_extra)
+        Given attachment lengths (m).
+    chain_* : ndarray
+        Chains concatenated: node tables (rows ``chain_node_off[c]:[c + 1]``),
+        marker indices, link-length columns and curve slots of the parameters
+        (``*_off`` delimit chain ``c``).
     n_slots : int
         Number of curve slots.
-    tau, u0, f0, blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol
-        As for :func:`run_program`.
+    tau : ndarray, shape (n_t,)
+        Normalised times.
+    u0, f0 : ndarray, shape (3,)
+        Unit up and horizontal forward of the body.
+    blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol : float
+        As for :func:`decode_paths` and :func:`decode_chain`.
     row0, row1 : int
         The rows to predict.
     pos : ndarray, shape (n, n_t, n_markers, 3)
@@ -1737,9 +1668,7 @@ def predict_rows(
     """
     n_t = tau.shape[0]
     n_mk = pos.shape[2]
-    n_ops = prog.shape[0]
     n_coef = coef.shape[2]
-    last = n_t - 1
     a = np.zeros(n_coef + psi_t.shape[1])  # zeros past the coefficients (_curves_row)
     srow = np.zeros(max(1, scoef.shape[2]))
     cur = np.zeros((n_slots + 1, n_t))  # the last slot stays zero
@@ -1781,104 +1710,109 @@ def predict_rows(
                 cur[plane_tab[g, e, 2], f] = np.sqrt(u * u + v * v)
         _expit_slots(cur, stretch_tab[g], xm[0], ebits)
         # the decode program
-        for k in range(n_ops):
-            if not group_live[g, prog[k, PROG_STEP]]:
-                continue
-            op = prog[k, PROG_OP]
-            mk = prog[k, PROG_MARKER]
-            ref = prog[k, PROG_REF]
-            c0 = prog[k, PROG_C0]
-            c1 = prog[k, PROG_C0 + 1]
-            c2 = prog[k, PROG_C0 + 2]
-            if op == OP_ANCHOR_FIXED:
-                for ax in range(3):
-                    av = anchor[i, ax]
-                    for f in range(n_t):
-                        xs[mk, ax, f] = av
-            elif op == OP_ANCHOR_CARTESIAN:
-                for ax in range(3):
-                    cx = cur[prog[k, PROG_C0 + ax]]
-                    av = anchor[i, ax]
-                    d0 = cx[0]
-                    for f in range(n_t):
-                        xs[mk, ax, f] = av + cx[f] - d0
-            elif op == OP_PRIMARY or op == OP_TRAJECTORY:
-                if op == OP_PRIMARY:
-                    S0, S1, S2 = start[i, 0], start[i, 1], start[i, 2]
-                    E0, E1, E2 = target[i, 0], target[i, 1], target[i, 2]
-                else:
-                    gj = prog[k, PROG_GIVEN]
-                    so = PROG_S0
-                    b0 = xs[ref, 0, 0] + srow[prog[k, so]]
-                    b1 = xs[ref, 1, 0] + srow[prog[k, so + 1]]
-                    b2 = xs[ref, 2, 0] + srow[prog[k, so + 2]]
-                    d0 = xs[ref, 0, last] + srow[prog[k, so + 3]]
-                    d1 = xs[ref, 1, last] + srow[prog[k, so + 4]]
-                    d2 = xs[ref, 2, last] + srow[prog[k, so + 5]]
-                    g0, g1, g2 = given[i, 2 * gj, 0], given[i, 2 * gj, 1], given[i, 2 * gj, 2]
-                    h0 = given[i, 2 * gj + 1, 0]
-                    h1 = given[i, 2 * gj + 1, 1]
-                    h2 = given[i, 2 * gj + 1, 2]
-                    S0 = g0 if np.isfinite(g0) else b0
-                    S1 = g1 if np.isfinite(g1) else b1
-                    S2 = g2 if np.isfinite(g2) else b2
-                    E0 = h0 if np.isfinite(h0) else d0
-                    E1 = h1 if np.isfinite(h1) else d1
-                    E2 = h2 if np.isfinite(h2) else d2
-                _path_row(cur, c0, c1, c2, prog[k, PROG_C0 + 3], S0, S1, S2, E0, E1, E2, tau,
-                          u0, f0, blend_lo, blend_hi, min_reach, xs[mk], R)
-            elif op == OP_CARTESIAN:
-                for ax in range(3):
-                    cx = cur[prog[k, PROG_C0 + ax]]
-                    for f in range(n_t):
-                        xs[mk, ax, f] = xs[ref, ax, f] + cx[f]
-            elif op == OP_ATTACHMENT or op == OP_OPEN:
-                if op == OP_OPEN:
-                    ln = lengths[i, prog[k, PROG_LEN]]
-                elif prog[k, PROG_EXTRA] >= 0:
-                    ln = extra[i, prog[k, PROG_EXTRA]]
-                else:
-                    ln = srow[prog[k, PROG_S0]]
-                for f in range(n_t):
-                    x0 = cur[c0, f]
-                    x1 = cur[c1, f]
-                    x2 = cur[c2, f]
-                    nr = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-                    xs[mk, 0, f] = xs[ref, 0, f] + ln * (x0 / nr)
-                    xs[mk, 1, f] = xs[ref, 1, f] + ln * (x1 / nr)
-                    xs[mk, 2, f] = xs[ref, 2, f] + ln * (x2 / nr)
-            elif op == OP_CHAIN:
-                ci = prog[k, PROG_CHAIN]
-                nodes = chain_nodes[chain_node_off[ci]:chain_node_off[ci + 1]]
-                cm = chain_markers[chain_marker_off[ci]:chain_marker_off[ci + 1]]
-                cp = chain_params[chain_param_off[ci]:chain_param_off[ci + 1]]
-                lo_l = chain_link_off[ci]
-                n_l = chain_link_off[ci + 1] - lo_l
-                ln_row = lens[:n_l]
-                for j in range(n_l):
-                    ln_row[j] = lengths[i, chain_links[lo_l + j]]
-                if prog[k, PROG_CLAMP] == 0:
-                    # MotionModel._check_reach: the given start and target must be in reach
-                    rlo, rhi = _reach(ln_row, 0, n_l)
-                    ip = cm[0]
-                    idist = cm[cm.shape[0] - 1]
-                    out = False
-                    for f in (0, last):
-                        v0 = xs[idist, 0, f] - xs[ip, 0, f]
-                        v1 = xs[idist, 1, f] - xs[ip, 1, f]
-                        v2 = xs[idist, 2, f] - xs[ip, 2, f]
-                        dd = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-                        if dd > rhi * (1 + 1e-12) or dd < rlo * (1 - 1e-12):
-                            out = True
-                    if out:
-                        _fence()
-                        for f in range(n_t):
-                            for mj in range(n_mk):
-                                for ax in range(3):
-                                    pos[i, f, mj, ax] = xs[mj, ax, f]
-                        return i, k
-                n_clamped[i] += _chain_row(xs, cur, nodes, cm, cp, ln_row, zero, reach_rtol,
-                                           fold_rtol, geo, xm, slow)
+        bad_op, n_cl = _decode_row(
+            i, g, prog, group_live, cur, zero, srow, lengths, anchor, start, target, given,
+            extra, chain_nodes, chain_node_off, chain_markers, chain_marker_off, chain_links,
+            chain_link_off, chain_params, chain_param_off, tau, u0, f0, blend_lo, blend_hi,
+            min_reach, reach_rtol, fold_rtol, xs, R, xm, slow, geo, lens,
+        )
+        n_clamped[i] += n_cl
+        if bad_op >= 0:
+            _fence()
+            _copy_row(xs, pos[i])
+            return i, bad_op
         _write_row(xs, rowbuf, flat, i * row_size, (i * row_size + odd0) % 2 == 1)
     _fence()
+    return -1, -1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def decode_rows(
+    prog: NDArray[np.int64],
+    group_live: NDArray[np.bool_],
+    gidx: NDArray[np.int64],
+    c_all: NDArray[np.float64],
+    s_all: NDArray[np.float64],
+    unwritten: NDArray[np.bool_],
+    lengths: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    start: NDArray[np.float64],
+    target: NDArray[np.float64],
+    given: NDArray[np.float64],
+    extra: NDArray[np.float64],
+    chain_nodes: NDArray[np.int64],
+    chain_node_off: NDArray[np.int64],
+    chain_markers: NDArray[np.int64],
+    chain_marker_off: NDArray[np.int64],
+    chain_links: NDArray[np.int64],
+    chain_link_off: NDArray[np.int64],
+    chain_params: NDArray[np.int64],
+    chain_param_off: NDArray[np.int64],
+    tau: NDArray[np.float64],
+    u0: NDArray[np.float64],
+    f0: NDArray[np.float64],
+    blend_lo: float,
+    blend_hi: float,
+    min_reach: float,
+    reach_rtol: float,
+    fold_rtol: float,
+    pos: NDArray[np.float64],
+    n_clamped: NDArray[np.int64],
+) -> tuple[int, int]:
+    """The decode program of every row of a chunk from its curves (``MotionModel``
+    prediction when the coefficients come from Python, e.g. a subclass's).
+
+    Parameters
+    ----------
+    c_all : ndarray, shape (n, n_slots, n_t)
+        Every predicted curve on ``tau``; in the slots of chain stretch
+        parameters, already the logistic of the curve.
+    s_all : ndarray, shape (n, n_scalars)
+        Every predicted scalar.
+    prog, group_live, gidx, unwritten, lengths, anchor, start, target, given, extra, chain_*
+        As for :func:`predict_rows`.
+    tau, u0, f0, blend_lo, blend_hi, min_reach, reach_rtol, fold_rtol
+        As for :func:`predict_rows`.
+    pos : ndarray, shape (n, n_t, n_markers, 3)
+        Output positions (m), written.
+    n_clamped : ndarray of int64, shape (n,)
+        Clamped frames of every row (incremented).
+
+    Returns
+    -------
+    bad_row, bad_op : int
+        As for :func:`predict_rows`.
+    """
+    n = c_all.shape[0]
+    n_slots = c_all.shape[1]
+    n_t = tau.shape[0]
+    n_mk = pos.shape[2]
+    cur = np.zeros((n_slots + 1, n_t))  # the last slot stays zero
+    xs = np.empty((n_mk, 3, n_t))
+    R = np.empty((3, n_t))
+    xm = np.empty((3, n_t))
+    slow = np.empty(n_t, dtype=np.bool_)
+    max_nodes = 1
+    for ci in range(chain_node_off.shape[0] - 1):
+        max_nodes = max(max_nodes, chain_node_off[ci + 1] - chain_node_off[ci])
+    geo = np.empty((max_nodes, _N_GEO))
+    lens = np.empty(max(1, chain_links.shape[0]))
+    for i in range(n):
+        g = gidx[i]
+        for mj in range(n_mk):
+            if unwritten[g, mj]:
+                xs[mj] = np.nan
+        for k in range(n_slots):
+            for f in range(n_t):
+                cur[k, f] = c_all[i, k, f]
+        bad_op, n_cl = _decode_row(
+            i, g, prog, group_live, cur, n_slots, s_all[i], lengths, anchor, start, target,
+            given, extra, chain_nodes, chain_node_off, chain_markers, chain_marker_off,
+            chain_links, chain_link_off, chain_params, chain_param_off, tau, u0, f0, blend_lo,
+            blend_hi, min_reach, reach_rtol, fold_rtol, xs, R, xm, slow, geo, lens,
+        )
+        n_clamped[i] += n_cl
+        _copy_row(xs, pos[i])
+        if bad_op >= 0:
+            return i, bad_op
     return -1, -1

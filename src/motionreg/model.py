@@ -111,7 +111,7 @@ _USE_PROGRAM = True
 #: With the program: predict whole tables by the fused row kernel
 #: (:func:`motionreg._kernels.predict_rows`: coefficients, curves and decoding of one
 #: row at a time); False: the chunked path (curves in numpy, then
-#: :func:`motionreg._kernels.run_program` per chunk).
+#: :func:`motionreg._kernels.decode_rows` per chunk).
 _USE_FUSED = True
 # operation codes and table columns of the program: the values of motionreg._kernels'
 # OP_* and PROG_* (repeated here so that building a program does not import numba;
@@ -920,7 +920,7 @@ class MotionModel:
         decode program, on scratch that stays in cache (``chunk_size`` is then
         unused). Without numba, or for a subclass that replaces the
         coefficients, chunks are decoded step by step in numpy (or by
-        :func:`motionreg._kernels.run_program`). All give the same positions to
+        :func:`motionreg._kernels.decode_rows`). All give the same positions to
         rounding level (tests/test_model_kernel.py).
 
         ``n_jobs`` threads (``-1``: one per CPU) share the rows of a large
@@ -1117,19 +1117,8 @@ class MotionModel:
                               dtype=np.int64)
         for g, r in enumerate(stretch_rows):
             stretch_tab[g, :len(r)] = r
-        # markers that no step of a group writes (NaN, as the step path leaves them unset)
-        unwritten = np.ones((len(names), len(self.body_.markers)), dtype=np.bool_)
-        ops = prog.ops
-        for g in range(len(names)):
-            for r in ops[prog.group_live[g, ops[:, _PROG_STEP]]]:
-                if r[_OP_COL] == _OP["chain"]:
-                    ci = int(r[_PROG_CHAIN])
-                    unwritten[g, prog.markers[prog.marker_off[ci]:prog.marker_off[ci + 1]]] = False
-                else:
-                    unwritten[g, int(r[_PROG_MARKER])] = False
         fused = _Fused(coef=coef, curve_tab=curve_tab, psi_t=psi_t, plane_tab=plane_tab,
-                       stretch_tab=stretch_tab, unwritten=unwritten, scoef=scoef,
-                       n_slots=len(cidx))
+                       stretch_tab=stretch_tab, scoef=scoef, n_slots=len(cidx))
         if len(cache) > 4:
             cache.clear()
         cache[n_t] = fused
@@ -1204,28 +1193,15 @@ class MotionModel:
         lengths = np.ascontiguousarray(xl @ self.length_coef_)
         duration = np.empty(n)
         used = np.asarray(prog.group_live[gmap].any(axis=0), dtype=np.bool_)
-        extra = np.full((n, max(1, len(prog.extra_cols))), np.nan)
+        extra, given = self._given_extra(prog, cols, n, used)
         ops = prog.ops
-        for j, c in enumerate(prog.extra_cols):
-            if c in cols:
-                extra[:, j] = np.asarray(cols[c], dtype=float)
-            else:
-                for r in ops[(ops[:, _PROG_EXTRA] == j) & used[ops[:, _PROG_STEP]]]:
-                    s = self._order[int(r[_PROG_STEP])]
-                    raise PredictorError(f"prediction inputs lack column {c!r} (the length "
-                                         f"of attachment {s.spec.marker} to {s.spec.to})")
-        given = np.full((n, max(1, len(prog.given_cols)), 3), np.nan)
-        for j, names in enumerate(prog.given_cols):
-            if all(c in cols for c in names):
-                for a, c in enumerate(names):
-                    given[:, j, a] = np.asarray(cols[c], dtype=float)
         tau = trajectory._time_grid(t, n_t)
         pos = np.empty((n, n_t, len(self.body_.markers), 3)) if out is None else out
         odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
         n_clamped = np.zeros(n, dtype=np.int64)
         args: tuple[Any, ...] = (
                 ops, prog.group_live, grow, z, fused.coef, fused.curve_tab, fused.psi_t,
-                fused.plane_tab, fused.stretch_tab, fused.unwritten, fused.scoef,
+                fused.plane_tab, fused.stretch_tab, prog.unwritten, fused.scoef,
                 self._scalar_index["log_duration"], lengths,
                 np.ascontiguousarray(anchor), np.ascontiguousarray(start),
                 np.ascontiguousarray(target), given, extra, prog.nodes, prog.node_off,
@@ -1253,16 +1229,7 @@ class MotionModel:
         hit = [b for b in bad if b[0] >= 0]
         if hit:
             i, k = min(hit)
-            # a non-clamp chain's start or target out of reach: the reference's error
-            spec: ChainSpec = self._order[int(ops[k, _PROG_STEP])].spec
-            midx = self._midx
-            lens = np.array([lengths[i, self.link_keys_.index(_key(lk))]
-                             for lk in spec.links])[None, None, :]
-            _check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
-                         pos[i:i + 1, :, midx[spec.markers[-1]]], lens,
-                         rows=np.array([i]))
-            raise AssertionError("the compiled program found a row out of reach that "
-                                 "_check_reach accepts")  # pragma: no cover
+            self._raise_unreachable(int(i), int(k), lengths, pos, 0)
         return pos, duration, {"n_clamped": n_clamped}
 
     def _predict_chunk(self, derived: Mapping[str, NDArray[Any]],
@@ -1508,7 +1475,7 @@ class MotionModel:
 
         One row per operation (columns ``_kernels.PROG_*``, the values set here
         without importing numba), the chains' node tables concatenated, and the
-        liveness of every step per fitted group; see :func:`_kernels.run_program`.
+        liveness of every step per fitted group; see :func:`_kernels.predict_rows`.
         """
         body = self.body_
         midx = self._midx
@@ -1598,8 +1565,18 @@ class MotionModel:
                         length=link_col[_key((a_m, b_m))])
         u0, f0 = trajectory._up_forward(body.up, body.forward)
         i64 = np.int64
+        ops_arr = np.array(ops, dtype=i64).reshape(-1, _N_PROG)
+        # markers that no step of a group writes (NaN, as the step path leaves them unset)
+        unwritten = np.ones((len(group_names), len(body.markers)), dtype=np.bool_)
+        for g in range(len(group_names)):
+            for r in ops_arr[group_live[g, ops_arr[:, _PROG_STEP]]]:
+                if r[_OP_COL] == _OP["chain"]:
+                    chain_spec = self._order[int(r[_PROG_STEP])].spec
+                    unwritten[g, [midx[m] for m in chain_spec.markers]] = False
+                else:
+                    unwritten[g, int(r[_PROG_MARKER])] = False
         return _Program(
-            ok=True, ops=np.array(ops, dtype=i64).reshape(-1, _N_PROG),
+            ok=True, ops=ops_arr, unwritten=unwritten,
             group_names=group_names, group_live=group_live, extra_cols=extra_cols,
             given_cols=given_cols,
             nodes=(np.concatenate(nodes) if nodes else np.zeros((0, 7), dtype=i64)),
@@ -1611,17 +1588,13 @@ class MotionModel:
                                     if params else np.zeros(0, np.intp)),
             param_off=np.array(offs["param"], dtype=i64), u0=u0, f0=f0, max_links=max_links)
 
-    def _run_program(self, kern: Any, prog: _Program, groups: Sequence[str],
-                     gidx: NDArray[np.intp], c_all: FloatArray, s_all: FloatArray,
-                     lengths: FloatArray, cols: Mapping[str, NDArray[Any]],
-                     anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
-                     pos: FloatArray, n_clamped: NDArray[np.int64], row0: int = 0) -> None:
-        """Decode a chunk by the compiled program (as the step loop of :meth:`_predict_chunk`)."""
-        n = len(gidx)
-        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
-        gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.intp)
-        live = prog.group_live[gmap[gidx]]  # (n, n_steps)
-        used = np.asarray(live.any(axis=0), dtype=np.bool_)
+    def _given_extra(self, prog: _Program, cols: Mapping[str, NDArray[Any]], n: int,
+                     used: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray]:
+        """The program's given attachment lengths (n, n_extra) and secondary ends (n, 2 T, 3).
+
+        A length column that a step of the rows (``used``) needs and the table
+        lacks is an error; secondary ends without columns are NaN (predicted).
+        """
         extra = np.full((n, max(1, len(prog.extra_cols))), np.nan)
         ops = prog.ops
         for j, c in enumerate(prog.extra_cols):
@@ -1634,18 +1607,31 @@ class MotionModel:
                                          f"of attachment {s.spec.marker} to {s.spec.to})")
         given = np.full((n, max(1, len(prog.given_cols)), 3), np.nan)
         for j, names in enumerate(prog.given_cols):
-            if all(g in cols for g in names):
-                for a, g in enumerate(names):
-                    given[:, j, a] = np.asarray(cols[g], dtype=float)
+            if all(c in cols for c in names):
+                for a, c in enumerate(names):
+                    given[:, j, a] = np.asarray(cols[c], dtype=float)
+        return extra, given
+
+    def _run_program(self, kern: Any, prog: _Program, groups: Sequence[str],
+                     gidx: NDArray[np.intp], c_all: FloatArray, s_all: FloatArray,
+                     lengths: FloatArray, cols: Mapping[str, NDArray[Any]],
+                     anchor: FloatArray, start: FloatArray, target: FloatArray, t: FloatArray,
+                     pos: FloatArray, n_clamped: NDArray[np.int64], row0: int = 0) -> None:
+        """Decode a chunk from its curves by :func:`_kernels.decode_rows` (the compiled
+        counterpart of the step loop of :meth:`_predict_chunk`)."""
+        n = len(gidx)
+        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
+        gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.int64)
+        used = np.asarray(prog.group_live[gmap].any(axis=0), dtype=np.bool_)
+        extra, given = self._given_extra(prog, cols, n, used)
         if prog.stretch_slots.size:
-            # numpy's expit, as the step path (numba's exp differs by an ulp, which a
-            # chain at full stretch turns into ~1e-9 m)
             c_all[:, prog.stretch_slots] = expit(c_all[:, prog.stretch_slots])
         tau = trajectory._time_grid(t, t.size)
         out = pos if pos.flags.c_contiguous else np.empty_like(pos)
         counts = np.zeros(n, dtype=np.int64)
-        bad = kern.run_program(
-            ops, live, np.ascontiguousarray(c_all), np.ascontiguousarray(s_all),
+        bad_row, bad_op = kern.decode_rows(
+            prog.ops, prog.group_live, gmap[gidx], np.ascontiguousarray(c_all),
+            np.ascontiguousarray(s_all), prog.unwritten,
             np.ascontiguousarray(lengths, dtype=np.float64), np.ascontiguousarray(anchor),
             np.ascontiguousarray(start), np.ascontiguousarray(target), given, extra,
             prog.nodes, prog.node_off, prog.markers, prog.marker_off, prog.links,
@@ -1655,16 +1641,21 @@ class MotionModel:
         if out is not pos:
             pos[...] = out
         n_clamped += counts
-        if bad.any():
-            # a non-clamp chain's start or target out of reach: the reference's error
-            midx = self._midx
-            for k in np.flatnonzero(bad.any(axis=1)):
-                spec: ChainSpec = self._order[int(ops[k, _PROG_STEP])].spec
-                sel = np.flatnonzero(live[:, ops[k, _PROG_STEP]])
-                lens = np.stack([lengths[sel, self.link_keys_.index(_key(lk))]
-                                 for lk in spec.links], -1)[:, None, :]
-                _check_reach(spec, pos[sel, :, midx[spec.markers[0]]],
-                             pos[sel, :, midx[spec.markers[-1]]], lens, rows=row0 + sel)
+        if bad_row >= 0:
+            self._raise_unreachable(int(bad_row), int(bad_op), lengths, pos, row0)
+
+    def _raise_unreachable(self, i: int, k: int, lengths: FloatArray, pos: FloatArray,
+                           row0: int) -> None:
+        """The reference's error for row ``i``, whose start or target a non-clamp chain
+        (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain."""
+        spec: ChainSpec = self._order[int(self._program.ops[k, _PROG_STEP])].spec
+        midx = self._midx
+        lens = np.array([lengths[i, self.link_keys_.index(_key(lk))]
+                         for lk in spec.links])[None, None, :]
+        _check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
+                     pos[i:i + 1, :, midx[spec.markers[-1]]], lens, rows=np.array([row0 + i]))
+        raise AssertionError("the compiled program found a row out of reach that "
+                             "_check_reach accepts")  # pragma: no cover
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -1809,13 +1800,14 @@ class MotionModel:
 # ----------------------------------------------------------------- internals
 @dataclass
 class _Program:
-    """A fitted model's decode steps as tables for :func:`motionreg._kernels.run_program`."""
+    """A fitted model's decode steps as tables for :mod:`motionreg._kernels`' row decoder."""
 
     ok: bool
     ops: NDArray[np.int64] = dataclass_field(
         default_factory=lambda: np.zeros((0, _N_PROG), np.int64))
     group_names: list[str] = dataclass_field(default_factory=list)
     group_live: NDArray[np.bool_] = dataclass_field(default_factory=lambda: np.zeros((0, 0), bool))
+    unwritten: NDArray[np.bool_] = dataclass_field(default_factory=lambda: np.zeros((0, 0), bool))
     extra_cols: list[str] = dataclass_field(default_factory=list)
     given_cols: list[tuple[str, ...]] = dataclass_field(default_factory=list)
     nodes: NDArray[np.int64] = dataclass_field(default_factory=lambda: np.zeros((0, 7), np.int64))
@@ -1842,7 +1834,6 @@ class _Fused:
     psi_t: FloatArray  # (n_bases, n_basis_max, n_t)
     plane_tab: NDArray[np.int64]  # (n_groups, n_plane, 5)
     stretch_tab: NDArray[np.int64]  # (n_groups, n_stretch)
-    unwritten: NDArray[np.bool_]  # (n_groups, n_markers)
     scoef: FloatArray  # (n_groups, q, n_scalars)
     n_slots: int
 
