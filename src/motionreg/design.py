@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -40,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import PredictorError
 
-__all__ = ["Design"]
+__all__ = ["Design", "check_formula"]
 
 FloatArray = NDArray[np.float64]
 
@@ -51,6 +52,120 @@ _SUPPORTED = (
 _SCALARS = (int, float, str, bool, np.number, np.bool_, np.str_)
 _BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.Mod, ast.FloorDiv)
 _UNARY = (ast.UAdd, ast.USub)
+
+
+# ----------------------------------------------------------------- the grammar
+#: Longest formula accepted (characters) and most syntax nodes in one.
+MAX_FORMULA_LENGTH = 2000
+_MAX_NODES = 600
+#: Characters a formula may hold: letters, digits, "_", white space and the operators.
+_FORMULA_CHARS = re.compile(r"[\w\s.+\-*/:()%,]*")
+_IDENT = re.compile(r"[^\W\d_]\w*|[^\W\d]\w*")
+#: numpy functions a formula may call (``np.log(x)``), all elementwise.
+FORMULA_FUNCTIONS = frozenset({
+    "abs", "absolute", "arccos", "arccosh", "arcsin", "arcsinh", "arctan", "arctan2",
+    "arctanh", "cbrt", "ceil", "cos", "cosh", "deg2rad", "degrees", "exp", "exp2", "expm1",
+    "fabs", "floor", "fmax", "fmin", "hypot", "log", "log10", "log1p", "log2", "maximum",
+    "minimum", "negative", "positive", "power", "rad2deg", "radians", "reciprocal", "rint",
+    "sign", "sin", "sinh", "sqrt", "square", "tan", "tanh", "trunc",
+})
+_WRAPPERS = ("C", "I", "center", "scale")
+_GRAMMAR = ("a formula holds column names, numbers, + - * / ** : % and parentheses, and "
+            "the calls C(x), I(...), center(...), scale(...), np.log(...) and other "
+            "elementwise numpy functions (motionreg.design.FORMULA_FUNCTIONS)")
+
+
+def check_formula(formula: object, *, what: str = "formula") -> str:
+    """Check that ``formula`` follows the formula grammar, without evaluating anything.
+
+    The grammar (a strict subset of formulaic's): column names (identifiers
+    not starting with ``_``), finite numbers, the operators ``+ - * / ** : %``
+    (``:`` is the interaction), parentheses, and the calls ``C(name)``,
+    ``I(expr)``, ``center(expr)``, ``scale(expr)`` and ``np.<function>(args)``
+    for the elementwise functions of :data:`FORMULA_FUNCTIONS`. No keyword
+    arguments, attributes, subscripts, strings, braces, backticks or ``~``.
+    The text is parsed by :func:`ast.parse` (``:`` read as ``&``) and every
+    node is checked against that whitelist; nothing is compiled or run.
+
+    Parameters
+    ----------
+    formula : object
+        The candidate formula (a string).
+    what : str, default "formula"
+        How to name it in the error.
+
+    Returns
+    -------
+    str
+        ``formula``, unchanged.
+
+    Raises
+    ------
+    PredictorError
+        Anything outside the grammar, naming the offending part.
+    """
+    if not isinstance(formula, str):
+        raise PredictorError(f"{what}: expected a string, got {type(formula).__name__}")
+    if len(formula) > MAX_FORMULA_LENGTH:
+        raise PredictorError(f"{what}: expected at most {MAX_FORMULA_LENGTH} characters, got "
+                             f"{len(formula)}")
+    if not _FORMULA_CHARS.fullmatch(formula):
+        bad = next(c for c in formula if not _FORMULA_CHARS.fullmatch(c))
+        raise PredictorError(f"{what} {formula[:80]!r}: character {bad!r} is not allowed; "
+                             f"{_GRAMMAR}")
+    if not formula.strip():
+        raise PredictorError(f"{what}: empty formula")
+    try:
+        tree = ast.parse(formula.replace(":", "&").strip(), mode="eval")
+    except (SyntaxError, ValueError, MemoryError, RecursionError):
+        raise PredictorError(f"{what} {formula[:80]!r} is not a well-formed formula; "
+                             f"{_GRAMMAR}") from None
+    count = [0]
+
+    def bad(node: ast.AST, why: str) -> PredictorError:
+        return PredictorError(f"{what} {formula[:80]!r}: {why} ({ast.unparse(node)[:40]!r}) "
+                              f"is not allowed; {_GRAMMAR}")
+
+    def walk(node: ast.AST, depth: int) -> None:
+        count[0] += 1
+        if count[0] > _MAX_NODES or depth > 60:
+            raise PredictorError(f"{what}: too long or too deeply nested")
+        if isinstance(node, ast.BinOp):
+            if not isinstance(node.op, (*_BINOPS, ast.BitAnd)):
+                raise bad(node, f"operator {type(node.op).__name__}")
+            walk(node.left, depth + 1)
+            walk(node.right, depth + 1)
+        elif isinstance(node, ast.UnaryOp):
+            if not isinstance(node.op, _UNARY):
+                raise bad(node, f"operator {type(node.op).__name__}")
+            walk(node.operand, depth + 1)
+        elif isinstance(node, ast.Name):
+            if not _IDENT.fullmatch(node.id) or node.id.startswith("_"):
+                raise bad(node, "name")
+        elif isinstance(node, ast.Constant):
+            v = node.value
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise bad(node, "constant")
+        elif isinstance(node, ast.Call):
+            if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
+                raise bad(node, "keyword or starred argument")
+            f = node.func
+            if isinstance(f, ast.Name) and f.id in _WRAPPERS:
+                if len(node.args) != 1:
+                    raise bad(node, f"{f.id}() with {len(node.args)} arguments")
+                if f.id == "C" and not isinstance(node.args[0], ast.Name):
+                    raise bad(node, "C() of something else than a column name")
+            elif not (isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name)
+                      and f.value.id in ("np", "numpy") and f.attr in FORMULA_FUNCTIONS
+                      and node.args):
+                raise bad(node, "call")
+            for a in node.args:
+                walk(a, depth + 1)
+        else:
+            raise bad(node, type(node).__name__)
+
+    walk(tree.body, 0)
+    return formula
 
 
 def _jsonable(v: Any) -> Any:
@@ -232,6 +347,7 @@ class Design:
                 f"formula {formula!r}: give the right-hand side only (no '~'); the responses "
                 "are the motion curves"
             )
+        check_formula(formula)
         if not isinstance(table, pd.DataFrame):
             raise PredictorError(f"Expected a pandas DataFrame, got {type(table).__name__}")
         if len(table) == 0:
@@ -708,7 +824,9 @@ class Design:
                 ]
                 for term in d["terms"]
             ]
+            check_formula(d["formula"], what="design formula")
             for fe, f in factors.items():
+                check_formula(fe, what="design factor")
                 _factor_names(fe)
                 if f.kind not in ("numerical", "categorical", "constant"):
                     raise PredictorError(f"factor {fe!r} has unknown kind {f.kind!r}")

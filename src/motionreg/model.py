@@ -65,6 +65,7 @@ from .errors import (
     DatasetError,
     InsufficientDataError,
     ModelFileError,
+    MotionRegError,
     NotFittedError,
     OutOfRangeWarning,
     PredictorError,
@@ -1718,29 +1719,13 @@ class MotionModel:
             Not a motionreg model, an unknown version, a truncated file or an
             array whose checksum does not match (tampered).
         """
+        from .modelfile import read_model_file
+
         p = Path(path)
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                files = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-            raise ModelFileError(f"not a readable model file ({type(exc).__name__}: {exc}); "
-                                 "it may be truncated", path=p) from None
-        if "__header__" not in files:
-            raise ModelFileError("no model header; not a motionreg model file", path=p)
-        try:
-            header = json.loads(files.pop("__header__").tobytes().decode())
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ModelFileError(f"corrupt model header: {exc}", path=p) from None
-        if header.get("format") != FORMAT_NAME:
-            raise ModelFileError(f"expected format {FORMAT_NAME!r}, found "
-                                 f"{header.get('format')!r}", path=p, field="format")
-        if header.get("version") not in READABLE_VERSIONS:
-            raise ModelFileError(f"unknown model file version {header.get('version')!r}; this "
-                                 f"motionreg reads versions {list(READABLE_VERSIONS)}", path=p,
-                                 field="version")
-        sums = header.get("checksums", {})
+        if not p.exists():
+            raise FileNotFoundError(f"no such model file: {p}")
+        header, files = read_model_file(p)
+        sums = header["checksums"]
         if set(sums) != set(files):
             raise ModelFileError(f"arrays {sorted(set(sums) ^ set(files))[:5]} missing or "
                                  "unexpected; the file was altered", path=p)
@@ -1784,10 +1769,12 @@ class MotionModel:
                 if f"g{g['index']}_centres" in files:
                     model.centres_[gk] = files[f"g{g['index']}_centres"]
                     model.bandwidth_[gk] = float(g["bandwidth"])
-        except (KeyError, TypeError, ValueError) as exc:
+            _check_loaded(model)
+            model._compile()
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, ArithmeticError,
+                MotionRegError) as exc:
             raise ModelFileError(f"inconsistent model file ({type(exc).__name__}: {exc})",
                                  path=p) from None
-        model._compile()
         return model
 
     def __repr__(self) -> str:
@@ -1874,6 +1861,59 @@ class _Columns(Mapping[str, FloatArray]):
 
     def __len__(self) -> int:
         return len(self._index)
+
+
+def _check_loaded(model: MotionModel) -> None:
+    """Shapes and values of a loaded model agree with its header (the compiled kernels
+    index these arrays without bounds checks). Raises ValueError on the first mismatch."""
+
+    def need(ok: bool, what: str) -> None:
+        if not ok:
+            raise ValueError(what)
+
+    links = [_key(lk) for lk in model._all_links()]
+    need(sorted(model.link_keys_) == sorted(links) and len(set(model.link_keys_)) == len(links),
+         f"link_keys {model.link_keys_[:4]}... are not the links of body {model.body_.name!r}")
+    need(model.length_coef_.shape == (model.length_design_.n_columns, len(model.link_keys_)),
+         f"length_coef has shape {model.length_coef_.shape}, expected "
+         f"({model.length_design_.n_columns}, {len(model.link_keys_)})")
+    need(len(model.groups_) == len(model.submodels_) and all(
+        "|".join(g) in model.submodels_ and len(g) == len(model.body_.group_by)
+        for g in model.groups_), "group_keys and groups disagree")
+    arrays: list[NDArray[Any]] = [model.length_coef_]
+    for gk, subs in model.submodels_.items():
+        need(len(subs) > 0, f"group {gk!r} has no submodel")
+        for sm in subs:
+            reg = sm.reg
+            p = reg.design_.n_columns
+            widths = [sl.stop - sl.start for sl in reg.coef_slices_]
+            starts = [sl.start for sl in reg.coef_slices_]
+            total = sum(widths)
+            need(starts == list(np.cumsum([0, *widths[:-1]])) and
+                 widths == [b.n_functions for b in reg.bases_],
+                 f"group {gk!r}: coef_slices do not match the bases")
+            need(len(sm.curve_names) == len(reg.bases_),
+                 f"group {gk!r}: {len(sm.curve_names)} curve names for {len(reg.bases_)} bases")
+            for name, arr, shape in (("coef", reg.coef_, (p, total)),
+                                     ("residual_cov", reg.residual_cov_, (total, total)),
+                                     ("coef_cov_factor", reg.coef_cov_factor_, (total, total)),
+                                     ("xtx_inv", reg.xtx_inv_, (p, p)),
+                                     ("scalar_coef", sm.scalar_coef,
+                                      (p, len(sm.scalar_names)))):
+                need(arr.shape == shape, f"group {gk!r}: {name} has shape {arr.shape}, "
+                                         f"expected {shape}")
+            need(reg.scale_.shape in ((total,), (len(reg.bases_),), ()),
+                 f"group {gk!r}: scale has shape {reg.scale_.shape}")
+            arrays += [reg.coef_, sm.scalar_coef]
+        if gk in model.centres_:
+            c = model.centres_[gk]
+            ncol = len(model.local.columns) if isinstance(model.local, KernelLocal) else -1
+            need(c.ndim == 2 and c.shape == (len(subs), ncol),
+                 f"group {gk!r}: centres have shape {c.shape}, expected ({len(subs)}, {ncol})")
+            arrays.append(c)
+    for a in arrays:
+        need(a.dtype == np.float64 and bool(np.all(np.isfinite(a))),
+             "a coefficient array holds non-finite values")
 
 
 def _digest(a: NDArray[Any]) -> str:
