@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from ._progress import track
-from .errors import MotionRegError, SpecError
+from .errors import MotionRegError, PredictorError, SpecError, WriteError
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -63,6 +63,37 @@ def _parse_value(text: str) -> Any:
         return float(text)
     except ValueError:
         return text
+
+
+_MOTION_EXTS = (".c3d", ".trc", ".csv", ".bvh")
+_SAFE_NAME = __import__("re").compile(r"[\w][\w.\- ]{0,120}")
+
+
+def _guard_output(out: str | Path, *, files: Sequence[str | Path] = (),
+                  datasets: Sequence[str | Path] = (), writable: bool = True) -> Path:
+    """Refuse an output that is one of the inputs, or a table or motion file inside an
+    input dataset folder, and an output whose folder is missing or read-only."""
+    from .io import check_output
+
+    o = Path(out)
+    ro = o.resolve()
+    for f in files:
+        fp = Path(f)
+        if ro == fp.resolve() or (o.exists() and fp.exists() and os.path.samefile(o, fp)):
+            raise WriteError(f"output {o} is one of the inputs ({f}); refusing to overwrite "
+                             "it; choose another output name")
+    for d in datasets:
+        dp = Path(d).resolve()
+        if ro == dp or dp in ro.parents:
+            if o.name in ("trials.csv", "subjects.csv", "participants.csv") or (
+                    o.exists() and o.suffix.lower() in _MOTION_EXTS):
+                raise WriteError(f"output {o} is a file of the input dataset {d}; refusing "
+                                 "to overwrite it; write outside the dataset folder")
+            if ro == dp:
+                raise WriteError(f"output {o} is the input dataset folder {d}")
+    if writable and not o.is_dir():
+        check_output(o)
+    return o
 
 
 def _key_values(items: Sequence[str] | None, option: str) -> dict[str, Any]:
@@ -291,6 +322,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
     _parse_local(args.local)  # check the options before loading data
     _parse_shrinkage(args.shrinkage)
+    _guard_output(args.output, datasets=[args.data])
     ds, body = _load_data(args, args.data)
     model = _make_model(args, body)
     _say(args, f"Fitting MotionModel({body!r}) on {len(ds)} motions")
@@ -317,12 +349,17 @@ def _output_paths(out: str, n: int, fmt: str | None, names: list[str]) -> list[P
             return [p]
         raise SpecError(f"-o {out} is a single file but {n} motions are predicted; give a "
                         "folder (a path without extension)")
-    p.mkdir(parents=True, exist_ok=True)
+    if not p.parent.is_dir():
+        raise WriteError(f"cannot write into {p}: the folder {p.parent} does not exist")
+    p.mkdir(exist_ok=True)
     suffix = "." + (fmt or "trc")
     return [p / f"{name}{suffix}" for name in names]
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
+    inputs = [args.model, *([args.rows] if args.rows else [])]
+    if Path(args.output).suffix:
+        _guard_output(args.output, files=inputs)
     model = _load_model(args.model)
     rows = _input_rows(args)
     if args.frames < 2:
@@ -336,9 +373,18 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         groups = [c for c in model.body_.group_by if c in rows.columns]
         names = ["_".join([f"predicted_{i:03d}", *(str(rows[c].iloc[i]) for c in groups)])
                  for i in range(len(motions))]
+    for i, nm in enumerate(names):
+        if not _SAFE_NAME.fullmatch(nm) or ".." in nm:
+            col = "name" if "name" in rows.columns else "trial"
+            raise PredictorError(f"--rows row {i + 1}, column {col!r}: {nm[:60]!r} is not a "
+                                 "plain file name (letters, digits, '_', '-', '.'; no folders "
+                                 "or '..'); it would leave the output folder")
     if len(set(names)) != len(names):
         names = [f"{nm}_{i:03d}" for i, nm in enumerate(names)]
     paths = _output_paths(args.output, len(motions), args.out_format, names)
+    inputs = [args.model, *([args.rows] if args.rows else [])]
+    for path in paths:
+        _guard_output(path, files=inputs)
     from .io import write_motion
 
     fmt = args.out_format
@@ -401,7 +447,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         _print_result(res)
     if args.report:
         rep = Path(args.report)
-        rep.mkdir(parents=True, exist_ok=True)
+        if not rep.parent.is_dir():
+            raise WriteError(f"cannot write the report into {rep}: the folder {rep.parent} "
+                             "does not exist")
+        _guard_output(rep / "report.md", files=paths, datasets=paths, writable=False)
+        rep.mkdir(exist_ok=True)
         out = write_report({label: res}, rep / "report.md",
                            title=f"motionreg evaluation ({res.protocol})",
                            command="motionreg " + " ".join(args.argv))
@@ -410,32 +460,50 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
-    from .io import read_motion, write_motion
+    from .io import format_for, read_motion, write_motion
 
-    opts: dict[str, Any] = {}
-    if args.length_unit:
-        opts["length_unit"] = _parse_value(args.length_unit)  # "mm" or 0.05644 (m per unit)
-    m = read_motion(args.input, args.from_format, **opts)
+    _guard_output(args.output, files=[args.input])
+    opts = _read_options(args, args.input, args.from_format, strict=True)
+    out_fmt = format_for(args.output, args.to_format, reading=False)
     wopts: dict[str, Any] = {}
     if args.units:
         wopts["units"] = args.units
     if args.rate:
+        if out_fmt != "c3d":
+            raise SpecError(f"--rate applies to c3d output (a constant frame rate); {out_fmt} "
+                            "files take the frame times of the motion")
         wopts["rate"] = args.rate
+    if args.units and out_fmt not in ("c3d", "trc", "csv", "vicon"):
+        raise SpecError(f"--units does not apply to {out_fmt} output")
+    m = read_motion(args.input, args.from_format, **opts)
     write_motion(m, args.output, args.to_format, **wopts)
     rate = f"{m.rate:g} Hz" if m.rate else "uneven frame times"
     print(f"wrote {args.output} ({m.n_frames} frames, {m.n_markers} markers, {rate})")
     return 0
 
 
+def _read_options(args: argparse.Namespace, path: str, fmt: str | None, *,
+                  strict: bool) -> dict[str, Any]:
+    """--length-unit for a BVH input (the format that does not state its unit)."""
+    from .io import format_for
+
+    if not args.length_unit:
+        return {}
+    if format_for(path, fmt, reading=True) != "bvh":
+        if strict:
+            raise SpecError(f"--length-unit applies to BVH input (which does not state its "
+                            f"unit); {path} states its own")
+        return {}
+    return {"length_unit": _parse_value(args.length_unit)}  # "mm" or 0.05644 (m per unit)
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from .io import read_motion
     from .viz.viewer import write_viewer
 
-    opts: dict[str, Any] = {}
-    if args.length_unit:
-        opts["length_unit"] = _parse_value(args.length_unit)  # "mm" or 0.05644 (m per unit)
-    motions = [read_motion(f, **opts) for f in track(args.files, "Reading motions",
-                                                      enabled=_progress(args))]
+    _guard_output(args.output, files=args.files)
+    motions = [read_motion(f, **_read_options(args, f, None, strict=False))
+               for f in track(args.files, "Reading motions", enabled=_progress(args))]
     if args.links == "auto":
         links = _auto_links(motions[0])
     elif args.links == "none":
@@ -457,6 +525,7 @@ def _cmd_plot_curves(args: argparse.Namespace) -> int:
     from .body import load_body
     from .viz.curves import plot_path_curves
 
+    _guard_output(args.output, datasets=[args.data])
     ds, body_name = _load_data(args, args.data)
     body = load_body(body_name)
     marker = args.marker or body.primary
@@ -483,6 +552,7 @@ def _cmd_plot_beta(args: argparse.Namespace) -> int:
         return 0
     if not args.output:
         _usage_missing("plot beta", "-o/--output")
+    _guard_output(args.output, files=[args.model])
     plot_beta(model, args.param, curve=args.curve, group=args.group, region=args.region,
               alpha=args.alpha, path=args.output)
     print(f"wrote {args.output}")
@@ -492,6 +562,7 @@ def _cmd_plot_beta(args: argparse.Namespace) -> int:
 def _cmd_plot_mean(args: argparse.Namespace) -> int:
     from .viz.curves import plot_mean_band
 
+    _guard_output(args.output, files=[args.model, *([args.rows] if args.rows else [])])
     model = _load_model(args.model)
     rows = _input_rows(args)
     plot_mean_band(model, rows, curve=args.curve, alpha=args.alpha,
@@ -760,8 +831,42 @@ def _showwarning(message: Warning | str, category: type[Warning], filename: str,
     print(f"motionreg: warning: {message}", file=sys.stderr)
 
 
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised in the main thread so that writers clean up."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    raise _Terminated(signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (0 ok, 2 bad input, 130 interrupted)."""
+    """Run the command line; returns the exit code (0 ok, 2 bad input, 130 interrupted,
+    128 + N ended by signal N).
+
+    SIGTERM and SIGHUP unwind like Ctrl-C while a command runs, so that writers
+    remove their temporary files and leave existing outputs untouched.
+    """
+    import signal
+    import threading
+
+    old: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):
+            sig = getattr(signal, name, None)
+            if sig is not None and signal.getsignal(sig) == signal.SIG_DFL:
+                old[sig] = signal.signal(sig, _on_signal)
+    try:
+        return _main(argv)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     debug = "--debug" in argv
@@ -794,9 +899,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = " ".join(str(exc).split())
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return 2
+    except MemoryError as exc:
+        if debug:
+            raise
+        msg = " ".join(str(exc).split()) or "out of memory"
+        print(f"{prog}: error: {msg}; ask for less (fewer rows or frames) or use a machine "
+              "with more memory", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated as exc:
+        print(f"{prog}: terminated by signal {exc.signum}", file=sys.stderr)
+        return 128 + exc.signum
     except BrokenPipeError:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

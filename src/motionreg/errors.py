@@ -17,10 +17,12 @@ __all__ = [
     "NotFittedError",
     "OutOfRangeWarning",
     "PredictorError",
+    "ResourceError",
     "ShapeError",
     "SpecError",
     "UnknownMarkerError",
     "UnreachableTargetError",
+    "WriteError",
 ]
 
 
@@ -114,6 +116,15 @@ class NotFittedError(MotionRegError, RuntimeError):
 
 class UnreachableTargetError(MotionRegError, ValueError):
     """An endpoint that the chain's link lengths cannot span."""
+
+
+class WriteError(MotionRegError, OSError):
+    """An output that could not be written (disk full, read-only target, missing folder,
+    an output that is one of the inputs); any existing file is left as it was."""
+
+
+class ResourceError(MotionRegError, MemoryError):
+    """A request that cannot fit in memory, refused before allocating (with the estimate)."""
 
 
 class OutOfRangeWarning(UserWarning):

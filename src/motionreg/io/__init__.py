@@ -21,22 +21,33 @@ and from metres on writing. Writers are atomic: see :func:`atomic_path`.
 from __future__ import annotations
 
 import contextlib
+import errno
 import importlib
+import inspect
 import os
+import stat
 import tempfile
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, cast
 
-from ..errors import FileFormatError
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import FileFormatError, WriteError
 from ..motion import Motion
 
 __all__ = [
     "FORMATS",
     "LENGTH_UNITS",
+    "MAX_ABS_METRES",
     "atomic_path",
+    "check_marker_names",
+    "check_output",
     "format_for",
+    "sanitise_positions",
     "length_scale",
     "read_motion",
     "write_motion",
@@ -152,6 +163,7 @@ def read_motion(
     if not p.exists():
         raise FileNotFoundError(f"no such motion file: {p}")
     module = cast(_FormatModule, FORMATS[name].load())
+    _check_options(module.read, options, name, "read", p)
     return module.read(p, **options)
 
 
@@ -178,7 +190,144 @@ def write_motion(
             f"writable formats: {sorted(n for n, f in FORMATS.items() if f.writable)}",
             path=p,
         )
-    fmt.load().write(motion, p, **options)
+    module = fmt.load()
+    _check_options(module.write, options, name, "write", p)
+    check_marker_names(motion.markers, name, path=p)
+    module.write(motion, p, **options)
+
+
+def _check_options(func: Any, options: dict[str, Any], fmt: str, verb: str, path: Path) -> None:
+    """Unknown keyword options are errors listing the valid ones (readers and writers
+    swallow ``**_``; a misspelling would otherwise be ignored)."""
+    params = inspect.signature(func).parameters
+    valid = sorted(n for n, prm in params.items()
+                   if prm.kind == prm.KEYWORD_ONLY)
+    unknown = sorted(k for k in options if k not in valid)
+    if unknown:
+        raise FileFormatError(
+            f"unknown option(s) {unknown} to {verb} a {fmt} file; valid options: "
+            f"{valid or 'none'}", path=path)
+
+
+#: Characters a marker name may not hold in any written file: line and paragraph
+#: separators (str.splitlines splits on them) and other control characters.
+_LINE_BREAKS = frozenset("\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029")
+#: Per format, further characters that would not read back (the cell separator).
+_FORMAT_FORBIDDEN = {"csv": ",", "vicon": ",", "trc": "\t"}
+
+
+def check_marker_names(markers: Any, format: str, *, path: str | os.PathLike[str] | None = None
+                       ) -> None:
+    """Refuse marker names that the ``format``'s reader could not read back unchanged.
+
+    Every format: empty names, surrounding white space (readers strip cells),
+    line breaks (including U+2028/U+2029) and other control characters. CSV
+    and Vicon: commas; TRC: tabs; C3D: non-ASCII characters.
+
+    Raises
+    ------
+    FileFormatError
+        Naming the marker and the character.
+    """
+    for m in markers:
+        why = None
+        if not isinstance(m, str) or not m:
+            why = "is empty"
+        elif m != m.strip():
+            why = "has leading or trailing white space"
+        elif any(ch in _LINE_BREAKS or not (ch.isprintable() or ch == "\t") for ch in m):
+            bad = next(ch for ch in m if ch in _LINE_BREAKS or not ch.isprintable())
+            why = f"holds the control or line-break character {bad!r}"
+        elif format in _FORMAT_FORBIDDEN and _FORMAT_FORBIDDEN[format] in m:
+            why = f"holds {_FORMAT_FORBIDDEN[format]!r}, the cell separator of {format} files"
+        elif "\t" in m:
+            why = "holds a tab"
+        elif format == "c3d" and not m.isascii():
+            why = "holds non-ASCII characters (C3D labels are ASCII)"
+        if why:
+            raise FileFormatError(f"marker name {m!r} {why}; it could not be read back from a "
+                                  f"{format} file; rename the marker", path=path, field=str(m))
+
+
+#: Coordinates beyond this magnitude (metres) are refused as absurd (a wrong unit, a
+#: corrupt file); motion capture volumes are tens of metres.
+MAX_ABS_METRES = 1e5
+
+
+def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[str],
+                       *, n_written: int = 0) -> NDArray[np.float64]:
+    """The shared last step of every reader: one rule for odd numbers.
+
+    A marker-frame with any non-finite coordinate (``nan``, ``inf`` written in
+    the file, or an overflow) becomes a NaN gap in all three coordinates;
+    ``n_written`` (the reader's count of cells holding such words) and the
+    infinite values found are reported in one warning. A finite coordinate
+    beyond :data:`MAX_ABS_METRES` is an error.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n_frames, n_markers, 3)
+        Metres; modified in place.
+    path : path-like
+        The file, for messages.
+    n_written : int, default 0
+        Cells of the file that hold ``nan``/``inf`` words (0 when unknown).
+
+    Returns
+    -------
+    ndarray
+        ``positions``.
+
+    Raises
+    ------
+    FileFormatError
+        A coordinate of absurd magnitude, naming the frame and the marker index.
+    """
+    finite = np.isfinite(positions)
+    n_inf = int(np.isinf(positions).sum())
+    big = finite & (np.abs(np.where(finite, positions, 0.0)) > MAX_ABS_METRES)
+    if big.any():
+        f, m, a = (int(v) for v in np.argwhere(big)[0])
+        raise FileFormatError(
+            f"coordinate of {positions[f, m, a]:.3g} m (frame {f + 1}, marker {m + 1}, axis "
+            f"{'xyz'[a]}) is beyond {MAX_ABS_METRES:g} m: not a plausible position; is the "
+            "length unit right?", path=path)
+    bad = ~finite.all(axis=-1)
+    if bad.any():
+        positions[bad] = np.nan
+    n = max(n_written, n_inf)
+    if n:
+        warnings.warn(f"{path}: {n} cell(s) hold nan or inf; read as gaps "
+                      f"({int(bad.sum())} marker-frame(s))", UserWarning, stacklevel=3)
+    return positions
+
+
+#: errno values of a full or failing device.
+_DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EIO}
+
+
+def check_output(path: str | os.PathLike[str]) -> Path:
+    """Check that ``path`` can be written as a new or replaced file; returns it.
+
+    Raises
+    ------
+    WriteError
+        The parent folder is missing or is a file, the target is a folder or a
+        read-only file (never silently replaced).
+    """
+    target = Path(path)
+    parent = target.parent
+    if not parent.exists():
+        raise WriteError(f"cannot write {target}: the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise WriteError(f"cannot write {target}: {parent} is a file, not a folder")
+    if target.is_dir():
+        raise WriteError(f"cannot write {target}: it is a folder")
+    if target.exists() and not target.stat().st_mode & (stat.S_IWUSR | stat.S_IWGRP
+                                                       | stat.S_IWOTH):
+        raise WriteError(f"{target} is read-only; not replacing it (make it writable or "
+                         "choose another name)")
+    return target
 
 
 @contextlib.contextmanager
@@ -186,17 +335,22 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary path beside ``path``, renamed onto it only on success.
 
     Use for every writer: the caller writes the whole file to the yielded
-    path; if the block raises, the temporary file is removed and ``path``
-    (if it existed) is untouched.
+    path (and checks it); if the block raises, or a signal that Python can
+    catch interrupts it, the temporary file is removed and ``path`` (if it
+    existed) is untouched. The parent folder must exist (it is not created)
+    and a read-only ``path`` is refused (:func:`check_output`). A full disk
+    (or any other failing write) is a :class:`~motionreg.errors.WriteError`
+    that says so.
 
     >>> with atomic_path("out.trc") as tmp:  # doctest: +SKIP
     ...     tmp.write_text(...)
     """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=".tmp", dir=target.parent
-    )
+    target = check_output(path)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent)
+    except OSError as exc:
+        raise WriteError(f"cannot write {target}: {exc.strerror}") from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -206,7 +360,11 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, WriteError) and (
+                exc.errno in _DISK_FULL):
+            raise WriteError(f"cannot write {target}: {exc.strerror or exc} (disk full?); "
+                             "the existing file, if any, is unchanged") from None
         raise
