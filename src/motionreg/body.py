@@ -31,6 +31,11 @@ restricting it to some groups:
 - ``[[open_chain]]`` ``name``, ``markers``: segment directions modelled
   directly and chained by forward kinematics from the first marker (the head).
 
+- ``[predictors.<column>]`` ``min``, ``max``, ``positive``, ``unit``, ``hint``: the
+  physically possible values of a predictor column (e.g. ``stature_m`` between
+  0.5 and 2.5 m); a prediction input outside them is an error that suggests
+  the likely unit. Every numeric prediction input must be finite.
+
 Every marker must be determined exactly once in every group, and every
 chain must close: its two ends must be known (anchor, primary, or decoded
 earlier) when its turn comes. :meth:`BodySpec.plan` gives that order.
@@ -38,6 +43,7 @@ earlier) when its turn comes. :meth:`BodySpec.plan` gives that order.
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -54,6 +60,7 @@ __all__ = [
     "CartesianSpec",
     "ChainSpec",
     "OpenChainSpec",
+    "PredictorBounds",
     "Step",
     "TrajectorySpec",
     "builtin_bodies",
@@ -131,6 +138,49 @@ class OpenChainSpec:
         return list(zip(self.markers[:-1], self.markers[1:], strict=True))
 
 
+@dataclass(frozen=True)
+class PredictorBounds:
+    """The physically possible values of one predictor column.
+
+    ``min`` <= value <= ``max`` (either may be None), and value > 0 when
+    ``positive``. ``unit`` names the unit (``"m"``, ``"years"``); for lengths in
+    metres an error suggests the unit the value was probably given in.
+    """
+
+    column: str
+    min: float | None = None
+    max: float | None = None
+    positive: bool = False
+    unit: str = ""
+    hint: str = ""
+
+    def violation(self, value: float) -> str | None:
+        """Why ``value`` is impossible (None when it is possible)."""
+        if not math.isfinite(value):
+            return f"{self.column} = {value} is not a finite number"
+        low = (self.min is not None and value < self.min) or (self.positive and value <= 0)
+        high = self.max is not None and value > self.max
+        if not (low or high):
+            return None
+        lo = "0 (exclusive)" if self.positive and (self.min is None or self.min <= 0) else (
+            f"{self.min:g}" if self.min is not None else "-inf")
+        hi = f"{self.max:g}" if self.max is not None else "inf"
+        unit = f" {self.unit}" if self.unit else ""
+        msg = (f"{self.column} = {value:g} is physically impossible; expected{unit} between "
+               f"{lo} and {hi}")
+        if self.unit == "m":
+            for name, factor in (("centimetres", 0.01), ("millimetres", 0.001),
+                                 ("inches", 0.0254), ("feet", 0.3048)):
+                v = value * factor
+                if (self.min is None or v >= self.min) and (self.max is None or v <= self.max) \
+                        and v > 0:
+                    msg += f"; was it in {name}? ({value:g} {name} = {v:.4g} m)"
+                    break
+        if self.hint:
+            msg += f" ({self.hint})"
+        return msg
+
+
 StepKind = Literal["anchor", "primary", "cartesian", "attachment", "trajectory", "chain", "open"]
 
 
@@ -161,6 +211,7 @@ class BodySpec:
     attachments: tuple[AttachmentSpec, ...] = ()
     trajectories: tuple[TrajectorySpec, ...] = ()
     open_chains: tuple[OpenChainSpec, ...] = ()
+    predictors: tuple[PredictorBounds, ...] = ()
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -231,6 +282,11 @@ class BodySpec:
                 {"name": o.name, "markers": list(o.markers), "when": when(o.when)}
                 for o in self.open_chains
             ],
+            **({"predictors": {
+                b.column: {k: v for k, v in (("min", b.min), ("max", b.max),
+                                             ("positive", b.positive), ("unit", b.unit),
+                                             ("hint", b.hint)) if v not in (None, "", False)}
+                for b in self.predictors}} if self.predictors else {}),
         }
 
     def describe(self) -> str:
@@ -438,7 +494,34 @@ def _vec(raw: Any, where: str) -> tuple[float, float, float]:
 
 
 _TOP_KEYS = {"name", "description", "markers", "anchor", "anchor_motion", "primary", "group_by",
-             "up", "forward", "chain", "cartesian", "attachment", "trajectory", "open_chain"}
+             "up", "forward", "chain", "cartesian", "attachment", "trajectory", "open_chain",
+             "predictors"}
+
+
+def _bounds(raw: Any, src: str) -> tuple[PredictorBounds, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, Mapping):
+        raise SpecError(f"{src}: [predictors] must be a table of column = {{min, max, ...}}")
+    out = []
+    for col, t in raw.items():
+        if not isinstance(t, Mapping) or set(t) - {"min", "max", "positive", "unit", "hint"}:
+            raise SpecError(f"{src}: [predictors.{col}] takes min, max, positive, unit, hint; "
+                            f"got {t!r}")
+        nums = {}
+        for k in ("min", "max"):
+            v = t.get(k)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
+                                  or not math.isfinite(v)):
+                raise SpecError(f"{src}: [predictors.{col}] {k} must be a finite number, "
+                                f"got {v!r}")
+            nums[k] = None if v is None else float(v)
+        if nums["min"] is not None and nums["max"] is not None and nums["min"] > nums["max"]:
+            raise SpecError(f"{src}: [predictors.{col}] min > max")
+        out.append(PredictorBounds(str(col), nums["min"], nums["max"],
+                                   bool(t.get("positive", False)), str(t.get("unit", "")),
+                                   str(t.get("hint", ""))))
+    return tuple(out)
 
 
 def body_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> BodySpec:
@@ -510,6 +593,7 @@ def body_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> BodySp
         attachments=att,
         trajectories=traj,
         open_chains=opens,
+        predictors=_bounds(d.get("predictors"), src),
         source=source,
     )
 

@@ -266,6 +266,18 @@ def _input_rows(args: argparse.Namespace) -> pd.DataFrame:
     return pd.DataFrame([row])
 
 
+def _check_inputs_known(model: MotionModel, rows: pd.DataFrame, args: argparse.Namespace
+                        ) -> None:
+    """Every --set name and --rows column must be an input of the model (or name/trial)."""
+    known = set(model.input_columns) | {"name", "trial", "subject"}
+    unknown = [str(c) for c in rows.columns if c not in known]
+    if unknown:
+        where = "--rows column(s)" if args.rows and not set(unknown) & set(
+            _key_values(args.set, "--set")) else "input(s)"
+        raise PredictorError(f"unknown {where} {unknown}; this model reads "
+                             f"{sorted(model.input_columns)} (and name, trial)")
+
+
 def _auto_links(motion: Motion) -> list[tuple[str, str]]:
     """Links for drawing: from the file (BVH hierarchy), a built-in body with these markers,
     the synthetic box-lift skeleton, or none."""
@@ -362,6 +374,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         _guard_output(args.output, files=inputs)
     model = _load_model(args.model)
     rows = _input_rows(args)
+    _check_inputs_known(model, rows, args)
     if args.frames < 2:
         raise SpecError(f"--frames must be at least 2, got {args.frames}")
     motions = model.predict(rows, n_frames=args.frames)
@@ -565,6 +578,7 @@ def _cmd_plot_mean(args: argparse.Namespace) -> int:
     _guard_output(args.output, files=[args.model, *([args.rows] if args.rows else [])])
     model = _load_model(args.model)
     rows = _input_rows(args)
+    _check_inputs_known(model, rows, args)
     plot_mean_band(model, rows, curve=args.curve, alpha=args.alpha,
                    prediction=args.prediction, path=args.output)
     print(f"wrote {args.output}")

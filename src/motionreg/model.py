@@ -39,6 +39,7 @@ them, and every subject and trial column.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io as _io
 import json
@@ -59,7 +60,7 @@ from . import stretchpivot as _sp
 from . import trajectory
 from ._progress import track
 from .basis import BSplineBasis
-from .body import BodySpec, ChainSpec, Step, body_from_dict, load_body
+from .body import BodySpec, ChainSpec, Step, body_from_dict, builtin_bodies, load_body
 from .design import Design
 from .errors import (
     DatasetError,
@@ -793,6 +794,23 @@ class MotionModel:
         elif isinstance(self.local, KernelLocal):
             wanted |= set(self.local.columns)
         self._input_columns = wanted
+        # the inputs read as numbers (checked finite, within the body's bounds)
+        numeric = {c for c in wanted if c.split("_")[-1] in _XYZ and (
+            c.startswith(("anchor_", "start_", "target_")) or "_start_" in c
+            or "_target_" in c)}
+        numeric |= {a.length_column for a in self.body_.attachments if a.length_column}
+        if isinstance(self.local, Partition):
+            numeric.add(self.local.column)
+        elif isinstance(self.local, KernelLocal):
+            numeric |= set(self.local.columns)
+        designs = [self.length_design_, *(subs[0].reg.design_
+                                          for subs in self.submodels_.values())]
+        for d in designs:
+            for cf in d._compiled.values():
+                if cf.levels is None:
+                    numeric |= set(cf.names)
+        self._numeric_inputs = sorted(numeric - set(self.body_.group_by))
+        self._bounds = {b.column: b for b in self.body_.predictors}
 
     def inputs_from_dataset(self, dataset: MotionDataset) -> pd.DataFrame:
         """The prediction inputs of every motion of ``dataset``, as :meth:`predict` takes them.
@@ -820,6 +838,59 @@ class MotionModel:
                 cols[f"{prefix}_{a}"] = arr[:, j]
         out = table.drop(columns=[c for c in cols if c in table.columns])
         return pd.concat([out.reset_index(drop=True), pd.DataFrame(cols)], axis=1)
+
+    @property
+    def input_columns(self) -> list[str]:
+        """The prediction input columns this model reads (others are ignored), sorted."""
+        self._check_fitted()
+        return sorted(self._input_columns)
+
+    def _check_inputs(self, cols: Mapping[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+        """Numeric inputs as float arrays, finite and within the body's bounds.
+
+        Raises PredictorError naming the column and the (1-based) row.
+        """
+        out = dict(cols)
+        for c in self._numeric_inputs:
+            a = cols.get(c)
+            if a is None:
+                continue
+            if a.dtype.kind not in "biuf":
+                num = pd.to_numeric(pd.Series(a, dtype=object), errors="coerce").to_numpy(
+                    dtype=np.float64)
+                bad = np.flatnonzero(np.isnan(num) & ~pd.isna(pd.Series(a, dtype=object))
+                                     .to_numpy())
+                if bad.size:
+                    raise PredictorError(f"column {c!r}, row {int(bad[0]) + 1}: expected a "
+                                         f"number, found {a[bad[0]]!r}")
+                a = num
+            elif a.dtype.kind == "b":
+                a = a.astype(np.float64)
+            fin = np.isfinite(a)
+            if not fin.all():
+                i = int(np.flatnonzero(~fin)[0])
+                raise PredictorError(f"column {c!r}, row {i + 1}: expected a finite number, "
+                                     f"found {a[i]}")
+            b = self._bounds.get(c)
+            if b is not None:
+                low = (a < b.min) if b.min is not None else np.zeros(a.shape, bool)
+                if b.positive:
+                    low |= a <= 0
+                if b.max is not None:
+                    low |= a > b.max
+                if low.any():
+                    i = int(np.flatnonzero(low)[0])
+                    raise PredictorError(f"row {i + 1}: {b.violation(float(a[i]))}")
+            out[c] = a
+        return out
+
+    def _check_names(self, names: Sequence[str]) -> None:
+        """Unknown input names are errors listing the known ones."""
+        known = self._input_columns | {"start", "target", "anchor"}
+        unknown = sorted(str(k) for k in names if k not in known)
+        if unknown:
+            raise PredictorError(f"unknown prediction input(s) {unknown}; this model reads "
+                                 f"{sorted(self._input_columns)}")
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "submodels_"):
@@ -867,6 +938,11 @@ class MotionModel:
         PredictorError
             A missing input column or an unknown categorical level.
         """
+        self._check_fitted()
+        if values:
+            self._check_names(list(values))
+        elif isinstance(rows, Mapping):
+            self._check_names(list(rows))
         table = self._input_table(rows, values)
         pos, dur, info = self.predict_positions(table, n_frames=n_frames)
         out = []
@@ -953,7 +1029,7 @@ class MotionModel:
                          else " (not C-contiguous and writeable)"))
             raise PredictorError(f"out must be a writeable C-contiguous float64 array of shape "
                                  f"{shape} (rows, frames, markers, xyz), got {found}")
-        cols = _columns(table, self._input_columns)
+        cols = self._check_inputs(_columns(table, self._input_columns))
         need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
                 "target_x", "target_y", "target_z"]
         missing = [c for c in need if c not in cols]
@@ -1736,6 +1812,10 @@ class MotionModel:
         try:
             opts = header["options"]
             body = body_from_dict(header["body"], source=str(p))
+            if not body.predictors and body.name in builtin_bodies():
+                ref = load_body(body.name)  # files written before bodies declared bounds
+                if ref.markers == body.markers:
+                    body = dataclasses.replace(body, predictors=ref.predictors)
             model = cls(body, formula=opts["formula"], n_basis=int(opts["n_basis"]),
                         robust=opts["robust"], unit=opts["unit"],
                         local=_local_from_dict(opts["local"]),

@@ -22,17 +22,28 @@ from __future__ import annotations
 
 import io as _io
 import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from .._progress import track
-from ..errors import DatasetError, FileFormatError
+from ..errors import DatasetError, FileFormatError, WriteError
 from ..io import FORMATS, atomic_path, read_motion, write_motion
 from ..motion import Motion, MotionDataset
 
 __all__ = ["load_dataset", "save_dataset"]
+
+_LAYOUT = {"subjects.csv", "trials.csv", "motions"}
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
@@ -51,7 +62,46 @@ def _read_table(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
             path=path,
             line=1,
         )
+    if len(table) == 0:
+        raise DatasetError(f"the table has no rows (only the header {list(table.columns)})",
+                           path=path, line=2)
+    key = required[0]
+    ids = table[key]
+    if ids.isna().any():
+        i = int(np.flatnonzero(ids.isna().to_numpy())[0])
+        raise DatasetError(f"row {i + 1} has no {key}", path=path, line=i + 2, field=key)
+    dup = ids.duplicated().to_numpy()
+    if dup.any():
+        i = int(np.flatnonzero(dup)[0])
+        first = int(np.flatnonzero((ids == ids.iloc[i]).to_numpy())[0])
+        raise DatasetError(f"{key} {ids.iloc[i]!r} is listed twice (lines {first + 2} and "
+                           f"{i + 2}); each {key} must be unique", path=path, line=i + 2,
+                           field=key)
+    _check_columns(table, path, key, skip=("subject", "trial", "file", "format"))
     return table
+
+
+def _check_columns(table: pd.DataFrame, path: Path, key: str, skip: tuple[str, ...]) -> None:
+    """A column that is mostly numbers must be all numbers; subjects need every value."""
+    for col in table.columns:
+        if col in skip:
+            continue
+        values = table[col]
+        if values.dtype.kind in "biuf":
+            if key == "subject" and values.isna().any():
+                i = int(np.flatnonzero(values.isna().to_numpy())[0])
+                raise DatasetError(f"subject {table[key].iloc[i]!r} has no value in numeric "
+                                   f"column {col!r} (row {i + 1})", path=path, line=i + 2,
+                                   field=str(col))
+            continue
+        present = values.notna().to_numpy()
+        num = pd.to_numeric(values, errors="coerce")
+        numeric = num.notna().to_numpy()
+        if numeric.sum() > 0.5 * present.sum() and (present & ~numeric).any():
+            i = int(np.flatnonzero(present & ~numeric)[0])
+            raise DatasetError(f"column {col!r} holds numbers but row {i + 1} ({key} "
+                               f"{table[key].iloc[i]!r}) holds {values.iloc[i]!r}; expected a "
+                               "number", path=path, line=i + 2, field=str(col))
 
 
 def load_dataset(
@@ -93,9 +143,16 @@ def load_dataset(
             )
     motions: list[Motion] = []
     fmt_col = trials["format"] if "format" in trials.columns else None
+    inside = root.resolve()
     for i in track(range(len(trials)), "Loading motions", enabled=progress):
         rel = str(trials["file"].iloc[i])
         file = root / rel
+        if pd.isna(trials["file"].iloc[i]) or os.path.isabs(rel) or (
+                inside not in file.resolve().parents):
+            raise DatasetError(
+                f"motion file {rel!r} is not a path inside the dataset folder; trials.csv "
+                "may only name files under the folder (relative paths, no '..')",
+                path=root / "trials.csv", line=i + 2, field="file")
         fmt = None if fmt_col is None or pd.isna(fmt_col.iloc[i]) else str(fmt_col.iloc[i])
         if not file.exists():
             raise DatasetError(
@@ -121,8 +178,19 @@ def save_dataset(
 ) -> Path:
     """Write ``dataset`` as a dataset folder readable by :func:`load_dataset`.
 
-    Motion files go to ``motions/<trial>.<ext>``; each file and each table
-    is written atomically. Returns the folder path.
+    Motion files go to ``motions/<trial>.<ext>``. All or nothing: the new
+    folder is built beside ``path`` (a hidden ``.<name>.new-*`` folder) and
+    swapped in only when every file is written, so an interrupted run leaves
+    the old folder as it was and a finished one leaves no stale file of an
+    earlier run. An existing ``path`` must hold nothing but a dataset folder's
+    files (``subjects.csv``, ``trials.csv``, ``motions/``). Returns the folder.
+
+    Raises
+    ------
+    WriteError
+        The parent folder is missing, or ``path`` holds other files.
+    DatasetError
+        Two trials whose names map to the same file.
     """
     if format not in FORMATS or not FORMATS[format].writable:
         raise FileFormatError(
@@ -130,22 +198,56 @@ def save_dataset(
             f"{sorted(n for n, f in FORMATS.items() if f.writable)}"
         )
     root = Path(path)
-    (root / "motions").mkdir(parents=True, exist_ok=True)
+    parent = root.parent
+    if not parent.is_dir():
+        raise WriteError(f"cannot write the dataset {root}: the folder {parent} does not exist")
+    if root.exists():
+        if not root.is_dir():
+            raise WriteError(f"cannot write the dataset {root}: it is a file")
+        extra = sorted(p.name for p in root.iterdir() if p.name not in _LAYOUT)
+        if extra:
+            raise WriteError(f"{root} holds files that are not part of a dataset folder "
+                             f"({extra[:5]}); refusing to replace it; choose a new or empty "
+                             "folder")
     ext = FORMATS[format].extensions[0]
     files: list[str] = []
-    for i in track(range(len(dataset)), "Writing motions", enabled=progress):
+    seen: dict[str, str] = {}
+    for i in range(len(dataset)):
         trial = str(dataset.trials["trial"].iloc[i])
-        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in trial)
-        rel = f"motions/{safe}{ext}"
-        write_motion(dataset.motions[i], root / rel, format=format, **write_options)
-        files.append(rel)
-    trials = dataset.trials.copy()
-    trials["file"] = files
-    if format in ("vicon", "csv"):
-        trials["format"] = format
-    for name, table in (("subjects.csv", dataset.subjects), ("trials.csv", trials)):
-        buf = _io.StringIO()
-        table.to_csv(buf, index=False)
-        with atomic_path(root / name) as tmp:
-            tmp.write_text(buf.getvalue(), encoding="utf-8")
+        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in trial).lstrip(".")
+        if not safe or safe.lower() in seen:
+            raise DatasetError(f"trials {seen.get(safe.lower(), '')!r} and {trial!r} would be "
+                               f"written to the same file motions/{safe}{ext}")
+        seen[safe.lower()] = trial
+        files.append(f"motions/{safe}{ext}")
+    # build the new folder beside the old one, then swap: all or nothing
+    build = Path(tempfile.mkdtemp(prefix=f".{root.name}.new-", dir=parent))
+    try:
+        (build / "motions").mkdir()
+        for i in track(range(len(dataset)), "Writing motions", enabled=progress):
+            write_motion(dataset.motions[i], build / files[i], format=format, **write_options)
+        trials = dataset.trials.copy()
+        trials["file"] = files
+        if format in ("vicon", "csv"):
+            trials["format"] = format
+        for name, table in (("subjects.csv", dataset.subjects), ("trials.csv", trials)):
+            buf = _io.StringIO()
+            table.to_csv(buf, index=False)
+            with atomic_path(build / name) as tmp:
+                tmp.write_text(buf.getvalue(), encoding="utf-8")
+        os.chmod(build, 0o777 & ~_umask())
+        if root.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{root.name}.old-", dir=parent))
+            os.rename(root, old / root.name)
+            try:
+                os.rename(build, root)
+            except BaseException:
+                os.rename(old / root.name, root)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(build, root)
+    except BaseException:
+        shutil.rmtree(build, ignore_errors=True)
+        raise
     return root
