@@ -25,6 +25,7 @@ import errno
 import importlib
 import inspect
 import os
+import re
 import stat
 import tempfile
 import warnings
@@ -46,6 +47,7 @@ __all__ = [
     "atomic_path",
     "check_marker_names",
     "check_output",
+    "count_nonfinite_words",
     "format_for",
     "sanitise_positions",
     "length_scale",
@@ -249,13 +251,22 @@ def check_marker_names(markers: Any, format: str, *, path: str | os.PathLike[str
                                   f"{format} file; rename the marker", path=path, field=str(m))
 
 
+_NONFINITE_WORD = re.compile(r"(?<![\w.])[-+]?(?:nan|inf(?:inity)?)(?![\w.])", re.IGNORECASE)
+
+
+def count_nonfinite_words(text: str) -> int:
+    """Cells of a text data block holding ``nan`` or ``inf`` words (for the gap warning)."""
+    return len(_NONFINITE_WORD.findall(text))
+
+
 #: Coordinates beyond this magnitude (metres) are refused as absurd (a wrong unit, a
 #: corrupt file); motion capture volumes are tens of metres.
 MAX_ABS_METRES = 1e5
 
 
 def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[str],
-                       *, n_written: int = 0) -> NDArray[np.float64]:
+                       *, n_written: int = 0, whole_marker: bool = True
+                       ) -> NDArray[np.float64]:
     """The shared last step of every reader: one rule for odd numbers.
 
     A marker-frame with any non-finite coordinate (``nan``, ``inf`` written in
@@ -272,6 +283,9 @@ def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[s
         The file, for messages.
     n_written : int, default 0
         Cells of the file that hold ``nan``/``inf`` words (0 when unknown).
+    whole_marker : bool, default True
+        A non-finite coordinate makes the whole marker-frame a gap; False
+        (motionreg's plain CSV, which documents per-cell gaps): only the cell.
 
     Returns
     -------
@@ -292,7 +306,7 @@ def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[s
             f"coordinate of {positions[f, m, a]:.3g} m (frame {f + 1}, marker {m + 1}, axis "
             f"{'xyz'[a]}) is beyond {MAX_ABS_METRES:g} m: not a plausible position; is the "
             "length unit right?", path=path)
-    bad = ~finite.all(axis=-1)
+    bad = ~finite.all(axis=-1) if whole_marker else ~finite
     if bad.any():
         positions[bad] = np.nan
     n = max(n_written, n_inf)

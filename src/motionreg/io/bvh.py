@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import length_scale
+from . import length_scale, sanitise_positions
 
 __all__ = ["read"]
 
@@ -127,8 +127,15 @@ def _parse_offset(tk: _Tokens, name: str) -> tuple[float, float, float]:
             tk.number(f"{name} OFFSET z"))
 
 
+#: Deepest joint nesting read (real skeletons are a few tens deep).
+MAX_DEPTH = 200
+
+
 def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[_Joint],
-                 n_channels: list[int]) -> None:
+                 n_channels: list[int], depth: int = 0) -> None:
+    if depth > MAX_DEPTH:
+        raise FileFormatError(f"joints nested more than {MAX_DEPTH} deep (at {name!r}); not "
+                              "a plausible skeleton", path=tk.path, line=tk.line(), field=name)
     tk.expect("{")
     offset = _parse_offset(tk, name)
     joint = _Joint(name, parent, offset, first_channel=n_channels[0])
@@ -160,7 +167,7 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[_Joint],
             return
         if up == "JOINT":
             child = tk.next("a joint name")
-            _parse_joint(tk, child, index, joints, n_channels)
+            _parse_joint(tk, child, index, joints, n_channels, depth + 1)
         elif up == "END":
             tk.expect("Site")
             tk.expect("{")
@@ -355,7 +362,10 @@ def read(
                               f"{len(rows)} in the file", path=path, field="skip_frames")
     values = values[skip_frames:]
     keep = [j for j, jt in enumerate(joints) if end_sites or not jt.end_site]
-    xyz = _forward_kinematics(joints, values)[:, keep] * scale
+    with np.errstate(invalid="ignore", over="ignore"):
+        xyz = _forward_kinematics(joints, values)[:, keep] * scale
+    xyz = sanitise_positions(np.ascontiguousarray(xyz), path, n_written=int(
+        (~np.isfinite(values)).sum()))
     offsets = np.array([joints[j].offset for j in keep], dtype=np.float64) * scale
     if z_up:
         xyz = np.stack([xyz[..., 0], -xyz[..., 2], xyz[..., 1]], axis=-1)

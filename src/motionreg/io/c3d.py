@@ -54,11 +54,13 @@ import numpy as np
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, length_scale
+from . import atomic_path, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
 _BLOCK = 512
+#: Most frames a C3D file written (and read) by motionreg holds: the header's 16-bit count.
+MAX_FRAMES = 65535
 _PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
 _TYPE_SIZES = {-1: 1, 1: 1, 2: 2, 4: 4}
 
@@ -291,6 +293,23 @@ def _check_data_size(path: Path, size: int, first_data_block: int, st: _Structur
     value_size = 4 if st.scale < 0 else 2
     frame_bytes = (4 * st.n_points + st.analog_per_frame) * value_size
     needed = (data_start - 1) * _BLOCK + n_frames * frame_bytes
+    start_f = st.params.get(("TRIAL", "ACTUAL_START_FIELD"))
+    end_f = st.params.get(("TRIAL", "ACTUAL_END_FIELD"))
+    long_frames = None
+    if start_f is not None and end_f is not None and start_f[0] == 2 and end_f[0] == 2 and (
+            len(start_f[2]) >= 4 and len(end_f[2]) >= 4):
+        s0, s1 = struct.unpack(end + "2H", start_f[2][:4])
+        e0, e1 = struct.unpack(end + "2H", end_f[2][:4])
+        long_frames = (e0 + 65536 * e1) - (s0 + 65536 * s1) + 1
+    if (long_frames is not None and long_frames > MAX_FRAMES) or (
+            n_frames == MAX_FRAMES and frame_bytes > 0 and size >= needed + frame_bytes
+            and frames_param is not None and frames_param in (-1, MAX_FRAMES)):
+        count = f"{long_frames} frames" if long_frames else f"more than {MAX_FRAMES} frames"
+        raise FileFormatError(
+            f"the file holds {count}, beyond the header's 16-bit frame count; ezc3d "
+            f"{_ezc3d_version()} would read only the first {MAX_FRAMES}; refusing to read a "
+            "truncated motion (convert it with a tool that writes TRC)", path=path,
+            field="frames")
     if size < needed:
         raise _fail(path, f"expected {needed} bytes for {n_frames} frames of {st.n_points} "
                           f"points and {st.analog_per_frame} analog samples, found "
@@ -387,7 +406,7 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
     if residuals.shape == (1, n_points, n_frames):
         xyz[(residuals[0].T < 0)] = np.nan
-    xyz[~np.all(np.isfinite(xyz), axis=2)] = np.nan
+    xyz = sanitise_positions(xyz, path)
     first_frame = int(c3d["header"]["points"]["first_frame"]) + 1
     analog_used = _param_value(params, "ANALOG", "USED")
     analog_rate = _param_value(params, "ANALOG", "RATE")
@@ -445,6 +464,18 @@ def write(
         )
     first = round(float(motion.times[0]) * hz) if motion.n_frames else 0
     n_frames, n_points = motion.n_frames, motion.n_markers
+    if n_frames > MAX_FRAMES:
+        raise FileFormatError(
+            f"a C3D file written by motionreg holds at most {MAX_FRAMES} frames (the header's "
+            f"16-bit frame count; the extensions of the format for longer files are not read "
+            f"by ezc3d {_ezc3d_version()}), the motion has {n_frames}; split it or write "
+            "TRC or CSV", path=path, field="frames")
+    if first + n_frames > MAX_FRAMES:
+        raise FileFormatError(
+            f"the motion starts at {float(motion.times[0]):g} s, frame {first + 1} at "
+            f"{hz:g} Hz; with {n_frames} frames its last frame number exceeds the C3D "
+            f"header's {MAX_FRAMES}; shift its times to start near 0", path=path,
+            field="first_frame")
     pts = np.ones((4, n_points, n_frames), dtype=np.float64)
     pts[:3] = motion.positions.transpose(2, 1, 0) / scale
     gaps = ~np.all(np.isfinite(motion.positions), axis=2).T  # (n_points, n_frames)
@@ -466,7 +497,43 @@ def write(
         inner = tmp.with_name(tmp.name + ".c3d")
         try:
             c3d.write(os.fspath(inner))
+            _verify(inner, path, pts[:3], gaps, motion.markers)
             os.replace(inner, tmp)
         finally:
             if inner.exists():
                 inner.unlink()
+
+
+def _ezc3d_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("ezc3d")
+    except Exception:  # pragma: no cover - metadata missing
+        return "?"
+
+
+def _verify(written: Path, target: Path, xyz: Any, gaps: Any, markers: Any) -> None:
+    """Read back what ezc3d wrote (it reports no write failure: a full disk leaves a
+    truncated file) and compare it with what was meant, before the file replaces
+    ``target``. Raises WriteError."""
+    import ezc3d
+
+    from ..errors import WriteError
+
+    try:
+        st = _check_structure(written)
+        back = ezc3d.c3d(os.fspath(written))
+        pts = np.asarray(back["data"]["points"], dtype=np.float64)[:3]
+        labels = [str(v).strip() for v in back["parameters"]["POINT"]["LABELS"]["value"]]
+    except (FileFormatError, RuntimeError, OSError, ValueError, IndexError, KeyError) as exc:
+        raise WriteError(f"cannot write {target}: the C3D file written is unreadable "
+                         f"({exc}); disk full?; the existing file, if any, is unchanged"
+                         ) from None
+    want = np.where(gaps[None], 0.0, xyz).astype(np.float32).astype(np.float64)
+    got = np.where(gaps[None], 0.0, pts) if pts.shape == want.shape else None
+    if (st.n_points != len(markers) or got is None or labels[:len(markers)] != list(markers)
+            or not np.array_equal(np.nan_to_num(got), np.nan_to_num(want))):
+        raise WriteError(f"cannot write {target}: the C3D file read back differs from the "
+                         f"motion (points {pts.shape} vs {want.shape}); disk full?; the "
+                         "existing file, if any, is unchanged")

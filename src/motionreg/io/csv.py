@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, length_scale
+from . import atomic_path, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
@@ -114,7 +114,8 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     times = data[:, 0]
     if not np.all(np.isfinite(times)):
         raise FileFormatError("every row needs a finite time", path=path, field="time")
-    pos = data[:, 1:].reshape(len(rows), len(markers), 3) * scale
+    pos = sanitise_positions(data[:, 1:].reshape(len(rows), len(markers), 3) * scale, path,
+                             whole_marker=False)  # nan is this layout's documented gap
     try:
         return Motion(
             pos, markers, times=times, name=path.stem,

@@ -48,7 +48,7 @@ import pandas as pd
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, length_scale
+from . import atomic_path, count_nonfinite_words, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
@@ -241,8 +241,8 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"expected strictly increasing times, found {times[r - 1]!r} then {times[r]!r}",
             path=path, line=data_idx[r] + 1, field="Time",
         )
-    positions = data[:, 2:].reshape(n_rows, n_markers, 3) * scale
-    positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
+    positions = sanitise_positions(data[:, 2:].reshape(n_rows, n_markers, 3) * scale, path,
+                                   n_written=count_nonfinite_words(body))
     metadata = {"source": str(path), "format": "trc", "units": unit, **header}
     try:
         return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)

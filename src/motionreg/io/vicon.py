@@ -39,7 +39,7 @@ import pandas as pd
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, length_scale
+from . import atomic_path, count_nonfinite_words, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
@@ -270,7 +270,9 @@ def read(
             f"frame numbers must increase; frame {frames[k]:g} follows {frames[k - 1]:g}",
             path=path, line=_line_of_nonblank(body, k) + _N_HEADER + 1, field="Frame",
         )
-    positions = (data[:, 2:] * scales).reshape(data.shape[0], len(markers), 3)
+    positions = sanitise_positions(
+        (data[:, 2:] * scales).reshape(data.shape[0], len(markers), 3), path,
+        n_written=count_nonfinite_words(body))
     times = (frames - 1.0) / rate
     contiguous = bool(np.all(np.diff(frames) == 1))
     return Motion(
