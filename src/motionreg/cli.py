@@ -318,6 +318,18 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     from .synth import write_box_lifts
 
     n = 4 * args.subjects * args.targets * args.repeats
+    for opt, v in (("--subjects", args.subjects), ("--targets", args.targets),
+                   ("--repeats", args.repeats)):
+        if v < 1:
+            raise SpecError(f"{opt} must be at least 1, got {v}")
+    if not (args.rate > 0 and args.rate <= 10_000):
+        raise SpecError(f"--rate must be in (0, 10000] Hz, got {args.rate:g}")
+    from ._resources import check_memory
+
+    # each motion: about 3 s of 23 markers, held several times over while generated
+    check_memory(n * 3.0 * args.rate * 23 * 3 * 8 * 6, f"generating {n} motions at "
+                 f"{args.rate:g} Hz", "ask for fewer subjects, targets or repeats, or a lower "
+                 "--rate")
     _say(args, f"Generating {n} synthetic box-lift motions")
     out = write_box_lifts(
         args.out_dir, format=args.motion_format, n_subjects=args.subjects,

@@ -944,6 +944,14 @@ class MotionModel:
         elif isinstance(rows, Mapping):
             self._check_names(list(rows))
         table = self._input_table(rows, values)
+        from ._resources import check_memory
+
+        if isinstance(n_frames, int) and len(table):
+            # positions, then one Motion (a copy) per row
+            check_memory(2.3 * len(table) * n_frames * len(self.body_.markers) * 3 * 8,
+                         f"predicting {len(table)} motion(s) of {n_frames} frames",
+                         "predict fewer rows at a time (or use predict_positions with a "
+                         "reused out= array), or fewer frames")
         pos, dur, info = self.predict_positions(table, n_frames=n_frames)
         out = []
         markers = list(self.body_.markers)
@@ -1016,9 +1024,18 @@ class MotionModel:
         n = len(table)
         if n == 0:
             raise PredictorError("no rows to predict")
-        if n_frames < 2:
-            raise PredictorError(f"n_frames must be at least 2, got {n_frames}")
+        if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or (
+                n_frames < 2):
+            raise PredictorError(f"n_frames must be an integer of at least 2, got {n_frames!r}")
         shape = (n, n_frames, len(body.markers), 3)
+        if out is None:
+            from ._resources import check_memory
+
+            per_row = n_frames * len(body.markers) * 3 * 8
+            check_memory(n * per_row * 1.25 + 64 * n * 8 * len(self._input_columns),
+                         f"predicting {n} row(s) of {n_frames} frames",
+                         "predict in smaller batches of rows, fewer frames, or into a reused "
+                         "out= array")
         if out is not None and not (isinstance(out, np.ndarray) and out.shape == shape
                                     and out.dtype == np.float64
                                     and out.flags.c_contiguous and out.flags.writeable):
