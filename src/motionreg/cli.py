@@ -69,6 +69,12 @@ _MOTION_EXTS = (".c3d", ".trc", ".csv", ".bvh")
 _SAFE_NAME = __import__("re").compile(r"[\w][\w.\- ]{0,120}")
 
 
+def _isna(v: Any) -> bool:
+    import pandas as pd
+
+    return bool(pd.isna(v))
+
+
 def _guard_output(out: str | Path, *, files: Sequence[str | Path] = (),
                   datasets: Sequence[str | Path] = (), writable: bool = True) -> Path:
     """Refuse an output that is one of the inputs, or a table or motion file inside an
@@ -390,10 +396,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     if args.frames < 2:
         raise SpecError(f"--frames must be at least 2, got {args.frames}")
     motions = model.predict(rows, n_frames=args.frames)
-    if "name" in rows.columns:
-        names = [str(v) for v in rows["name"]]
-    elif "trial" in rows.columns:
-        names = [str(v) for v in rows["trial"]]
+    if "name" in rows.columns or "trial" in rows.columns:
+        col = "name" if "name" in rows.columns else "trial"
+        names = ["" if _isna(v) else str(v) for v in rows[col]]
     else:
         groups = [c for c in model.body_.group_by if c in rows.columns]
         names = ["_".join([f"predicted_{i:03d}", *(str(rows[c].iloc[i]) for c in groups)])
@@ -401,6 +406,8 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     for i, nm in enumerate(names):
         if not _SAFE_NAME.fullmatch(nm) or ".." in nm:
             col = "name" if "name" in rows.columns else "trial"
+            if not nm:
+                raise PredictorError(f"--rows row {i + 1}: the {col!r} column is empty")
             raise PredictorError(f"--rows row {i + 1}, column {col!r}: {nm[:60]!r} is not a "
                                  "plain file name (letters, digits, '_', '-', '.'; no folders "
                                  "or '..'); it would leave the output folder")
