@@ -309,7 +309,7 @@ def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[s
     bad = ~finite.all(axis=-1) if whole_marker else ~finite
     if bad.any():
         positions[bad] = np.nan
-    n = max(n_written, n_inf)
+    n = n_written or n_inf
     if n:
         warnings.warn(f"{path}: {n} cell(s) hold nan or inf; read as gaps "
                       f"({int(bad.sum())} marker-frame(s))", UserWarning, stacklevel=3)
