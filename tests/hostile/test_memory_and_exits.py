@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import motionreg._resources as resources
-from conftest import one_error_line, run, unchanged
+from hostile_helpers import lift_model, one_error_line, run, unchanged  # noqa: F401
 from motionreg.errors import ResourceError
 from motionreg.model import MotionModel
 

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import one_error_line, run, unchanged
+from hostile_helpers import lift_model, one_error_line, run, unchanged  # noqa: F401
 from motionreg.errors import ModelFileError
 from motionreg.model import MotionModel
 

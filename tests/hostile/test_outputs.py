@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import one_error_line, run, unchanged
+from hostile_helpers import lift_dir, lift_model, one_error_line, run, unchanged  # noqa: F401
 from motionreg import Motion, write_motion
 from motionreg.errors import WriteError
 

@@ -9,7 +9,7 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from conftest import one_error_line, run, unchanged
+from hostile_helpers import lift_dir, lift_model, one_error_line, run, unchanged  # noqa: F401
 from motionreg import load_dataset
 from motionreg.errors import DatasetError, PredictorError
 from motionreg.model import MotionModel

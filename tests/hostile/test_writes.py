@@ -15,7 +15,7 @@ import ezc3d
 import numpy as np
 import pytest
 
-from conftest import one_error_line, run, snapshot, unchanged
+from hostile_helpers import one_error_line, run, snapshot, unchanged
 from motionreg import Motion, load_dataset, read_motion, write_motion
 from motionreg.errors import FileFormatError, WriteError
 

@@ -1,11 +1,17 @@
-"""Fixtures of the hostile-input tests: a small synthetic dataset, a fitted model, and
-helpers to run the command in-process and to prove that no file changed."""
+"""Helpers of the hostile-input tests (issue 13): a small synthetic dataset and a model
+fitted on it (fixtures ``lift_dir``, ``lift_model``; import them), the command run
+in-process, and proofs that no file changed. (No conftest.py here: a second module
+named conftest would shadow tests/conftest.py for ``from conftest import``.)"""
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import functools
 import hashlib
 import io
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,28 +19,36 @@ import pytest
 
 from motionreg.cli import main
 
-
-@pytest.fixture(scope="session")
-def lift_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A synthetic box-lift dataset folder (4 subjects x 4 shelves, csv motions)."""
-    from motionreg.synth import write_box_lifts
-
-    out = tmp_path_factory.mktemp("hostile") / "lifts"
-    write_box_lifts(out, n_subjects=4, n_targets=4, seed=3, progress=False)
-    return out
-
-
-@pytest.fixture(scope="session")
-def lift_model(lift_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A model fitted on ``lift_dir`` (the paper's estimator, quick)."""
+@functools.lru_cache(maxsize=1)
+def _made() -> tuple[Path, Path]:
+    """Made once per test session, shared by every module (a folder removed at exit)."""
     from motionreg.datasets import load_dataset
     from motionreg.model import MotionModel
     from motionreg.preprocess import fill_gaps_dataset
+    from motionreg.synth import write_box_lifts
 
-    ds, _ = fill_gaps_dataset(load_dataset(lift_dir, progress=False), max_gap=0.25)
+    root = Path(tempfile.mkdtemp(prefix="motionreg-hostile-"))
+    atexit.register(shutil.rmtree, root, True)
+    data = write_box_lifts(root / "lifts", n_subjects=4, n_targets=4, seed=3, progress=False)
+    ds, _ = fill_gaps_dataset(load_dataset(data, progress=False), max_gap=0.25)
     model = MotionModel("box-lift-23", shrinkage=0.0, hand_curves="polar").fit(ds,
                                                                              progress=False)
-    return model.save(tmp_path_factory.mktemp("model") / "lifts.model")
+    (root / "model").mkdir()
+    return Path(data), model.save(root / "model" / "lifts.model")
+
+
+@pytest.fixture(scope="session")
+def lift_dir() -> Path:
+    """A synthetic box-lift dataset folder (4 subjects x 4 shelves, csv motions); do not
+    modify it (copy it first)."""
+    return _made()[0]
+
+
+@pytest.fixture(scope="session")
+def lift_model() -> Path:
+    """A model fitted on ``lift_dir`` (the paper's estimator, quick)."""
+    return _made()[1]
+
 
 
 def run(*argv: str) -> tuple[int, str]:
