@@ -285,7 +285,8 @@ class BodySpec:
             **({"predictors": {
                 b.column: {k: v for k, v in (("min", b.min), ("max", b.max),
                                              ("positive", b.positive), ("unit", b.unit),
-                                             ("hint", b.hint)) if v not in (None, "", False)}
+                                             ("hint", b.hint))
+                           if v is not None and v is not False and v != ""}
                 for b in self.predictors}} if self.predictors else {}),
         }
 

@@ -110,8 +110,8 @@ def check_formula(formula: object, *, what: str = "formula") -> str:
         raise PredictorError(f"{what}: expected at most {MAX_FORMULA_LENGTH} characters, got "
                              f"{len(formula)}")
     if not _FORMULA_CHARS.fullmatch(formula):
-        bad = next(c for c in formula if not _FORMULA_CHARS.fullmatch(c))
-        raise PredictorError(f"{what} {formula[:80]!r}: character {bad!r} is not allowed; "
+        char = next(c for c in formula if not _FORMULA_CHARS.fullmatch(c))
+        raise PredictorError(f"{what} {formula[:80]!r}: character {char!r} is not allowed; "
                              f"{_GRAMMAR}")
     if not formula.strip():
         raise PredictorError(f"{what}: empty formula")

@@ -45,7 +45,6 @@ import io as _io
 import json
 import os
 import warnings
-import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
@@ -803,13 +802,18 @@ class MotionModel:
             numeric.add(self.local.column)
         elif isinstance(self.local, KernelLocal):
             numeric |= set(self.local.columns)
-        designs = [self.length_design_, *(subs[0].reg.design_
-                                          for subs in self.submodels_.values())]
-        for d in designs:
+        all_designs = [self.length_design_, *(subs[0].reg.design_
+                                              for subs in self.submodels_.values())]
+        for d in all_designs:
             for cf in d._compiled.values():
                 if cf.levels is None:
                     numeric |= set(cf.names)
         self._numeric_inputs = sorted(numeric - set(self.body_.group_by))
+        # may be NaN in a row: secondary ends (then predicted) and box widths (checked per
+        # group in _check_lengths)
+        self._optional_inputs = {c for c in numeric if "_start_" in c or "_target_" in c}
+        self._optional_inputs |= {a.length_column for a in self.body_.attachments
+                                  if a.length_column}
         self._bounds = {b.column: b for b in self.body_.predictors}
 
     def inputs_from_dataset(self, dataset: MotionDataset) -> pd.DataFrame:
@@ -866,18 +870,19 @@ class MotionModel:
                 a = num
             elif a.dtype.kind == "b":
                 a = a.astype(np.float64)
-            fin = np.isfinite(a)
+            fin = np.isfinite(a) | (np.isnan(a) & (c in self._optional_inputs))
             if not fin.all():
                 i = int(np.flatnonzero(~fin)[0])
                 raise PredictorError(f"column {c!r}, row {i + 1}: expected a finite number, "
                                      f"found {a[i]}")
             b = self._bounds.get(c)
             if b is not None:
-                low = (a < b.min) if b.min is not None else np.zeros(a.shape, bool)
-                if b.positive:
-                    low |= a <= 0
-                if b.max is not None:
-                    low |= a > b.max
+                with np.errstate(invalid="ignore"):
+                    low = (a < b.min) if b.min is not None else np.zeros(a.shape, bool)
+                    if b.positive:
+                        low |= a <= 0
+                    if b.max is not None:
+                        low |= a > b.max
                 if low.any():
                     i = int(np.flatnonzero(low)[0])
                     raise PredictorError(f"row {i + 1}: {b.violation(float(a[i]))}")
@@ -1095,10 +1100,20 @@ class MotionModel:
             keys = np.full(n, "", dtype=object)
         if keys is not None:
             uniq, gidx = np.unique(keys, return_inverse=True)
-        for gk in uniq:
+        for gi, gk in enumerate(uniq):
             if gk not in self.submodels_:
                 raise PredictorError(f"no model for group {gk!r} of {list(body.group_by)}; "
                                      f"fitted groups: {sorted(self.submodels_)}")
+            for st in self._plans[str(gk)]:
+                col = st.spec.length_column if st.kind == "attachment" else None
+                if col is not None and col in cols:
+                    miss = np.flatnonzero((gidx == gi) & ~np.isfinite(
+                        np.asarray(cols[col], dtype=np.float64)))
+                    if miss.size:
+                        raise PredictorError(
+                            f"column {col!r}, row {int(miss[0]) + 1}: expected a finite "
+                            f"number (group {gk!r} attaches {st.spec.marker} at that "
+                            "distance)")
         psis = self._basis_matrices(n_frames)
         t = np.linspace(0.0, 1.0, n_frames)
         if self._fused_ok():

@@ -502,7 +502,9 @@ def check_header(header: Any, path: str | os.PathLike[str] | None = None,
         The first violation, naming the field, what was expected and what was found.
     """
     if versions is None:
-        from .model import READABLE_VERSIONS as versions
+        from .model import READABLE_VERSIONS
+
+        versions = READABLE_VERSIONS
     if type(header) is not dict:
         raise ModelFileError(f"expected the header to be a JSON object, found "
                              f"{_kind(header)}", path=path, field="__header__")

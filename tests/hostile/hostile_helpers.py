@@ -19,6 +19,7 @@ import pytest
 
 from motionreg.cli import main
 
+
 @functools.lru_cache(maxsize=1)
 def _made() -> tuple[Path, Path]:
     """Made once per test session, shared by every module (a folder removed at exit)."""

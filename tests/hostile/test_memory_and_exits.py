@@ -1,3 +1,4 @@
+# ruff: noqa: F811  (pytest fixtures imported from hostile_helpers and used as arguments)
 """Issue 13, items 7 and 8: requests that cannot fit are refused before allocating, and
 every user error exits 2 with one line."""
 
@@ -10,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hostile_helpers import lift_model, one_error_line, run, unchanged  # noqa: F401
 
 import motionreg._resources as resources
-from hostile_helpers import lift_model, one_error_line, run, unchanged  # noqa: F401
 from motionreg.errors import ResourceError
 from motionreg.model import MotionModel
 

@@ -1,3 +1,4 @@
+# ruff: noqa: F811  (pytest fixtures imported from hostile_helpers and used as arguments)
 """Issue 13, item 1: a model file never runs code, and every broken file is a
 ModelFileError naming the file (exit 2 on the command line)."""
 
@@ -10,8 +11,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from hostile_helpers import lift_model, one_error_line, run, unchanged  # noqa: F401
+
 from motionreg.errors import ModelFileError
 from motionreg.model import MotionModel
 

@@ -1,3 +1,4 @@
+# ruff: noqa: F811  (pytest fixtures imported from hostile_helpers and used as arguments)
 """Issue 13, item 2: outputs never destroy inputs or escape the folder asked for."""
 
 from __future__ import annotations
@@ -8,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hostile_helpers import lift_dir, lift_model, one_error_line, run, unchanged  # noqa: F401
+
 from motionreg import Motion, write_motion
 from motionreg.errors import WriteError
 

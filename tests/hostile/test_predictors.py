@@ -1,3 +1,4 @@
+# ruff: noqa: F811  (pytest fixtures imported from hostile_helpers and used as arguments)
 """Issue 13, item 5: values in the wrong unit or out of sense are refused, with the reason."""
 
 from __future__ import annotations
@@ -8,8 +9,8 @@ from typing import Any
 
 import pandas as pd
 import pytest
-
 from hostile_helpers import lift_dir, lift_model, one_error_line, run, unchanged  # noqa: F401
+
 from motionreg import load_dataset
 from motionreg.errors import DatasetError, PredictorError
 from motionreg.model import MotionModel

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hostile_helpers import one_error_line, run, unchanged
+
 from motionreg import Motion, read_motion, write_motion
 from motionreg.errors import FileFormatError
 

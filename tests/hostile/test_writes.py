@@ -14,8 +14,8 @@ from pathlib import Path
 import ezc3d
 import numpy as np
 import pytest
-
 from hostile_helpers import one_error_line, run, snapshot, unchanged
+
 from motionreg import Motion, load_dataset, read_motion, write_motion
 from motionreg.errors import FileFormatError, WriteError
 

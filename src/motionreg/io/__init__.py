@@ -49,9 +49,9 @@ __all__ = [
     "check_output",
     "count_nonfinite_words",
     "format_for",
-    "sanitise_positions",
     "length_scale",
     "read_motion",
+    "sanitise_positions",
     "write_motion",
 ]
 
