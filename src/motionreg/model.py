@@ -43,6 +43,7 @@ import dataclasses
 import hashlib
 import io as _io
 import json
+import math
 import os
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
@@ -870,6 +871,16 @@ class MotionModel:
                 a = num
             elif a.dtype.kind == "b":
                 a = a.astype(np.float64)
+            if a.shape == (1,):  # one row: plain Python is ~20x quicker than numpy here
+                x = float(a[0])
+                b = self._bounds.get(c)
+                if not math.isfinite(x) and not (x != x and c in self._optional_inputs):
+                    raise PredictorError(f"column {c!r}, row 1: expected a finite number, "
+                                         f"found {x}")
+                if b is not None and math.isfinite(x) and b.violation(x) is not None:
+                    raise PredictorError(f"row 1: {b.violation(x)}")
+                out[c] = a
+                continue
             fin = np.isfinite(a) | (np.isnan(a) & (c in self._optional_inputs))
             if not fin.all():
                 i = int(np.flatnonzero(~fin)[0])
