@@ -78,7 +78,7 @@ def test_synth_killed_halfway_leaves_the_old_folder(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     before = snapshot(out)
     proc = subprocess.Popen([sys.executable, "-m", "motionreg", "-q", "synth", str(out),
-                             "--subjects", "30", "--targets", "30", "--seed", "2"],
+                             "--subjects", "20", "--targets", "20", "--seed", "2"],
                             stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not any(
