@@ -177,7 +177,8 @@ def _corruptions(src: bytes) -> dict[str, bytes]:
 
 
 _READER = """
-import json, sys, warnings
+import hashlib, json, sys, warnings
+import numpy as np
 from pathlib import Path
 from motionreg.errors import FileFormatError
 from motionreg.io import c3d
@@ -185,8 +186,10 @@ warnings.simplefilter("ignore")
 result = {}
 for name in sys.argv[1:]:
     try:
-        c3d.read(Path(name))
-        result[name] = "read"
+        m = c3d.read(Path(name))
+        digest = hashlib.sha256(np.nan_to_num(m.positions, nan=-9.0).astype(np.float32)
+                                .tobytes() + repr(m.markers).encode()).hexdigest()[:16]
+        result[name] = "read:" + digest
     except FileFormatError as exc:
         result[name] = "FileFormatError" if name in str(exc) else "unnamed: " + str(exc)
     except Exception as exc:
@@ -205,9 +208,16 @@ def _read_in_subprocess(paths: list[Path]) -> dict[str, str]:
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
+#: garbles that leave the points intact and that other readers tolerate: a clean error,
+#: or a read giving exactly the points of the intact file
+_TOLERABLE = ("description", "rotation_ratio", "frames")
+
+
 def _check_corruptions(tmp_path: Path, src: bytes, tag: str, n_random: int,
                        extra: dict[str, bytes] | None = None) -> None:
-    files: list[Path] = []
+    intact = tmp_path / f"{tag}_intact.c3d"
+    intact.write_bytes(src)
+    files: list[Path] = [intact]
     for name, data in {**_corruptions(src), **(extra or {})}.items():
         p = tmp_path / f"{tag}_{name}.c3d"
         p.write_bytes(data)
@@ -223,10 +233,14 @@ def _check_corruptions(tmp_path: Path, src: bytes, tag: str, n_random: int,
         p.write_bytes(bytes(data))
         random_files.append(p)
     result = _read_in_subprocess(files + random_files)
-    for p in files:
-        assert result[str(p)] == "FileFormatError", (p.name, result[str(p)])
+    original = result.pop(str(intact))
+    assert original.startswith("read:")
+    for p in files[1:]:
+        tolerable = p.stem.removeprefix(f"{tag}_") in _TOLERABLE
+        allowed = ("FileFormatError", original) if tolerable else ("FileFormatError",)
+        assert result[str(p)] in allowed, (p.name, result[str(p)])
     for p in random_files:  # a harmless garble may read; anything else is a clean error
-        assert result[str(p)] in ("read", "FileFormatError"), (p.name, result[str(p)])
+        assert result[str(p)].startswith(("read:", "FileFormatError")), (p.name, result[str(p)])
 
 
 def test_corrupt_own_file(tmp_path: Path) -> None:
@@ -236,12 +250,26 @@ def test_corrupt_own_file(tmp_path: Path) -> None:
 
 
 def test_corrupt_real_file(tmp_path: Path) -> None:
+    _check_corruptions(tmp_path, _real().read_bytes(), "real", n_random=2)
+
+
+def test_analogs_without_scale_read_points_and_warn(tmp_path: Path) -> None:
+    """No ANALOG:SCALE (which crashes ezc3d): the points are read, the analogs warned about."""
     src = _real().read_bytes()
-    # a missing ANALOG:SCALE in a file with analog data crashes ezc3d: caught first
     data = bytearray(src)
     i = _find_param(src, b"SCALE", group=b"ANALOG")
     data[i + 3] = ord("Q")  # SCALE -> SQALE
-    _check_corruptions(tmp_path, src, "real", n_random=2, extra={"noscale": bytes(data)})
+    noscale = tmp_path / "noscale.c3d"
+    noscale.write_bytes(bytes(data))
+    result = _read_in_subprocess([noscale])  # in a child: ezc3d must never see it
+    assert result[str(noscale)].startswith("read:")
+    with pytest.warns(UserWarning, match=r"no ANALOG:SCALE.*3D points are read") as rec:
+        m = read_motion(noscale)
+    assert str(noscale) in str(rec[0].message)
+    ref = read_motion(_real())
+    assert m.markers == ref.markers and m.rate == ref.rate
+    assert np.array_equal(m.positions, ref.positions, equal_nan=True)
+    assert m.metadata["reader"] == "motionreg" and ref.metadata["reader"] == "ezc3d"
 
 
 def test_truncated_in_process(tmp_path: Path) -> None:

@@ -3,19 +3,41 @@
 Reading
     The 3D points of the file become markers, named by ``POINT:LABELS``
     (then ``LABELS2``, ``LABELS3``, ... for files of more than 255 points),
-    stripped of surrounding spaces and kept otherwise (a Vicon
-    ``SUBJECT:LABEL`` prefix is kept). Lengths are converted from
-    ``POINT:UNITS`` (``mm``, ``cm``, ``m``, ``in``) to metres; the frame rate
-    is ``POINT:RATE`` (the header rate if absent). A point whose residual is
-    negative (invalid or occluded) or whose coordinates are NaN becomes a NaN
-    gap. Frame ``k`` is at ``(first_frame - 1 + k) / rate`` seconds, where
-    ``first_frame`` is the 1-based first frame number of the header.
+    stripped of surrounding spaces and NULs and kept otherwise (a Vicon
+    ``SUBJECT:LABEL`` prefix is kept; blank labels become ``point<k>``,
+    repeated ones get a ``~2`` suffix, with a warning). Lengths are
+    converted from ``POINT:UNITS`` (``mm``, ``cm``, ``m``, ``in``; the
+    4-character ``mete`` is metres) to metres; the frame rate is
+    ``POINT:RATE``, the header's rate if it is absent. A point whose
+    residual word is negative (invalid or occluded) or whose coordinates
+    are not finite becomes a NaN gap. Frame ``k`` is at
+    ``(max(first_frame, 1) - 1 + k) / rate`` seconds, where ``first_frame``
+    is the header's first frame number.
+
+    Two reading paths give the same numbers: ezc3d for files that follow
+    the format, and our own numpy parser (:mod:`motionreg.io._c3d_raw`) for
+    the layouts other readers tolerate but ezc3d refuses, crashes on or
+    misreads: MIPS (SGI) files, no ``POINT:SCALE`` or ``POINT:RATE``,
+    parameters of undefined groups or overrunning the declared parameter
+    blocks, a data start inside the declared parameter blocks, a
+    ``POINT:FRAMES`` or an analog sample count that the file size
+    contradicts, ... Our parser reads the header and the parameters first,
+    so ezc3d never sees a file it would crash or hang on; if ezc3d fails or
+    returns another shape than the file holds, our parser's points are used.
+    A file that ends, exactly on a frame boundary, before the frames
+    declared is read with a warning (as ezc3d and py-c3d do); a partial
+    frame is a truncation error. Files without 3D points (analog-only) are
+    refused.
 
     ``metadata`` holds ``source``, ``format`` (``"c3d"``), ``units`` (the
     unit string of the file), ``first_frame``, ``analog_channels`` (number
     of analog channels, ``ANALOG:USED``), ``analog_rate`` (Hz, 0 without
-    analogs) and ``processor`` (``"intel"``, ``"dec"`` or ``"mips"``).
-    Analog data themselves are not read.
+    analogs), ``analog_labels``, ``events`` (list of ``{"context",
+    "label", "time"}``, time in s), ``processor`` (``"intel"``, ``"dec"``
+    or ``"mips"``), ``reader`` (``"ezc3d"`` or ``"motionreg"``) and
+    ``reader_notes`` (why ezc3d was not used). Analog samples themselves
+    are not read; analog data without ``ANALOG:SCALE``, ``OFFSET`` or
+    ``RATE`` give a warning.
 
 Writing
     Points in float32 (``POINT:SCALE = -1``) in the unit chosen
@@ -51,10 +73,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, length_scale
+from . import _c3d_raw, atomic_path, length_scale
 
 __all__ = ["read", "write"]
 
@@ -297,24 +320,7 @@ def _check_data_size(path: Path, size: int, first_data_block: int, st: _Structur
                           f"{size} bytes (truncated)", "data")
 
 
-def _param_value(params: Any, group: str, name: str) -> Any:
-    try:
-        return params[group][name]["value"]
-    except (KeyError, TypeError):
-        return None
-
-
-def _labels(params: Any, n_points: int, path: Path) -> list[str]:
-    labels: list[str] = []
-    key = "LABELS"
-    i = 1
-    while True:
-        value = _param_value(params, "POINT", key)
-        if value is None:
-            break
-        labels.extend(str(v).strip() for v in value)
-        i += 1
-        key = f"LABELS{i}"
+def _unique_labels(labels: list[str], n_points: int, path: Path) -> list[str]:
     labels = labels[:n_points]
     labels += [""] * (n_points - len(labels))
     out: list[str] = []
@@ -336,6 +342,80 @@ def _labels(params: Any, n_points: int, path: Path) -> list[str]:
     return out
 
 
+#: Writers whose files make ezc3d (1.5-1.7) allocate >12 GB, then fail, after tens of
+#: seconds (measured on the C3D.ORG BKIN sample: the parameter section is valid and
+#: py-c3d and our parser read it); MANUFACTURER:SOFTWARE_VERSION prefixes.
+_EZC3D_BAD_WRITERS = ("Dexterit-E",)
+
+_UNIT_ALIASES = {"mete": "m", "meter": "m", "meters": "m", "metre": "m", "metres": "m",
+                 "mill": "mm", "cent": "cm", "inch": "in"}
+
+
+def _unit(raw: _c3d_raw.RawC3D) -> str:
+    units = raw.strings("POINT", "UNITS") or []
+    text = units[0].strip() if units else ""
+    return _UNIT_ALIASES.get(text.lower(), text)
+
+
+def _events(raw: _c3d_raw.RawC3D) -> list[dict[str, Any]]:
+    """``EVENT`` group entries (context, label, time in s), else the header's events."""
+    times = raw.numbers("EVENT", "TIMES")
+    labels = raw.string_list("EVENT", "LABELS")
+    contexts = raw.string_list("EVENT", "CONTEXTS")
+    used = raw.number("EVENT", "USED")
+    out: list[dict[str, Any]] = []
+    if times is not None and used:
+        n = min(int(used), times.size // 2, len(labels))
+        for i in range(n):
+            out.append({"context": contexts[i] if i < len(contexts) else "",
+                        "label": labels[i],
+                        "time": float(times[2 * i] * 60.0 + times[2 * i + 1])})
+    else:
+        out = [{"context": "", "label": lab, "time": t} for lab, t in raw.header_events]
+    return out
+
+
+def _analog_info(raw: _c3d_raw.RawC3D, lay: _c3d_raw.Layout, rate: float,
+                 path: Path) -> dict[str, Any]:
+    used_v = raw.number("ANALOG", "USED")
+    used = int(used_v) if used_v is not None and used_v > 0 else 0
+    if used == 0 and lay.analog_words == 0:
+        return {"analog_channels": 0, "analog_rate": 0.0, "analog_labels": []}
+    a_rate = raw.number("ANALOG", "RATE")
+    if not (a_rate is not None and a_rate > 0):
+        a_rate = rate * lay.analog_words / used if used else 0.0
+    missing = [k for k in ("SCALE", "OFFSET", "RATE") if not raw.has("ANALOG", k)]
+    if missing:
+        warnings.warn(
+            f"{path}: the file has analog data ({used} channels) but no "
+            f"{' or '.join('ANALOG:' + k for k in missing)}: the 3D points are read; the "
+            f"analog channels cannot be scaled and are not usable", UserWarning, stacklevel=3)
+    return {"analog_channels": used, "analog_rate": float(a_rate),
+            "analog_labels": raw.string_list("ANALOG", "LABELS")[:used]}
+
+
+def _read_ezc3d(path: Path, lay: _c3d_raw.Layout) -> tuple[NDArray[np.float64],
+                                                          NDArray[np.bool_]] | str:
+    """ezc3d's points (file units) and validity, or why they cannot be used."""
+    import ezc3d
+
+    try:
+        c3d = ezc3d.c3d(os.fspath(path))
+    except (RuntimeError, OSError, ValueError, IndexError, MemoryError) as exc:
+        return f"ezc3d failed ({type(exc).__name__}: {exc})"
+    points = np.asarray(c3d["data"]["points"], dtype=np.float64)
+    expected = (4, lay.n_points, lay.n_frames)
+    if points.shape != expected:
+        return f"ezc3d returned points of shape {points.shape}, the file holds {expected}"
+    xyz = points[:3].transpose(2, 1, 0)
+    residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
+    valid = np.ones(xyz.shape[:2], dtype=bool)
+    if residuals.shape == (1, lay.n_points, lay.n_frames):
+        valid &= residuals[0].T >= 0
+    valid &= np.all(np.isfinite(xyz), axis=2)
+    return xyz, valid
+
+
 def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     """Read a C3D file (see the module docstring).
 
@@ -354,59 +434,71 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     Raises
     ------
     FileFormatError
-        A truncated or corrupt file, an unknown unit, a missing rate.
+        A truncated or corrupt file, a file without 3D points, an unknown
+        unit, a missing rate; the message names the file and the problem.
     """
-    import ezc3d
-
     path = Path(path)
-    st = _check_structure(path)
-    try:
-        c3d = ezc3d.c3d(os.fspath(path))
-    except (RuntimeError, OSError, ValueError, IndexError, MemoryError) as exc:
-        raise _fail(path, f"ezc3d could not read it ({type(exc).__name__}: {exc})") from None
-    params = c3d["parameters"]
-    points = np.asarray(c3d["data"]["points"], dtype=np.float64)
-    if points.ndim != 3 or points.shape[0] < 3:
-        raise _fail(path, f"expected points of shape (4, n_points, n_frames), found "
-                          f"{points.shape}", "data")
-    n_points, n_frames = points.shape[1], points.shape[2]
-    unit_value = _param_value(params, "POINT", "UNITS")
-    file_unit = str(unit_value[0]).strip() if unit_value is not None and len(unit_value) else ""
+    raw = _c3d_raw.parse(path)
+    lay = _c3d_raw.layout(raw)
+    if lay.n_points == 0:
+        raise FileFormatError(
+            f"the file holds no 3D points (header: 0 points, {raw.analog_per_frame} analog "
+            f"samples per frame): an analog-only recording; motionreg reads marker "
+            f"trajectories", path=path, field="POINT:USED")
+    reasons = [*raw.deviations, *lay.notes]
+    for note in lay.notes:
+        if note.startswith("TRUNCATED"):
+            warnings.warn(f"{path}: {note[len('TRUNCATED: '):]}; reading those",
+                          UserWarning, stacklevel=2)
+    if raw.processor == "mips":
+        reasons.append("MIPS (SGI) number format, which ezc3d does not read")
+    software = " ".join(raw.strings("MANUFACTURER", "SOFTWARE_VERSION") or [])
+    if software.startswith(_EZC3D_BAD_WRITERS):
+        reasons.append(f"written by {software}, whose parameter section ezc3d 1.x cannot "
+                       f"read (it allocates many GB, then fails)")
+    if not reasons:
+        try:
+            _check_structure(path)  # what ezc3d needs not to crash or hang
+        except FileFormatError as exc:
+            reasons.append(exc.message.removeprefix("corrupt or truncated C3D file: "))
+    got = None if reasons else _read_ezc3d(path, lay)
+    if isinstance(got, str):
+        reasons.append(got)
+    if got is None or isinstance(got, str):
+        xyz32, valid = _c3d_raw.read_points(raw, lay)
+        xyz = xyz32.astype(np.float64)
+    else:
+        xyz, valid = got
+    file_unit = _unit(raw)
     unit = units or file_unit or "mm"
     if not file_unit and units is None:
         warnings.warn(f"{path}: no POINT:UNITS parameter; assuming millimetres", stacklevel=2)
-    scale = length_scale(unit, path=path)
-    rate_value = _param_value(params, "POINT", "RATE")
-    rate = float(rate_value[0]) if rate_value is not None and len(rate_value) else 0.0
+    xyz = xyz * length_scale(unit, path=path)
+    xyz[~valid] = np.nan
+    rate = raw.number("POINT", "RATE")
+    if not (rate is not None and rate > 0 and math.isfinite(rate)):
+        rate = raw.header_rate
     if not (rate > 0 and math.isfinite(rate)):
-        rate = float(c3d["header"]["points"]["frame_rate"])
-    if not (rate > 0 and math.isfinite(rate)):
-        raise FileFormatError(f"expected a positive frame rate, found {rate!r}", path=path,
-                              field="POINT:RATE")
-    xyz = points[:3].transpose(2, 1, 0) * scale  # (n_frames, n_points, 3)
-    residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
-    if residuals.shape == (1, n_points, n_frames):
-        xyz[(residuals[0].T < 0)] = np.nan
-    xyz[~np.all(np.isfinite(xyz), axis=2)] = np.nan
-    first_frame = int(c3d["header"]["points"]["first_frame"]) + 1
-    analog_used = _param_value(params, "ANALOG", "USED")
-    analog_rate = _param_value(params, "ANALOG", "RATE")
+        raise FileFormatError(f"expected a positive frame rate in POINT:RATE or the header, "
+                              f"found {rate!r}", path=path, field="POINT:RATE")
+    first_frame = raw.first_frame
     metadata = {
         "source": str(path),
         "format": "c3d",
         "units": file_unit or unit,
         "first_frame": first_frame,
-        "analog_channels": int(analog_used[0]) if analog_used is not None and len(analog_used)
-        else 0,
-        "analog_rate": float(analog_rate[0]) if analog_rate is not None and len(analog_rate)
-        else 0.0,
-        "processor": st.processor,
+        **_analog_info(raw, lay, rate, path),
+        "events": _events(raw),
+        "processor": raw.processor,
+        "reader": "ezc3d" if not reasons else "motionreg",
+        "reader_notes": reasons,
     }
+    labels = raw.string_list("POINT", "LABELS")
     return Motion(
         xyz,
-        _labels(params, n_points, path),
+        _unique_labels(labels, lay.n_points, path),
         rate=rate,
-        start_time=(first_frame - 1) / rate,
+        start_time=max(first_frame - 1, 0) / rate,
         metadata=metadata,
         name=path.stem,
     )
