@@ -108,8 +108,9 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"expected line 1 to start with 'PathFileType', found {first[:40]!r}",
             path=path, line=1,
         )
-    keys = _cells(lines[1], delim)
-    values = _cells(lines[2], delim)
+    # empty cells dropped: some writers separate the header values by double tabs
+    keys = [c for c in _cells(lines[1], delim) if c]
+    values = [c for c in _cells(lines[2], delim) if c]
     if "DataRate" not in keys:
         raise FileFormatError(
             f"expected the header keys {', '.join(_HEADER_KEYS)} on line 2, found "
@@ -142,24 +143,16 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         unit = units
     scale = length_scale(unit, path=path)
 
-    # line 4: Frame#, Time, marker names every third cell
+    # line 4: Frame#, Time, then the marker names in the order of the data columns
+    # (each normally followed by two empty cells; OpenSim, like Mokka's exports and
+    # files written by hand, only takes the names in order)
     name_cells = [c.strip() for c in lines[3].rstrip("\r\n").split(delim)]
     if len(name_cells) < 2 or name_cells[0].lower().rstrip("#") != "frame":
         raise FileFormatError(
             f"expected line 4 to start with 'Frame#' and 'Time', found "
             f"{lines[3][:40]!r}", path=path, line=4,
         )
-    markers: list[str] = []
-    for j, cell in enumerate(name_cells[2:]):
-        if not cell:
-            continue
-        if j % 3:
-            raise FileFormatError(
-                f"expected each marker name followed by two empty cells (names in columns "
-                f"3, 6, 9, ...), found {cell!r} in column {j + 3}",
-                path=path, line=4, field=cell,
-            )
-        markers.append(cell)
+    markers = [cell for cell in name_cells[2:] if cell]
     n_markers = len(markers)
     if n_markers == 0:
         raise FileFormatError("expected marker names on line 4, found none", path=path, line=4)
@@ -169,7 +162,7 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"the header says NumMarkers = {declared} but line 4 names {n_markers} markers",
             path=path, line=4, field="NumMarkers",
         )
-    coords = [c for c in _cells(lines[4], delim)[2:] if c]
+    coords = [c for c in _cells(lines[4], delim) if c]
     if len(coords) != 3 * n_markers:
         raise FileFormatError(
             f"expected {3 * n_markers} coordinate labels (X1, Y1, Z1, ... for {n_markers} "
@@ -225,29 +218,57 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"rows follow; keeping the {n_rows} rows found",
             UserWarning, stacklevel=2,
         )
-    times = data[:, 1]
-    if not np.all(np.isfinite(times)):
-        frames = data[:, 0]
-        if not np.all(np.isfinite(frames)):
-            r = int(np.flatnonzero(~np.isfinite(times))[0])
-            raise FileFormatError(
-                "expected a Time (or at least a Frame#) on every row, found neither",
-                path=path, line=data_idx[r] + 1, field="Time",
-            )
-        times = (frames - frames[0]) / rate
-    if n_rows > 1 and not np.all(np.diff(times) > 0):
-        r = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
-        raise FileFormatError(
-            f"expected strictly increasing times, found {times[r - 1]!r} then {times[r]!r}",
-            path=path, line=data_idx[r] + 1, field="Time",
-        )
+    times, even = _times(path, data, rate, [i + 1 for i in data_idx])
     positions = data[:, 2:].reshape(n_rows, n_markers, 3) * scale
     positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
     metadata = {"source": str(path), "format": "trc", "units": unit, **header}
     try:
+        if even:
+            return Motion(positions, markers, rate=rate, start_time=float(times[0]),
+                          metadata=metadata, name=path.stem)
         return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
     except ValueError as exc:  # e.g. repeated marker names
         raise FileFormatError(str(exc), path=path, line=4) from None
+
+
+def _times(path: Path, data: np.ndarray, rate: float,
+           lines: list[int]) -> tuple[np.ndarray, bool]:
+    """Frame times (s) and whether they are evenly spaced at ``rate``.
+
+    The rate is the header's ``DataRate`` and the times follow it, from the
+    first row's time and the frame numbers (the Time column is usually
+    rounded), as long as the Time column agrees with that to within half a
+    frame. A Time column that disagrees (e.g. an export of every 10th frame
+    that kept the original DataRate) is followed instead, with a warning.
+    """
+    times = data[:, 1]
+    frames = data[:, 0]
+    n = len(times)
+    frames_ok = bool(np.all(np.isfinite(frames)))
+    if not np.all(np.isfinite(times)):
+        if not frames_ok:
+            r = int(np.flatnonzero(~np.isfinite(times))[0])
+            raise FileFormatError(
+                "expected a Time (or at least a Frame#) on every row, found neither",
+                path=path, line=lines[r], field="Time",
+            )
+        return (frames - frames[0]) / rate, bool(np.all(np.diff(frames) == 1))
+    if n > 1 and not np.all(np.diff(times) > 0):
+        r = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
+        raise FileFormatError(
+            f"expected strictly increasing times, found {times[r - 1]!r} then {times[r]!r}",
+            path=path, line=lines[r], field="Time",
+        )
+    steps = frames - frames[0] if frames_ok else np.arange(n, dtype=np.float64)
+    from_rate = times[0] + steps / rate
+    if np.all(np.abs(times - from_rate) <= 0.5 / rate):
+        even = not frames_ok or bool(np.all(np.diff(frames) == 1))
+        return from_rate, even
+    step = float(np.median(np.diff(times))) if n > 1 else float("nan")
+    warnings.warn(
+        f"{path}: the Time column (median step {step:.6g} s) disagrees with DataRate = "
+        f"{rate:g} Hz; following the Time column", UserWarning, stacklevel=3)
+    return times, False
 
 
 def write(
