@@ -81,7 +81,7 @@ def ref_pyc3d(path: Path) -> dict[str, Any]:
         g = r.get("POINT")
         if g is not None and g.get("UNITS") is not None:
             try:
-                unit = g.get("UNITS").string_value.strip()
+                unit = g.get("UNITS").string_value.strip(" \x00")
             except Exception:
                 unit = ""
         rate = float(r.point_rate)
@@ -101,7 +101,12 @@ def ref_trc(path: Path) -> dict[str, Any]:
         import opensim
     except ImportError:
         return _trc_by_hand(path)
-    table = opensim.TimeSeriesTableVec3(str(path))
+    try:
+        table = opensim.TimeSeriesTableVec3(str(path))
+    except RuntimeError as exc:  # OpenSim refuses a few files that its rules cover
+        ref = _trc_by_hand(path)
+        ref["reader"] = f"by hand (OpenSim failed: {str(exc)[:120]})"
+        return ref
     labels = list(table.getColumnLabels())
     times = np.asarray(table.getIndependentColumn(), dtype=np.float64)
     n, k = table.getNumRows(), table.getNumColumns()
@@ -147,66 +152,73 @@ def _trc_by_hand(path: Path) -> dict[str, Any]:
 
 # ------------------------------------------------------------------ BVH
 def ref_bvh(path: Path, options: dict[str, Any]) -> dict[str, Any]:
-    """Joint positions by forward kinematics over the ``bvh`` package's parse."""
+    """Joint centres by forward kinematics over the ``bvh`` package's parse.
+
+    The BVH rules: a joint's frame is its parent's, translated by OFFSET plus its
+    position channels, then rotated by its rotation channels in the order listed
+    (intrinsic); lengths times ``length_unit`` (m per unit, default 1);
+    ``z_up`` (default True) maps Y-up (x, y, z) to (x, -z, y).
+    """
     from bvh import Bvh
     from scipy.spatial.transform import Rotation
 
     mocap = Bvh(path.read_text())
-    unit = options.get("length_unit", "cm")
-    scale = {"cm": 0.01, "m": 1.0, "mm": 1e-3, "in": 0.0254}.get(unit, None) \
-        if isinstance(unit, str) else float(unit)
-    frames = np.asarray(mocap.frames, dtype=np.float64)
-    skip = int(options.get("skip_frames", 0))
-    frames = frames[skip:]
+    unit = options.get("length_unit", 1.0)
+    named = {"cm": 0.01, "m": 1.0, "mm": 1e-3, "in": 0.0254}
+    scale = named[unit] if isinstance(unit, str) else float(unit)
+    # the frame lines themselves, split here (bvh 0.3 drops a frame when lines start with
+    # a tab)
+    text = path.read_text()
+    after = text[text.index("Frame Time:"):].splitlines()[1:]
+    frames = np.array([[float(v) for v in line.split()] for line in after if line.strip()])
+    frames = frames[int(options.get("skip_frames", 0)):]
     n = frames.shape[0]
+    order: list[tuple[str, str | None, Any, bool]] = []
+
+    def visit(node: Any, parent: str | None) -> None:
+        name = node.value[1]
+        order.append((name, parent, node, False))
+        for child in node.children:
+            if not child.value:
+                continue
+            if child.value[0] == "JOINT":
+                visit(child, name)
+            elif child.value[0] == "End":
+                order.append((f"{name}_End", name, child, True))
+
+    visit(next(mocap.root.filter("ROOT")), None)
+    world: dict[str, tuple[np.ndarray, Any]] = {}
     names: list[str] = []
     xyz_list: list[np.ndarray] = []
     col = 0
-    order = []  # joints in file order (channels are in that order)
-
-    def visit(node: Any, parent: str | None) -> None:
-        kind = node.value[0] if node.value else ""
-        if kind in ("ROOT", "JOINT"):
-            order.append((node.value[1], parent, node))
-            for child in node.filter("JOINT"):
-                visit(child, node.value[1])
-            for child in node.filter("End"):
-                order.append((f"{node.value[1]}_end", node.value[1], child))
-
-    for root in mocap.root.filter("ROOT"):
-        visit(root, None)
-    world: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for name, parent, node in order:
+    for name, parent, node, is_end in order:
         off = np.array([float(v) for v in next(node.filter("OFFSET")).value[1:4]])
-        chans = next(node.filter("CHANNELS")).value[2:] if list(node.filter("CHANNELS")) \
-            else []
+        chans = [] if is_end else list(next(node.filter("CHANNELS")).value[2:])
         vals = frames[:, col : col + len(chans)]
         col += len(chans)
         trans = np.tile(off, (n, 1))
-        rot_axes = ""
-        rot_vals = []
+        axes, angles = "", []
         for c, ch in enumerate(chans):
             if ch.endswith("position"):
-                trans[:, "XYZ".index(ch[0])] = vals[:, c] + off["XYZ".index(ch[0])] * 0 \
-                    if False else vals[:, c]
-            elif ch.endswith("rotation"):
-                rot_axes += ch[0].upper()
-                rot_vals.append(vals[:, c])
-        if any(ch.endswith("position") for ch in chans) and parent is not None:
-            trans = trans + 0.0  # joint with position channels: the values replace the offset
-        local = (Rotation.from_euler(rot_axes, np.stack(rot_vals, axis=1), degrees=True)
-                 if rot_axes else Rotation.identity(n))
+                trans[:, "XYZ".index(ch[0].upper())] += vals[:, c]
+            else:
+                axes += ch[0].upper()
+                angles.append(vals[:, c])
+        local = (Rotation.from_euler(axes, np.stack(angles, axis=1), degrees=True)
+                 if axes else Rotation.identity(n))
         if parent is None:
             pos, rot = trans, local
         else:
             ppos, prot = world[parent]
             pos, rot = ppos + prot.apply(trans), prot * local
         world[name] = (pos, rot)
-        if name.endswith("_end") and not options.get("end_sites", False):
+        if is_end and not options.get("end_sites", False):
             continue
         names.append(name)
         xyz_list.append(pos)
     xyz = np.stack(xyz_list, axis=1) * scale
+    if options.get("z_up", True):
+        xyz = np.stack([xyz[..., 0], -xyz[..., 2], xyz[..., 1]], axis=-1)
     return {"labels": names, "rate": 1.0 / float(mocap.frame_time), "xyz": xyz}
 
 
@@ -231,3 +243,169 @@ def ref_vicon(path: Path) -> dict[str, Any]:
 
 
 REFERENCES = {"ezc3d": ref_ezc3d, "pyc3d": ref_pyc3d, "trc": ref_trc, "vicon": ref_vicon}
+#: rows whose refs column contradicts the manifest's own notes: "residual word stored as
+#: raw bytes (py-c3d calls every point invalid)", yet the empty refs make py-c3d a judge;
+#: ezc3d reads the points and finds the file's few real gaps, py-c3d marks all invalid
+REFS_OVERRIDE = {"c3d/s30_admarche2.c3d": "ezc3d,!pyc3d", "c3d/s30_marche281.c3d": "ezc3d,!pyc3d"}
+DEFAULT_REFS = {"c3d": "ezc3d,pyc3d", "trc": "trc", "bvh": "bvh", "vicon": "vicon"}
+
+
+# ------------------------------------------------------------------ comparison
+def _base(label: str) -> str:
+    return label.split("~")[0]
+
+
+def compare(ours: dict[str, Any], ref: dict[str, Any], fmt: str) -> list[str]:
+    """What differs between our reading and a reference (empty: they agree)."""
+    out: list[str] = []
+    x, y = ours["xyz"], ref["xyz"]
+    if x.shape != y.shape:
+        return [f"shape {x.shape} != {y.shape}"]
+    labels = [lab or f"point{j + 1}" for j, lab in enumerate(ref["labels"])]
+    if [_base(m) for m in ours["labels"]] != labels:
+        bad = [(a, b) for a, b in zip(ours["labels"], labels, strict=True) if _base(a) != b]
+        out.append(f"labels differ, e.g. {bad[:3]}")
+    if ours["even"] and not math.isclose(ours["rate"], ref["rate"],
+                                         rel_tol=1e-4 if fmt == "bvh" else 1e-6):
+        out.append(f"rate {ours['rate']} != {ref['rate']}")
+    if "first_frame" in ref and fmt == "c3d":
+        mine = ours["first_frame"] if ref.get("reader") != "ezc3d" else max(ours["first_frame"], 1)
+        if mine != ref["first_frame"]:
+            out.append(f"first frame {ours['first_frame']} != {ref['first_frame']}")
+    if "times" in ref and len(ref["times"]) == len(ours["times"]):
+        dt = np.max(np.abs(ours["times"] - ref["times"])) if len(ref["times"]) else 0.0
+        if dt > 0.5 / ours["rate"] + 1e-9:
+            out.append(f"times differ by up to {dt:.3g} s")
+    gx, gy = np.isnan(x).any(axis=2), np.isnan(y).any(axis=2)
+    if (gx != gy).any():
+        out.append(f"gaps differ at {int((gx != gy).sum())} of {gx.size} points "
+                   f"(ours {int(gx.sum())}, reference {int(gy.sum())})")
+    ok = ~gx & ~gy
+    if ok.any():
+        mag = float(np.max(np.abs(y[ok])))
+        err = float(np.max(np.abs(x[ok] - y[ok])))
+        tol = 2.0**-22 * mag + 1e-12  # float32 precision of the file's values
+        if fmt == "bvh":
+            tol = 1e-9 + 1e-9 * mag
+        if err > tol:
+            out.append(f"values differ by up to {err:.3g} m (tolerance {tol:.2g})")
+    return out
+
+
+def run_one(root: Path, row: dict[str, str]) -> dict[str, Any]:
+    """Read one manifest row with motionreg and its references; the verdict."""
+    from motionreg.errors import MotionRegError
+    from motionreg.io import read_motion
+
+    path = root / row["file"]
+    fmt, expect = row["format"], row["expect"]
+    options = json.loads(row["read_options"]) if row["read_options"] else {}
+    res: dict[str, Any] = {"file": row["file"], "format": fmt, "expect": expect,
+                           "problems": [], "refs": {}}
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always")
+            m = read_motion(path, **options)
+        res["read_s"] = time.perf_counter() - t0
+        res["outcome"] = "read"
+        res["warnings"] = [str(w.message)[:200] for w in rec]
+    except MotionRegError as exc:
+        res["read_s"] = time.perf_counter() - t0
+        res["outcome"] = "rejected"
+        res["error"] = str(exc)[:300]
+        if str(path) not in str(exc):
+            res["problems"].append(f"the error does not name the file: {exc}")
+        if expect == "read":
+            res["problems"].append(f"a 'read' file was rejected: {exc}")
+        return res
+    except Exception as exc:  # not our error type: a bug
+        res["outcome"] = "crashed"
+        res["problems"].append(f"{type(exc).__name__} (not a MotionRegError): {exc}")
+        res["traceback"] = traceback.format_exc()[-1500:]
+        return res
+    if expect == "reject":
+        res["problems"].append("a 'reject' file was read")
+        return res
+    res["shape"] = list(m.positions.shape)
+    res["reader"] = m.metadata.get("reader", "")
+    ours = {"xyz": m.positions, "labels": list(m.markers), "rate": m.rate or 0.0,
+            "times": m.times, "first_frame": m.metadata.get("first_frame", 1),
+            "even": m.rate is not None}
+    if m.rate is None:  # uneven times: compare the mean rate
+        ours["rate"] = (m.n_frames - 1) / (m.times[-1] - m.times[0]) if m.n_frames > 1 else 0.0
+    spec = REFS_OVERRIDE.get(row["file"]) or row["refs"] or DEFAULT_REFS[fmt]
+    refs = [r.strip() for r in spec.split(",") if r.strip()]
+    agreed = 0
+    for ref_name in refs:
+        misreads = ref_name.startswith("!")
+        name = ref_name.lstrip("!")
+        try:
+            if name == "bvh":
+                ref = ref_bvh(path, options)
+            else:
+                ref = REFERENCES[name](path)
+                if name == "ezc3d":
+                    ref["reader"] = "ezc3d"
+        except Exception as exc:
+            res["refs"][ref_name] = f"reference failed: {type(exc).__name__}: {exc}"[:200]
+            continue
+        diff = compare(ours, ref, fmt)
+        res["refs"][ref_name] = diff or "agrees"
+        if misreads:
+            if not diff:
+                res["problems"].append(f"agrees with {name}, which misreads this file")
+        elif diff:
+            res["problems"].append(f"disagrees with {name}: {'; '.join(diff)}")
+        else:
+            agreed += 1
+    res["agreed"] = agreed
+    if expect == "read" and agreed == 0:
+        res["problems"].append("no reference reader confirms the reading")
+    return res
+
+
+def _worker(root: Path, limit_bytes: int, seconds: int) -> None:
+    """Fork a child per manifest row (JSON on stdin), print one JSON result line each."""
+    import ezc3d  # noqa: F401  (imported once, before the forks)
+
+    import motionreg.io.bvh
+    import motionreg.io.c3d
+    import motionreg.io.trc
+    import motionreg.io.vicon  # noqa: F401
+
+    for line in sys.stdin:
+        row = json.loads(line)
+        rfd, wfd = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            os.close(rfd)
+            try:
+                vm = int(Path("/proc/self/status").read_text().split("VmSize:")[1].split()[0])
+                limit = vm * 1024 + limit_bytes
+                resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+                signal.alarm(seconds)
+                out = json.dumps(run_one(root, row), default=str).encode()
+            except BaseException as exc:  # noqa: BLE001
+                out = json.dumps({"file": row["file"], "outcome": "crashed",
+                                  "problems": [f"{type(exc).__name__}: {exc}"]}).encode()
+            with os.fdopen(wfd, "wb") as fh:
+                fh.write(out)
+            os._exit(0)
+        os.close(wfd)
+        with os.fdopen(rfd, "rb") as fh:
+            data = fh.read()
+        _, status, usage = os.wait4(pid, 0)
+        if data:
+            res = json.loads(data)
+        else:
+            res = {"file": row["file"], "format": row["format"], "expect": row["expect"],
+                   "outcome": "killed",
+                   "problems": [f"the reading process died (status {status}: time or "
+                                f"memory limit, or a crash)"]}
+        res["maxrss_mb"] = usage.ru_maxrss / 1024
+        print(json.dumps(res, default=str), flush=True)
+
+
+if __name__ == "__main__":
+    _worker(Path(sys.argv[1]), int(float(sys.argv[2]) * 2**20), int(sys.argv[3]))
