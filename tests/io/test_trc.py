@@ -124,7 +124,6 @@ def test_frame_count_mismatch_warns(tmp_path: Path) -> None:
         ([_header()[0], *_header()[2:], *ROWS], 2, "DataRate"),  # DataRate line missing
         ([*_header(rate="fast"), *ROWS], 3, "DataRate"),
         ([*_header(rate="-5"), *ROWS], 3, "DataRate"),
-        ([*_header(names="A\t\tB"), *ROWS], 4, "column"),  # B not every third column
         ([*_header(n_markers="3"), *ROWS], 4, "NumMarkers"),
         ([*_header(coords="\t\tX1\tY1\tZ1\tX2"), *ROWS], 5, "coordinate"),
         (["Version 1", *_header()[1:], *ROWS], 1, "PathFileType"),
@@ -136,6 +135,67 @@ def test_broken_header(tmp_path: Path, lines: list[str], line: int, what: str) -
         read_motion(p)
     assert err.value.line == line
     assert f"{p}:{line}" in str(err.value)
+
+
+@pytest.mark.parametrize("names", ["A\t\tB", "A\tB", "\tA\t\tB\t"])
+def test_marker_names_not_every_third_column(tmp_path: Path, names: str) -> None:
+    """OpenSim reads the names in order, wherever the cells are (Mokka's exports)."""
+    standard = read_motion(_write(tmp_path, [*_header(), *ROWS], "std.trc"))
+    other = read_motion(_write(tmp_path, [*_header(names=names), *ROWS], "other.trc"))
+    assert other.markers == standard.markers == ("A", "B")
+    assert other.allclose(standard, atol=0)
+
+
+@pytest.mark.parametrize("name", ["osim_std_walking2_markers.trc",
+                                  "osim_subject01_synthetic_marker_data.trc",
+                                  "osim_futureOrientationInverseKinematics.trc"])
+def test_real_files_with_names_off_the_third_columns(name: str) -> None:
+    path = shared_path("io_corpus", "trc", name)
+    lines = path.read_text().splitlines()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # std_walking2: Time column vs DataRate
+        m = read_motion(path)
+    expected = [c.strip() for c in lines[3].split("\t")[2:] if c.strip()]
+    assert list(m.markers) == expected
+    assert m.n_markers == int(lines[2].split("\t")[3])
+    # the first data row, parsed by hand: marker j is in columns 3j+2 .. 3j+4
+    first = next(ln for ln in lines[5:] if ln.strip())
+    cells = [float(c) if c.strip() else np.nan for c in first.split("\t")[2:]]
+    unit = {"mm": 1e-3, "m": 1.0}[lines[2].split("\t")[4]]
+    row = np.array((cells + [np.nan] * 3 * m.n_markers)[: 3 * m.n_markers]) * unit
+    assert np.allclose(m.positions[0].ravel(), row, rtol=0, atol=1e-12, equal_nan=True)
+
+
+def test_double_tabs_in_the_header_and_datarate_times() -> None:
+    """Rajagopal's markers_walk.trc: header values separated by double tabs."""
+    m = read_motion(shared_path("io_corpus", "trc", "osim_markers_walk.trc"))
+    assert m.rate == 100.0 and m.metadata["units"] == "mm" and m.n_markers == 41
+    assert m.n_frames == 238 and m.times[0] == 0.0
+
+
+def test_rounded_time_column_gives_the_datarate(tmp_path: Path) -> None:
+    """Times rounded to 3 decimals at 119.88 Hz: the rate is DataRate, the times follow it."""
+    rate = 119.88012
+    rows = [f"{k + 1}\t{round(k / rate, 3)}\t1\t2\t3\t4\t5\t6" for k in range(50)]
+    m = read_motion(_write(tmp_path, [*_header(rate=str(rate)), *rows]))
+    assert m.rate == rate
+    assert np.allclose(m.times, np.arange(50) / rate, rtol=0, atol=1e-12)
+
+
+def test_time_column_at_another_rate_is_followed_with_a_warning(tmp_path: Path) -> None:
+    rows = [f"{k + 1}\t{k * 0.04:.2f}\t1\t2\t3\t4\t5\t6" for k in range(20)]
+    with pytest.warns(UserWarning, match=r"Time column .* disagrees with DataRate = 250"):
+        m = read_motion(_write(tmp_path, [*_header(rate="250"), *rows]))
+    assert np.allclose(m.times, np.arange(20) * 0.04)
+
+
+def test_crlf_and_e_notation(tmp_path: Path) -> None:
+    lines = [*_header(), "1\t0.00\t1E+00\t2.0e0\t3\t4\t5\t6", "2\t0.01\t7\t8\t9\t1e1\t11\t12"]
+    p = tmp_path / "crlf.trc"
+    p.write_bytes(("\r\n".join(lines) + "\r\n").encode())
+    m = read_motion(p)
+    assert np.allclose(m.positions[:, 0], [[0.001, 0.002, 0.003], [0.007, 0.008, 0.009]])
+    assert m.positions[1, 1, 0] == pytest.approx(0.010)
 
 
 def test_non_numeric_cell_names_line_and_marker(tmp_path: Path) -> None:

@@ -264,7 +264,10 @@ def _times(path: Path, data: np.ndarray, rate: float,
     if np.all(np.abs(times - from_rate) <= 0.5 / rate):
         even = not frames_ok or bool(np.all(np.diff(frames) == 1))
         return from_rate, even
-    step = float(np.median(np.diff(times))) if n > 1 else float("nan")
+    steps = np.diff(times)
+    step = float(np.median(steps))
+    if np.ptp(steps) > 0.1 * step:
+        return times, False  # uneven times (DataRate their mean rate): followed as written
     warnings.warn(
         f"{path}: the Time column (median step {step:.6g} s) disagrees with DataRate = "
         f"{rate:g} Hz; following the Time column", UserWarning, stacklevel=3)
