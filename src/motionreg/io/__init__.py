@@ -13,7 +13,8 @@ bvh       .bvh          :mod:`motionreg.io.bvh` (read only; forward kinematics)
 csv       .csv          :mod:`motionreg.io.csv` (motionreg's plain layout)
 ========  ============  ==============================================
 
-A ``.csv`` file whose first line is ``Trajectories`` is read as Vicon,
+A ``.csv`` file whose first line is ``Trajectories`` (or ``Devices``, which
+the Vicon reader refuses: no trajectories) is read as Vicon,
 otherwise as the plain layout. Lengths are converted to metres on reading
 and from metres on writing. Writers are atomic: see :func:`atomic_path`.
 """
@@ -100,7 +101,7 @@ def _sniff_csv(path: Path) -> str:
             first = fh.readline().strip().strip(",")
     except OSError:
         return "csv"
-    return "vicon" if first.lower() == "trajectories" else "csv"
+    return "vicon" if first.lower() in ("trajectories", "devices") else "csv"
 
 
 def format_for(path: str | os.PathLike[str], format: str | None = None, *, reading: bool) -> str:

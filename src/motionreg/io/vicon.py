@@ -143,6 +143,10 @@ def read(
             path=path,
         )
     first = _cells(head[0])
+    if first[0].lower() == "devices":
+        raise FileFormatError(
+            "a Vicon Nexus 'Devices' export (analog devices only, no 'Trajectories' "
+            "section): it holds no marker trajectories", path=path, line=1)
     if first[0].lower() != "trajectories" or any(first[1:]):
         raise FileFormatError(
             f"expected 'Trajectories' on line 1, found {head[0][:40]!r}", path=path, line=1
