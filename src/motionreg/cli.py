@@ -409,13 +409,68 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: plausible standing heights of a person, metres (the BVH unit check)
+_HEIGHT_RANGE_M = (0.3, 3.0)
+_BVH_UNITS = (("cm", 0.01), ("mm", 0.001), ("in", 0.0254), ("0.05644", 0.05644), ("m", 1.0))
+
+
+def _bvh_height_check(m: Any, path: str) -> None:
+    """Refuse a BVH read in metres whose figure is not person-sized; suggest a unit."""
+    import numpy as np
+
+    from .errors import FileFormatError
+
+    z = m.positions[..., 2 if m.metadata.get("z_up", True) else 1]
+    height = float(np.nanmedian(np.nanmax(z, axis=1) - np.nanmin(z, axis=1)))
+    lo, hi = _HEIGHT_RANGE_M
+    if lo <= height <= hi or not np.isfinite(height):
+        return
+    fits = [f"--length-unit {name} ({height * f:.2f} m)" for name, f in _BVH_UNITS
+            if lo <= height * f <= hi]
+    hint = ("; try " + " or ".join(fits)) if fits else ""
+    raise FileFormatError(
+        f"read in metres (BVH does not state its unit), the figure is {height:.3g} m tall, "
+        f"not a person ({lo:g}-{hi:g} m){hint} (CMU conversions: 0.05644, 1/0.45 inch); "
+        f"give --length-unit to convert anyway", path=path, field="length unit")
+
+
+def _dropped(m: Any) -> list[str]:
+    """What a conversion loses: analog channels and events (3D points only are written)."""
+    md = m.metadata
+    out = []
+    if md.get("analog_channels"):
+        out.append(f"{md['analog_channels']} analog channels ({md.get('analog_rate', 0):g} Hz)")
+    if md.get("events"):
+        out.append(f"{len(md['events'])} events")
+    return out
+
+
 def _cmd_convert(args: argparse.Namespace) -> int:
-    from .io import read_motion, write_motion
+    from .io import format_for, read_motion, write_motion
+    from .motion import Motion
 
     opts: dict[str, Any] = {}
     if args.length_unit:
         opts["length_unit"] = _parse_value(args.length_unit)  # "mm" or 0.05644 (m per unit)
+    in_format = format_for(args.input, args.from_format, reading=True)
+    skip = args.skip_frames
+    if skip < 0:
+        raise _UsageError("motionreg convert", f"--skip-frames must be >= 0, got {skip}")
+    if skip and in_format == "bvh":
+        opts["skip_frames"] = skip
     m = read_motion(args.input, args.from_format, **opts)
+    if skip and in_format != "bvh":
+        if skip >= m.n_frames:
+            raise _UsageError("motionreg convert", f"--skip-frames {skip}: the file has only "
+                                                   f"{m.n_frames} frames")
+        m = Motion(m.positions[skip:], m.markers, times=m.times[skip:],
+                   metadata={**m.metadata, "skip_frames": skip}, name=m.name)
+    if in_format == "bvh" and not args.length_unit:
+        _bvh_height_check(m, args.input)
+    lost = _dropped(m)
+    if lost:
+        print(f"motionreg convert: warning: {args.input}: not converted: {', '.join(lost)} "
+              f"(motionreg reads and writes 3D points only)", file=sys.stderr)
     wopts: dict[str, Any] = {}
     if args.units:
         wopts["units"] = args.units
@@ -424,6 +479,85 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     write_motion(m, args.output, args.to_format, **wopts)
     rate = f"{m.rate:g} Hz" if m.rate else "uneven frame times"
     print(f"wrote {args.output} ({m.n_frames} frames, {m.n_markers} markers, {rate})")
+    return 0
+
+
+def _info(m: Any, path: str, fmt: str) -> dict[str, Any]:
+    """What ``motionreg info`` shows, as plain JSON-able values."""
+    import numpy as np
+
+    md = m.metadata
+    gaps = np.isnan(m.positions).any(axis=2)
+    per_marker = {name: int(g) for name, g in zip(m.markers, gaps.sum(axis=0), strict=True)}
+    keep = ("units", "first_frame", "processor", "reader", "reader_notes", "length_unit",
+            "DataRate", "NumFrames", "skip_frames")
+    return {
+        "file": path,
+        "format": fmt,
+        "frames": m.n_frames,
+        "rate_hz": m.rate,
+        "start_s": float(m.times[0]) if m.n_frames else None,
+        "duration_s": float(m.duration) if m.n_frames else 0.0,
+        "markers": list(m.markers),
+        "gap_frames_per_marker": per_marker,
+        "gap_fraction": float(gaps.mean()) if gaps.size else 0.0,
+        "analog_channels": int(md.get("analog_channels", 0) or 0),
+        "analog_rate_hz": float(md.get("analog_rate", 0.0) or 0.0),
+        "analog_labels": list(md.get("analog_labels", [])),
+        "events": list(md.get("events", [])),
+        **{k: md[k] for k in keep if k in md},
+    }
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    import json
+
+    from .io import format_for, read_motion
+
+    opts: dict[str, Any] = {}
+    if args.length_unit:
+        opts["length_unit"] = _parse_value(args.length_unit)
+    fmt = format_for(args.file, args.from_format, reading=True)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        m = read_motion(args.file, args.from_format, **opts)
+    info = _info(m, args.file, fmt)
+    info["warnings"] = [str(w.message) for w in rec]
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+        return 0
+    rate = f"{m.rate:g} Hz" if m.rate else "uneven frame times"
+    lines = [
+        f"{args.file}  ({fmt}{', read by ' + info['reader'] if 'reader' in info else ''})",
+        f"  frames    {m.n_frames} at {rate}, {info['duration_s']:.3f} s from "
+        f"t = {info['start_s'] or 0.0:.4g} s",
+        f"  markers   {m.n_markers}, units in file: {info.get('units', 'n/a')}",
+    ]
+    gappy = sorted(((g, n) for n, g in info["gap_frames_per_marker"].items() if g),
+                   reverse=True)
+    if gappy:
+        shown = ", ".join(f"{n} {g}" for g, n in gappy[:8])
+        more = f" (+{len(gappy) - 8} more)" if len(gappy) > 8 else ""
+        lines.append(f"  gaps      {info['gap_fraction']:.1%} of points; frames missing: "
+                     f"{shown}{more}")
+    else:
+        lines.append("  gaps      none")
+    names = ", ".join(m.markers[:12]) + (f", ... ({m.n_markers - 12} more)"
+                                         if m.n_markers > 12 else "")
+    lines.append(f"  names     {names}")
+    if info["analog_channels"]:
+        lines.append(f"  analog    {info['analog_channels']} channels at "
+                     f"{info['analog_rate_hz']:g} Hz (not read)")
+    if info["events"]:
+        ev = ", ".join(f"{e['context']} {e['label']} {e['time']:.3f} s".strip()
+                       for e in info["events"][:6])
+        lines.append(f"  events    {len(info['events'])}: {ev}"
+                     + (" ..." if len(info["events"]) > 6 else ""))
+    for note in info.get("reader_notes", [])[:3]:
+        lines.append(f"  note      {note}")
+    for w in info["warnings"][:3]:
+        lines.append(f"  warning   {' '.join(w.split())}")
+    print("\n".join(lines))
     return 0
 
 
@@ -677,7 +811,21 @@ def _parser() -> _Parser:
     p.add_argument("--units", default=None, help="length unit written (c3d/trc; e.g. mm)")
     p.add_argument("--rate", type=float, default=None,
                    help="frame rate to write (for motions with uneven frame times)")
+    p.add_argument("--skip-frames", type=int, default=0, metavar="N",
+                   help="drop the first N frames (BVH converters add a T-pose frame)")
     p.set_defaults(handler=_cmd_convert)
+
+    p = command("info", "Show what a motion file holds: frames, rate, markers, gaps, "
+                "analog channels, events.",
+                "motionreg info trial.c3d\n  motionreg info 01_01.bvh --length-unit 0.05644 "
+                "--json")
+    p.add_argument("file", metavar="FILE", help="motion file")
+    p.add_argument("--from", dest="from_format", default=None,
+                   help="input format (default: from the extension)")
+    p.add_argument("--length-unit", default=None,
+                   help="length unit where the file does not say (BVH)")
+    p.add_argument("--json", action="store_true", help="print JSON and nothing else")
+    p.set_defaults(handler=_cmd_info)
 
     p = command("view", "Write motion files into one interactive HTML stick-figure viewer.",
                 "motionreg view predicted.trc observed.c3d -o compare.html --links auto")
