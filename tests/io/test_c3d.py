@@ -292,3 +292,21 @@ def test_module_read_accepts_units_override(tmp_path: Path) -> None:
     write_motion(m, out, units="m")
     back = c3d_io.read(out, units="mm")  # the file says m; the caller insists on mm
     assert np.allclose(back.positions, m.positions / 1000.0, atol=ATOL, equal_nan=True)
+
+
+def test_our_c3d_read_by_the_c3d_package(tmp_path: Path) -> None:
+    """The pure-Python `c3d` package reads our files: labels, rate, points, gaps."""
+    c3d_pkg = pytest.importorskip("c3d")
+    m = _random_motion(np.random.default_rng(9), rate=120.0, start_time=0.25)
+    out = tmp_path / "ours.c3d"
+    write_motion(m, out, units="mm")
+    with open(out, "rb") as fh:
+        r = c3d_pkg.Reader(fh)
+        frames = np.stack([p.copy() for _, p, _ in r.read_frames()])
+        assert [s.strip() for s in r.point_labels] == list(m.markers)
+        assert float(r.point_rate) == pytest.approx(120.0)
+        assert int(r.first_frame) == 1 + round(0.25 * 120.0)
+    xyz = frames[:, :, :3].astype(np.float64) / 1000.0
+    gaps = frames[:, :, 3] < 0
+    assert np.array_equal(gaps, np.isnan(m.positions).any(axis=2))
+    assert np.allclose(xyz[~gaps], m.positions[~gaps], rtol=0, atol=ATOL)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -219,3 +220,47 @@ def test_unknown_unit(tmp_path: Path) -> None:
     lines[2] = lines[2].replace("mm", "parsec")
     with pytest.raises(FileFormatError, match="unknown length unit"):
         read_motion(_write(tmp_path, [*lines, *ROWS]))
+
+
+def _read_with_opensim(path: Path, n_markers: int) -> tuple[Any, np.ndarray]:
+    opensim = pytest.importorskip("opensim")
+    table = opensim.TimeSeriesTableVec3(str(path))
+    rows = [table.getRowAtIndex(i) for i in range(table.getNumRows())]
+    xyz = np.array([[[row[j][0], row[j][1], row[j][2]] for j in range(n_markers)]
+                    for row in rows])
+    return table, xyz
+
+
+def test_our_trc_read_by_opensim(tmp_path: Path) -> None:
+    """OpenSim's own TRCFileAdapter (the opensim package) reads what we write."""
+    pytest.importorskip("opensim")
+    m = _motion(np.random.default_rng(8))
+    pos = m.positions.copy()
+    pos[:, -1] = np.nan_to_num(pos[:, -1], nan=0.25)  # no gap at the end of a row (below)
+    m = Motion(pos, m.markers, rate=120.0, start_time=0.5)
+    out = tmp_path / "ours.trc"
+    write_motion(m, out, units="mm")
+    table, xyz = _read_with_opensim(out, m.n_markers)
+    assert list(table.getColumnLabels()) == list(m.markers)
+    assert float(table.getTableMetaDataAsString("DataRate")) == pytest.approx(120.0)
+    assert table.getTableMetaDataAsString("Units") == "mm"
+    assert np.allclose(np.array(table.getIndependentColumn()), m.times, rtol=0, atol=1e-9)
+    xyz /= 1000.0
+    assert np.isnan(m.positions).any()
+    assert np.array_equal(np.isnan(xyz), np.isnan(m.positions))
+    # 10 significant digits of mm: 1e-9 m for |x| < 10 m
+    assert np.allclose(xyz, m.positions, rtol=0, atol=1e-8, equal_nan=True)
+
+
+@pytest.mark.xfail(strict=True, reason="our writer leaves gaps as empty cells; OpenSim 4.6 "
+                   "drops the empty cells that end a row and refuses the file (the writer "
+                   "should write NaN, as OpenSim does: issue 13's NaN handling)")
+def test_our_trc_with_a_gap_ending_a_row_read_by_opensim(tmp_path: Path) -> None:
+    pytest.importorskip("opensim")
+    pos = np.ones((3, 2, 3))
+    pos[1, 1] = np.nan
+    m = Motion(pos, ["A", "B"], rate=100.0)
+    out = tmp_path / "gap.trc"
+    write_motion(m, out)
+    _, xyz = _read_with_opensim(out, 2)
+    assert np.isnan(xyz[1, 1]).all()
