@@ -386,7 +386,7 @@ def _worker(root: Path, limit_bytes: int, seconds: int) -> None:
                 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
                 signal.alarm(seconds)
                 out = json.dumps(run_one(root, row), default=str).encode()
-            except BaseException as exc:  # noqa: BLE001
+            except BaseException as exc:
                 out = json.dumps({"file": row["file"], "outcome": "crashed",
                                   "problems": [f"{type(exc).__name__}: {exc}"]}).encode()
             with os.fdopen(wfd, "wb") as fh:

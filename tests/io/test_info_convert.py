@@ -64,7 +64,8 @@ def test_convert_skip_frames(tmp_path: Path) -> None:
     assert main(["convert", str(src), str(tmp_path / "x.trc"), "--skip-frames", "25"]) == 2
 
 
-def test_bvh_in_inches_refused_in_metres(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bvh_in_inches_refused_in_metres(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
     """CMU 01_01 read in metres is 24 m tall: refused, with the CMU unit suggested."""
     path = shared_path("io_corpus", "bvh", "fairmotion_01_01.bvh")
     out = tmp_path / "o.trc"
