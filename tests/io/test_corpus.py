@@ -104,6 +104,8 @@ def test_memory_and_time_limits_hold(results: dict[str, dict[str, Any]]) -> None
     worst = max(rows.values(), key=lambda r: r.get("maxrss_mb", 0))
     killed = [k for k, r in rows.items() if r["outcome"] in ("killed", "crashed")]
     assert not killed, killed
+    print(f"\nlargest resident set of a reading process: {worst['maxrss_mb']:.0f} MB "
+          f"({worst['file']}, the worker's own imports included)")
     assert worst["maxrss_mb"] < MEMORY_MB, worst
 
 

@@ -6,7 +6,7 @@ extension unless ``format`` is given. Formats (one module each):
 ========  ============  ==============================================
 format    extensions    module
 ========  ============  ==============================================
-c3d       .c3d          :mod:`motionreg.io.c3d` (through ezc3d)
+c3d       .c3d          :mod:`motionreg.io.c3d` (ezc3d, or our own parser)
 trc       .trc          :mod:`motionreg.io.trc` (OpenSim / Motion Analysis)
 vicon     .csv          :mod:`motionreg.io.vicon` (Nexus "Trajectories" export)
 bvh       .bvh          :mod:`motionreg.io.bvh` (read only; forward kinematics)

@@ -14,12 +14,18 @@ in the wild and are read too, the separator being sniffed from line 1)::
 Reading
     Line 2 names the values of line 3; ``DataRate`` (Hz) and ``Units``
     (``mm``, ``m``, ``cm``, ``in``) are required and lengths are converted to
-    metres. ``NumMarkers``, when present, must equal the number of markers of
-    line 4. Line 4 holds ``Frame#``, ``Time`` and each marker name followed by
-    two empty cells; line 5 the coordinate labels (three per marker). Every
+    metres (empty cells of lines 2-3 are skipped: some writers use double
+    tabs). ``NumMarkers``, when present, must equal the number of markers of
+    line 4. Line 4 holds ``Frame#``, ``Time`` and the marker names, taken in
+    order as OpenSim does (normally each followed by two empty cells; Mokka
+    exports shift them by a column); line 5 the coordinate labels (three per
+    marker). Every
     later non-blank line is a frame: frame number, time in seconds, then
     ``X Y Z`` per marker; an empty (or missing trailing) cell is a gap (NaN).
-    Frame times come from the ``Time`` column (from the frame numbers and
+    The rate is ``DataRate``: frame times are the first row's time plus the
+    frame numbers over ``DataRate`` whenever the (usually rounded) ``Time``
+    column agrees with that to within half a frame; a ``Time`` column at
+    another rate is followed, with a warning (from the frame numbers and
     ``DataRate`` if that column is empty). When ``NumFrames`` disagrees with
     the number of data rows, a :class:`UserWarning` gives both numbers and
     the rows are kept as found.
@@ -238,8 +244,10 @@ def _times(path: Path, data: np.ndarray, rate: float,
     The rate is the header's ``DataRate`` and the times follow it, from the
     first row's time and the frame numbers (the Time column is usually
     rounded), as long as the Time column agrees with that to within half a
-    frame. A Time column that disagrees (e.g. an export of every 10th frame
-    that kept the original DataRate) is followed instead, with a warning.
+    frame. Uneven times whose mean rate is DataRate (as motionreg writes
+    them) are kept as written. A Time column that disagrees otherwise (e.g.
+    an export of every 10th frame that kept the original DataRate) is
+    followed, with a warning.
     """
     times = data[:, 1]
     frames = data[:, 0]
@@ -264,10 +272,10 @@ def _times(path: Path, data: np.ndarray, rate: float,
     if np.all(np.abs(times - from_rate) <= 0.5 / rate):
         even = not frames_ok or bool(np.all(np.diff(frames) == 1))
         return from_rate, even
-    steps = np.diff(times)
-    step = float(np.median(steps))
-    if np.ptp(steps) > 0.1 * step:
-        return times, False  # uneven times (DataRate their mean rate): followed as written
+    step = float(np.median(np.diff(times)))
+    mean_rate = (n - 1) / float(times[-1] - times[0])
+    if math.isclose(mean_rate, rate, rel_tol=1e-6):
+        return times, False  # uneven times, DataRate their mean rate: followed as written
     warnings.warn(
         f"{path}: the Time column (median step {step:.6g} s) disagrees with DataRate = "
         f"{rate:g} Hz; following the Time column", UserWarning, stacklevel=3)
