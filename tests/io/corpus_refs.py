@@ -362,7 +362,25 @@ def run_one(root: Path, row: dict[str, str]) -> dict[str, Any]:
     res["agreed"] = agreed
     if expect == "read" and agreed == 0:
         res["problems"].append("no reference reader confirms the reading")
+    if agreed == 0:  # an 'either' file no reference reads: at least physically plausible
+        res["plausibility"] = plausible(m.positions, ours["rate"])
+        if res["plausibility"] != "plausible":
+            res["problems"].append(f"unconfirmed and implausible: {res['plausibility']}")
     return res
+
+
+def plausible(xyz: np.ndarray, rate: float) -> str:
+    """A motion-capture recording: coordinates within 20 m, markers slower than 15 m/s."""
+    if not np.isfinite(xyz).any():
+        return "no finite point"
+    extent = float(np.nanmax(np.abs(xyz)))
+    speed = np.linalg.norm(np.diff(xyz, axis=0), axis=2) * rate
+    p99 = float(np.nanpercentile(speed, 99)) if np.isfinite(speed).any() else 0.0
+    if extent > 20.0:
+        return f"coordinates up to {extent:.3g} m"
+    if p99 > 15.0:
+        return f"99th percentile marker speed {p99:.3g} m/s"
+    return "plausible"
 
 
 def _worker(root: Path, limit_bytes: int, seconds: int) -> None:

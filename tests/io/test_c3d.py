@@ -7,6 +7,7 @@ import os
 import struct
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -300,7 +301,8 @@ def test_our_c3d_read_by_the_c3d_package(tmp_path: Path) -> None:
     m = _random_motion(np.random.default_rng(9), rate=120.0, start_time=0.25)
     out = tmp_path / "ours.c3d"
     write_motion(m, out, units="mm")
-    with open(out, "rb") as fh:
+    with open(out, "rb") as fh, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="No analog data")  # we write none
         r = c3d_pkg.Reader(fh)
         frames = np.stack([p.copy() for _, p, _ in r.read_frames()])
         assert [s.strip() for s in r.point_labels] == list(m.markers)
@@ -310,3 +312,51 @@ def test_our_c3d_read_by_the_c3d_package(tmp_path: Path) -> None:
     gaps = frames[:, :, 3] < 0
     assert np.array_equal(gaps, np.isnan(m.positions).any(axis=2))
     assert np.allclose(xyz[~gaps], m.positions[~gaps], rtol=0, atol=ATOL)
+
+
+# ------------------------------------------------ real files of every processor format
+def _corpus(name: str) -> Path:
+    return shared_path("io_corpus", "c3d", name)
+
+
+@pytest.mark.parametrize(("stems", "atol"), [
+    # C3D.ORG Sample01: one trial in Intel, DEC and MIPS, integer and float
+    (["s01_Eb015pi", "s01_Eb015pr", "s01_Eb015si", "s01_Eb015sr", "s01_Eb015vi",
+      "s01_Eb015vr"], ATOL),
+    # Sample02: the integer files were made with another scale (0.3 mm apart)
+    (["s02_pc_real", "s02_pc_int", "s02_dec_int", "s02_dec_real", "s02_sgi_int",
+      "s02_sgi_real"], 5e-4),
+])
+def test_intel_dec_and_mips_versions_of_a_trial_agree(stems: list[str], atol: float) -> None:
+    """MIPS (which ezc3d refuses) and DEC decoding checked against the Intel file."""
+    motions = [read_motion(_corpus(f"{s}.c3d")) for s in stems]
+    ref = motions[0]
+    assert {m.metadata["processor"] for m in motions} == {"intel", "dec", "mips"}
+    for s, m in zip(stems, motions, strict=True):
+        assert m.markers == ref.markers and m.rate == ref.rate == 50.0, s
+        assert m.metadata["first_frame"] == ref.metadata["first_frame"]
+        assert np.array_equal(np.isnan(m.positions), np.isnan(ref.positions)), s
+        assert np.allclose(m.positions, ref.positions, rtol=0, atol=atol, equal_nan=True), s
+    mips = [m for m in motions if m.metadata["processor"] == "mips"]
+    assert mips and all(m.metadata["reader"] == "motionreg" for m in mips)
+
+
+def test_no_point_rate_uses_the_header_rate() -> None:
+    m = read_motion(_corpus("s00_arthuman-sample.c3d"))
+    assert m.rate == pytest.approx(60.0033, abs=1e-4)  # the header's float rate
+    assert m.n_frames == 4007 and m.metadata["units"] == "cm"
+
+
+def test_file_ending_on_a_frame_boundary_before_the_declared_frames() -> None:
+    """NDI Optotrak: header and POINT:FRAMES say 1149 frames, the file holds 29 whole ones."""
+    with pytest.warns(UserWarning, match=r"1149 frames declared, the file holds 29"):
+        m = read_motion(_corpus("ezc3d_Optotrak.c3d"))
+    ref = ezc3d.c3d(str(_corpus("ezc3d_Optotrak.c3d")))["data"]["points"]
+    assert m.n_frames == ref.shape[2] == 29
+
+
+def test_analog_only_file_is_refused_clearly() -> None:
+    path = _corpus("ezc3d_Kistler.c3d")
+    with pytest.raises(FileFormatError, match="no 3D points.*analog-only") as err:
+        read_motion(path)
+    assert str(path) in str(err.value) and "corrupt" not in str(err.value)

@@ -96,16 +96,28 @@ def test_every_file_as_the_manifest_says(corpus: Path,
         problems += [f"{r['file']} ({r['expect']}): {p}" for p in res["problems"]]
     summary = {f: dict(c) for f, c in sorted(counts.items())}
     print(f"\nio_corpus outcomes per format: {summary}")
+    agree: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
+    for r in rows:
+        res = results.get(r["file"], {})
+        for ref, verdict in res.get("refs", {}).items():
+            kind = ("agrees" if verdict == "agrees" else "failed to read"
+                    if isinstance(verdict, str) else "differs")
+            agree[f"{r['format']}:{ref}"][kind] += 1
+        if res.get("outcome") == "read" and not res.get("agreed"):
+            agree[f"{r['format']}:unconfirmed"][res.get("plausibility", "?")] += 1
+    print(f"reference verdicts on the files read: "
+          f"{ {k: dict(v) for k, v in sorted(agree.items())} }")
     assert not problems, "\n".join(problems)
 
 
 def test_memory_and_time_limits_hold(results: dict[str, dict[str, Any]]) -> None:
     rows = {k: v for k, v in results.items() if not k.startswith("__")}
     worst = max(rows.values(), key=lambda r: r.get("maxrss_mb", 0))
+    least = min(r.get("maxrss_mb", 0) for r in rows.values())
     killed = [k for k, r in rows.items() if r["outcome"] in ("killed", "crashed")]
     assert not killed, killed
     print(f"\nlargest resident set of a reading process: {worst['maxrss_mb']:.0f} MB "
-          f"({worst['file']}, the worker's own imports included)")
+          f"({worst['file']}; the smallest, about the worker's own imports: {least:.0f} MB)")
     assert worst["maxrss_mb"] < MEMORY_MB, worst
 
 

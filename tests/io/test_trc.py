@@ -178,14 +178,17 @@ def test_rounded_time_column_gives_the_datarate(tmp_path: Path) -> None:
     """Times rounded to 3 decimals at 119.88 Hz: the rate is DataRate, the times follow it."""
     rate = 119.88012
     rows = [f"{k + 1}\t{round(k / rate, 3)}\t1\t2\t3\t4\t5\t6" for k in range(50)]
-    m = read_motion(_write(tmp_path, [*_header(rate=str(rate)), *rows]))
+    with pytest.warns(UserWarning, match="NumFrames = 2 but 50"):
+        m = read_motion(_write(tmp_path, [*_header(rate=str(rate)), *rows]))
     assert m.rate == rate
     assert np.allclose(m.times, np.arange(50) / rate, rtol=0, atol=1e-12)
 
 
 def test_time_column_at_another_rate_is_followed_with_a_warning(tmp_path: Path) -> None:
     rows = [f"{k + 1}\t{k * 0.04:.2f}\t1\t2\t3\t4\t5\t6" for k in range(20)]
-    with pytest.warns(UserWarning, match=r"Time column .* disagrees with DataRate = 250"):
+    with pytest.warns(UserWarning, match=r"Time column .* disagrees with DataRate = 250"), \
+            warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*NumFrames")
         m = read_motion(_write(tmp_path, [*_header(rate="250"), *rows]))
     assert np.allclose(m.times, np.arange(20) * 0.04)
 
