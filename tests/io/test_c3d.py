@@ -357,6 +357,6 @@ def test_file_ending_on_a_frame_boundary_before_the_declared_frames() -> None:
 
 def test_analog_only_file_is_refused_clearly() -> None:
     path = _corpus("ezc3d_Kistler.c3d")
-    with pytest.raises(FileFormatError, match="no 3D points.*analog-only") as err:
+    with pytest.raises(FileFormatError, match=r"no 3D points.*analog-only") as err:
         read_motion(path)
     assert str(path) in str(err.value) and "corrupt" not in str(err.value)

@@ -54,8 +54,12 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         raise FileFormatError("no header row found (expected 'time,M.x,M.y,M.z,...')", path=path)
     header = [h.strip() for h in lines[header_line].split(",")]
     if not header or header[0].lower() not in ("time", "time_s"):
+        numeric = bool(header) and header[0].replace(".", "", 1).lstrip("-").isdigit()
+        hint = (": the file starts with numbers, no header line (a motionreg CSV starts "
+                "'time,M.x,M.y,M.z,...', a Vicon Nexus export with 'Trajectories' and "
+                "4 more header lines)") if numeric else ""
         raise FileFormatError(
-            f"first column must be 'time', found {header[0] if header else ''!r}",
+            f"first column must be 'time', found {header[0] if header else ''!r}{hint}",
             path=path,
             line=header_line + 1,
         )
