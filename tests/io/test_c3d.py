@@ -360,3 +360,31 @@ def test_analog_only_file_is_refused_clearly() -> None:
     with pytest.raises(FileFormatError, match=r"no 3D points.*analog-only") as err:
         read_motion(path)
     assert str(path) in str(err.value) and "corrupt" not in str(err.value)
+
+
+def test_description_over_127_bytes_kept_from_ezc3d(tmp_path: Path) -> None:
+    """BKIN's SESSION description is 163 bytes: ezc3d reads the signed length byte as
+    negative and allocates >12 GB. Our parser reads the file; shortened to 127 bytes
+    (chain kept consistent), the same file goes to ezc3d and gives the same points."""
+    src = _corpus("s22_BKINtechnologies.c3d").read_bytes()
+    m = read_motion(_corpus("s22_BKINtechnologies.c3d"))
+    assert m.metadata["reader"] == "motionreg"
+    assert any("longer than 127" in n for n in m.metadata["reader_notes"])
+    i = _find_param(src, b"SESSION", group=b"EXPERIMENT")
+    off_at = i + 2 + 7
+    desc_at = off_at + 2 + 3 + 4  # type, ndims, one dim; two int16 values
+    assert src[desc_at] == 163 and struct.unpack("<h", src[off_at:off_at + 2])[0] == 173
+    fixed = bytearray(src)
+    fixed[desc_at] = 127
+    fixed[off_at:off_at + 2] = struct.pack("<h", 173 - 36)
+    del fixed[desc_at + 1 + 127 : desc_at + 1 + 163]
+    data_at = (struct.unpack("<H", src[16:18])[0] - 1) * 512
+    fixed[data_at - 36 : data_at - 36] = bytes(36)  # the data stay where they were
+    path = tmp_path / "bkin_fixed.c3d"
+    path.write_bytes(bytes(fixed))
+    result = _read_in_subprocess([path])  # in a child, in case ezc3d misbehaves after all
+    assert result[str(path)].startswith("read:")
+    back = read_motion(path)
+    assert back.metadata["reader"] == "ezc3d"
+    assert back.markers == m.markers and back.rate == m.rate == 1000.0
+    assert np.array_equal(back.positions, m.positions, equal_nan=True)

@@ -218,6 +218,7 @@ def _walk(raw: RawC3D, section: bytes) -> None:
     path, end = raw.path, raw.end
     declared = raw.param_blocks * BLOCK
     pending: list[tuple[int, str, Param]] = []
+    long_desc: list[str] = []
     pos, n = 4, len(section)
     furthest = 0
     while pos + 2 <= n:
@@ -243,6 +244,8 @@ def _walk(raw: RawC3D, section: bytes) -> None:
             if p + 1 > n:
                 raise fail(path, f"group {name!r} runs past the parameter section", "parameters")
             content_end = p + 1 + section[p]
+            if section[p] > 127:
+                long_desc.append(name)
             if -gid in raw.groups:
                 raw.deviations.append(f"group id {-gid} defined twice")
             else:
@@ -268,6 +271,8 @@ def _walk(raw: RawC3D, section: bytes) -> None:
                                  f"parameter section ({n} bytes up to the data)", "parameters")
             pending.append((gid, name, Param(dtype, dims, section[p : p + n_bytes])))
             content_end = p + n_bytes + (1 + section[p + n_bytes] if p + n_bytes < n else 0)
+            if p + n_bytes < n and section[p + n_bytes] > 127:
+                long_desc.append(name)
         else:
             raise fail(path, f"parameter entry {name!r} at byte {pos} has group id 0: the "
                              f"parameter section is corrupt", "parameters")
@@ -283,6 +288,11 @@ def _walk(raw: RawC3D, section: bytes) -> None:
             # the description overlaps the next entry: only the description is lost
             raw.deviations.append(f"parameter entry {name!r} overlaps the next one")
         pos = nxt
+    if long_desc:
+        # the format's description length is a signed byte (0-127); ezc3d 1.x reads a
+        # longer one as negative and tries to allocate many GB (C3D.ORG BKIN sample)
+        raw.deviations.append(f"{len(long_desc)} descriptions longer than 127 bytes "
+                              f"(e.g. {long_desc[0]})")
     if furthest > declared:
         raw.deviations.append(
             f"the parameters fill {furthest} bytes, more than the {raw.param_blocks} blocks "

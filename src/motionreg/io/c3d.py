@@ -19,7 +19,8 @@ Reading
     the layouts other readers tolerate but ezc3d refuses, crashes on or
     misreads: MIPS (SGI) files, no ``POINT:SCALE`` or ``POINT:RATE``,
     parameters of undefined groups or overrunning the declared parameter
-    blocks, a data start inside the declared parameter blocks, a
+    blocks, descriptions longer than 127 bytes (ezc3d reads the length as a
+    signed byte and tries to allocate >12 GB), a data start inside the declared parameter blocks, a
     ``POINT:FRAMES`` or an analog sample count that the file size
     contradicts, ... Our parser reads the header and the parameters first,
     so ezc3d never sees a file it would crash or hang on; if ezc3d fails or
@@ -342,11 +343,6 @@ def _unique_labels(labels: list[str], n_points: int, path: Path) -> list[str]:
     return out
 
 
-#: Writers whose files make ezc3d (1.5-1.7) allocate >12 GB, then fail, after tens of
-#: seconds (measured on the C3D.ORG BKIN sample: the parameter section is valid and
-#: py-c3d and our parser read it); MANUFACTURER:SOFTWARE_VERSION prefixes.
-_EZC3D_BAD_WRITERS = ("Dexterit-E",)
-
 _UNIT_ALIASES = {"mete": "m", "meter": "m", "meters": "m", "metre": "m", "metres": "m",
                  "mill": "mm", "cent": "cm", "inch": "in"}
 
@@ -452,10 +448,6 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
                           UserWarning, stacklevel=2)
     if raw.processor == "mips":
         reasons.append("MIPS (SGI) number format, which ezc3d does not read")
-    software = " ".join(raw.strings("MANUFACTURER", "SOFTWARE_VERSION") or [])
-    if software.startswith(_EZC3D_BAD_WRITERS):
-        reasons.append(f"written by {software}, whose parameter section ezc3d 1.x cannot "
-                       f"read (it allocates many GB, then fails)")
     if not reasons:
         try:
             _check_structure(path)  # what ezc3d needs not to crash or hang
