@@ -182,8 +182,56 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         raise FileFormatError("no data rows after the header", path=path, line=6)
     body = "\n".join(lines[i] for i in data_idx)
     max_cells = max(lines[i].count(delim) for i in data_idx) + 1
+    data = _fast_numbers(body, delim, max(max_cells, width), width)
+    if data is None:  # a text cell or a value past the last column: find it and say where
+        data = _slow_numbers(path, body, delim, max(max_cells, width), width, markers,
+                             data_idx)
+    n_rows = data.shape[0]
+    num_frames = header.get("NumFrames")
+    if isinstance(num_frames, int) and num_frames != n_rows:
+        warnings.warn(
+            f"{path}: the header (line 3) says NumFrames = {num_frames} but {n_rows} data "
+            f"rows follow; keeping the {n_rows} rows found",
+            UserWarning, stacklevel=2,
+        )
+    times, even = _times(path, data, rate, [i + 1 for i in data_idx])
+    positions = data[:, 2:].reshape(n_rows, n_markers, 3) * scale
+    positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
+    metadata = {"source": str(path), "format": "trc", "units": unit, **header}
+    try:
+        if even:
+            return Motion(positions, markers, rate=rate, start_time=float(times[0]),
+                          metadata=metadata, name=path.stem)
+        return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
+    except ValueError as exc:  # e.g. repeated marker names
+        raise FileFormatError(str(exc), path=path, line=4) from None
+
+
+_NA_CELLS = ["", "nan", "NaN", "NAN", "-nan", "-NaN"]
+
+
+def _fast_numbers(body: str, delim: str, n_cols: int, width: int) -> np.ndarray | None:
+    """The data rows as floats in one pass (empty and NaN cells NaN), or ``None``."""
+    try:
+        table = pd.read_csv(
+            _io.StringIO(body), sep=delim, header=None, names=range(n_cols),
+            dtype=np.float64, keep_default_na=False, na_values=_NA_CELLS,
+            skipinitialspace=True, engine="c", quoting=3,
+        )
+    except (ValueError, TypeError):
+        return None
+    data = table.to_numpy(dtype=np.float64)
+    if data.shape[1] > width and not np.all(np.isnan(data[:, width:])):
+        return None
+    return np.ascontiguousarray(data[:, :width])
+
+
+def _slow_numbers(path: Path, body: str, delim: str, n_cols: int, width: int,
+                  markers: list[str], data_idx: list[int]) -> np.ndarray:
+    """Cell by cell, raising a FileFormatError at the first cell that is not a number."""
+    n_markers = len(markers)
     table = pd.read_csv(
-        _io.StringIO(body), sep=delim, header=None, names=range(max(max_cells, width)),
+        _io.StringIO(body), sep=delim, header=None, names=range(n_cols),
         dtype=str, keep_default_na=False, na_filter=False, engine="c", quoting=3,
     )
     cells = table.to_numpy(dtype=object)
@@ -215,26 +263,7 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"expected a number, found {cells[r, c]!r}",
             path=path, line=data_idx[r] + 1, field=f"marker {where}" if c >= 2 else where,
         )
-    data = numbers.reshape(cells.shape)
-    n_rows = data.shape[0]
-    num_frames = header.get("NumFrames")
-    if isinstance(num_frames, int) and num_frames != n_rows:
-        warnings.warn(
-            f"{path}: the header (line 3) says NumFrames = {num_frames} but {n_rows} data "
-            f"rows follow; keeping the {n_rows} rows found",
-            UserWarning, stacklevel=2,
-        )
-    times, even = _times(path, data, rate, [i + 1 for i in data_idx])
-    positions = data[:, 2:].reshape(n_rows, n_markers, 3) * scale
-    positions[~np.all(np.isfinite(positions), axis=2)] = np.nan
-    metadata = {"source": str(path), "format": "trc", "units": unit, **header}
-    try:
-        if even:
-            return Motion(positions, markers, rate=rate, start_time=float(times[0]),
-                          metadata=metadata, name=path.stem)
-        return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
-    except ValueError as exc:  # e.g. repeated marker names
-        raise FileFormatError(str(exc), path=path, line=4) from None
+    return numbers.reshape(cells.shape)
 
 
 def _times(path: Path, data: np.ndarray, rate: float,
