@@ -71,7 +71,11 @@ def test_inf_and_nan_are_one_kind_of_gap(tmp_path: Path, fmt: str, value: str) -
     assert gap[1].any() and not gap[0].any() and not gap[2].any()
     assert np.isnan(m.positions[gap]).all()  # a gap is NaN in x, y and z
     mine = [w for w in caught if "nan or inf" in str(w.message)]
-    assert len(mine) == 1 and "1 cell" in str(mine[0].message)
+    if fmt == "trc" and value == "nan":
+        # NaN is TRC's gap word (OpenSim writes gaps so, and so do we): no warning
+        assert not mine
+    else:
+        assert len(mine) == 1 and "1 cell" in str(mine[0].message)
 
 
 @pytest.mark.parametrize("fmt", ["trc", "vicon", "bvh"])

@@ -7,6 +7,7 @@ import os
 import struct
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -177,7 +178,8 @@ def _corruptions(src: bytes) -> dict[str, bytes]:
 
 
 _READER = """
-import json, sys, warnings
+import hashlib, json, sys, warnings
+import numpy as np
 from pathlib import Path
 from motionreg.errors import FileFormatError
 from motionreg.io import c3d
@@ -185,8 +187,10 @@ warnings.simplefilter("ignore")
 result = {}
 for name in sys.argv[1:]:
     try:
-        c3d.read(Path(name))
-        result[name] = "read"
+        m = c3d.read(Path(name))
+        digest = hashlib.sha256(np.nan_to_num(m.positions, nan=-9.0).astype(np.float32)
+                                .tobytes() + repr(m.markers).encode()).hexdigest()[:16]
+        result[name] = "read:" + digest
     except FileFormatError as exc:
         result[name] = "FileFormatError" if name in str(exc) else "unnamed: " + str(exc)
     except Exception as exc:
@@ -205,9 +209,16 @@ def _read_in_subprocess(paths: list[Path]) -> dict[str, str]:
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
+#: garbles that leave the points intact and that other readers tolerate: a clean error,
+#: or a read giving exactly the points of the intact file
+_TOLERABLE = ("description", "rotation_ratio", "frames")
+
+
 def _check_corruptions(tmp_path: Path, src: bytes, tag: str, n_random: int,
                        extra: dict[str, bytes] | None = None) -> None:
-    files: list[Path] = []
+    intact = tmp_path / f"{tag}_intact.c3d"
+    intact.write_bytes(src)
+    files: list[Path] = [intact]
     for name, data in {**_corruptions(src), **(extra or {})}.items():
         p = tmp_path / f"{tag}_{name}.c3d"
         p.write_bytes(data)
@@ -223,10 +234,14 @@ def _check_corruptions(tmp_path: Path, src: bytes, tag: str, n_random: int,
         p.write_bytes(bytes(data))
         random_files.append(p)
     result = _read_in_subprocess(files + random_files)
-    for p in files:
-        assert result[str(p)] == "FileFormatError", (p.name, result[str(p)])
+    original = result.pop(str(intact))
+    assert original.startswith("read:")
+    for p in files[1:]:
+        tolerable = p.stem.removeprefix(f"{tag}_") in _TOLERABLE
+        allowed = ("FileFormatError", original) if tolerable else ("FileFormatError",)
+        assert result[str(p)] in allowed, (p.name, result[str(p)])
     for p in random_files:  # a harmless garble may read; anything else is a clean error
-        assert result[str(p)] in ("read", "FileFormatError"), (p.name, result[str(p)])
+        assert result[str(p)].startswith(("read:", "FileFormatError")), (p.name, result[str(p)])
 
 
 def test_corrupt_own_file(tmp_path: Path) -> None:
@@ -236,12 +251,26 @@ def test_corrupt_own_file(tmp_path: Path) -> None:
 
 
 def test_corrupt_real_file(tmp_path: Path) -> None:
+    _check_corruptions(tmp_path, _real().read_bytes(), "real", n_random=2)
+
+
+def test_analogs_without_scale_read_points_and_warn(tmp_path: Path) -> None:
+    """No ANALOG:SCALE (which crashes ezc3d): the points are read, the analogs warned about."""
     src = _real().read_bytes()
-    # a missing ANALOG:SCALE in a file with analog data crashes ezc3d: caught first
     data = bytearray(src)
     i = _find_param(src, b"SCALE", group=b"ANALOG")
     data[i + 3] = ord("Q")  # SCALE -> SQALE
-    _check_corruptions(tmp_path, src, "real", n_random=2, extra={"noscale": bytes(data)})
+    noscale = tmp_path / "noscale.c3d"
+    noscale.write_bytes(bytes(data))
+    result = _read_in_subprocess([noscale])  # in a child: ezc3d must never see it
+    assert result[str(noscale)].startswith("read:")
+    with pytest.warns(UserWarning, match=r"no ANALOG:SCALE.*3D points are read") as rec:
+        m = read_motion(noscale)
+    assert str(noscale) in str(rec[0].message)
+    ref = read_motion(_real())
+    assert m.markers == ref.markers and m.rate == ref.rate
+    assert np.array_equal(m.positions, ref.positions, equal_nan=True)
+    assert m.metadata["reader"] == "motionreg" and ref.metadata["reader"] == "ezc3d"
 
 
 def test_truncated_in_process(tmp_path: Path) -> None:
@@ -264,3 +293,98 @@ def test_module_read_accepts_units_override(tmp_path: Path) -> None:
     write_motion(m, out, units="m")
     back = c3d_io.read(out, units="mm")  # the file says m; the caller insists on mm
     assert np.allclose(back.positions, m.positions / 1000.0, atol=ATOL, equal_nan=True)
+
+
+def test_our_c3d_read_by_the_c3d_package(tmp_path: Path) -> None:
+    """The pure-Python `c3d` package reads our files: labels, rate, points, gaps."""
+    c3d_pkg = pytest.importorskip("c3d")
+    m = _random_motion(np.random.default_rng(9), rate=120.0, start_time=0.25)
+    out = tmp_path / "ours.c3d"
+    write_motion(m, out, units="mm")
+    with open(out, "rb") as fh, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="No analog data")  # we write none
+        r = c3d_pkg.Reader(fh)
+        frames = np.stack([p.copy() for _, p, _ in r.read_frames()])
+        assert [s.strip() for s in r.point_labels] == list(m.markers)
+        assert float(r.point_rate) == pytest.approx(120.0)
+        assert int(r.first_frame) == 1 + round(0.25 * 120.0)
+    xyz = frames[:, :, :3].astype(np.float64) / 1000.0
+    gaps = frames[:, :, 3] < 0
+    assert np.array_equal(gaps, np.isnan(m.positions).any(axis=2))
+    assert np.allclose(xyz[~gaps], m.positions[~gaps], rtol=0, atol=ATOL)
+
+
+# ------------------------------------------------ real files of every processor format
+def _corpus(name: str) -> Path:
+    return shared_path("io_corpus", "c3d", name)
+
+
+@pytest.mark.parametrize(("stems", "atol"), [
+    # C3D.ORG Sample01: one trial in Intel, DEC and MIPS, integer and float
+    (["s01_Eb015pi", "s01_Eb015pr", "s01_Eb015si", "s01_Eb015sr", "s01_Eb015vi",
+      "s01_Eb015vr"], ATOL),
+    # Sample02: the integer files were made with another scale (0.3 mm apart)
+    (["s02_pc_real", "s02_pc_int", "s02_dec_int", "s02_dec_real", "s02_sgi_int",
+      "s02_sgi_real"], 5e-4),
+])
+def test_intel_dec_and_mips_versions_of_a_trial_agree(stems: list[str], atol: float) -> None:
+    """MIPS (which ezc3d refuses) and DEC decoding checked against the Intel file."""
+    motions = [read_motion(_corpus(f"{s}.c3d")) for s in stems]
+    ref = motions[0]
+    assert {m.metadata["processor"] for m in motions} == {"intel", "dec", "mips"}
+    for s, m in zip(stems, motions, strict=True):
+        assert m.markers == ref.markers and m.rate == ref.rate == 50.0, s
+        assert m.metadata["first_frame"] == ref.metadata["first_frame"]
+        assert np.array_equal(np.isnan(m.positions), np.isnan(ref.positions)), s
+        assert np.allclose(m.positions, ref.positions, rtol=0, atol=atol, equal_nan=True), s
+    mips = [m for m in motions if m.metadata["processor"] == "mips"]
+    assert mips and all(m.metadata["reader"] == "motionreg" for m in mips)
+
+
+def test_no_point_rate_uses_the_header_rate() -> None:
+    m = read_motion(_corpus("s00_arthuman-sample.c3d"))
+    assert m.rate == pytest.approx(60.0033, abs=1e-4)  # the header's float rate
+    assert m.n_frames == 4007 and m.metadata["units"] == "cm"
+
+
+def test_file_ending_on_a_frame_boundary_before_the_declared_frames() -> None:
+    """NDI Optotrak: header and POINT:FRAMES say 1149 frames, the file holds 29 whole ones."""
+    with pytest.warns(UserWarning, match=r"1149 frames declared, the file holds 29"):
+        m = read_motion(_corpus("ezc3d_Optotrak.c3d"))
+    ref = ezc3d.c3d(str(_corpus("ezc3d_Optotrak.c3d")))["data"]["points"]
+    assert m.n_frames == ref.shape[2] == 29
+
+
+def test_analog_only_file_is_refused_clearly() -> None:
+    path = _corpus("ezc3d_Kistler.c3d")
+    with pytest.raises(FileFormatError, match=r"no 3D points.*analog-only") as err:
+        read_motion(path)
+    assert str(path) in str(err.value) and "corrupt" not in str(err.value)
+
+
+def test_description_over_127_bytes_kept_from_ezc3d(tmp_path: Path) -> None:
+    """BKIN's SESSION description is 163 bytes: ezc3d reads the signed length byte as
+    negative and allocates >12 GB. Our parser reads the file; shortened to 127 bytes
+    (chain kept consistent), the same file goes to ezc3d and gives the same points."""
+    src = _corpus("s22_BKINtechnologies.c3d").read_bytes()
+    m = read_motion(_corpus("s22_BKINtechnologies.c3d"))
+    assert m.metadata["reader"] == "motionreg"
+    assert any("longer than 127" in n for n in m.metadata["reader_notes"])
+    i = _find_param(src, b"SESSION", group=b"EXPERIMENT")
+    off_at = i + 2 + 7
+    desc_at = off_at + 2 + 3 + 4  # type, ndims, one dim; two int16 values
+    assert src[desc_at] == 163 and struct.unpack("<h", src[off_at:off_at + 2])[0] == 173
+    fixed = bytearray(src)
+    fixed[desc_at] = 127
+    fixed[off_at:off_at + 2] = struct.pack("<h", 173 - 36)
+    del fixed[desc_at + 1 + 127 : desc_at + 1 + 163]
+    data_at = (struct.unpack("<H", src[16:18])[0] - 1) * 512
+    fixed[data_at - 36 : data_at - 36] = bytes(36)  # the data stay where they were
+    path = tmp_path / "bkin_fixed.c3d"
+    path.write_bytes(bytes(fixed))
+    result = _read_in_subprocess([path])  # in a child, in case ezc3d misbehaves after all
+    assert result[str(path)].startswith("read:")
+    back = read_motion(path)
+    assert back.metadata["reader"] == "ezc3d"
+    assert back.markers == m.markers and back.rate == m.rate == 1000.0
+    assert np.array_equal(back.positions, m.positions, equal_nan=True)

@@ -14,12 +14,21 @@ in the wild and are read too, the separator being sniffed from line 1)::
 Reading
     Line 2 names the values of line 3; ``DataRate`` (Hz) and ``Units``
     (``mm``, ``m``, ``cm``, ``in``) are required and lengths are converted to
-    metres. ``NumMarkers``, when present, must equal the number of markers of
-    line 4. Line 4 holds ``Frame#``, ``Time`` and each marker name followed by
-    two empty cells; line 5 the coordinate labels (three per marker). Every
+    metres (empty cells of lines 2-3 are skipped: some writers use double
+    tabs). ``NumMarkers``, when present, must equal the number of markers of
+    line 4. Line 4 holds ``Frame#``, ``Time`` and the marker names, taken in
+    order as OpenSim does (normally each followed by two empty cells; Mokka
+    exports shift them by a column); line 5 the coordinate labels (three per
+    marker). Every
     later non-blank line is a frame: frame number, time in seconds, then
-    ``X Y Z`` per marker; an empty (or missing trailing) cell is a gap (NaN).
-    Frame times come from the ``Time`` column (from the frame numbers and
+    ``X Y Z`` per marker; an empty (or missing trailing) cell and ``NaN``
+    (OpenSim's own way of writing a gap) are gaps, read silently; ``inf``
+    cells are gaps too, counted in one warning (as in Vicon CSV and BVH,
+    which have no gap word, so that ``nan`` there warns as well).
+    The rate is ``DataRate``: frame times are the first row's time plus the
+    frame numbers over ``DataRate`` whenever the (usually rounded) ``Time``
+    column agrees with that to within half a frame; a ``Time`` column at
+    another rate is followed, with a warning (from the frame numbers and
     ``DataRate`` if that column is empty). When ``NumFrames`` disagrees with
     the number of data rows, a :class:`UserWarning` gives both numbers and
     the rows are kept as found.
@@ -31,7 +40,8 @@ Reading
 Writing
     The standard tab-separated OpenSim layout above, lengths in ``units``
     (default ``"mm"``), ``precision`` significant digits (default 10),
-    frames numbered from 1, times from the motion, gaps as empty cells.
+    frames numbered from 1, times from the motion, gaps as ``NaN`` (as
+    OpenSim writes them: its reader drops empty cells at the end of a row).
     ``DataRate`` is the motion's rate (or the mean rate of its frame times).
 """
 
@@ -48,7 +58,7 @@ import pandas as pd
 
 from ..errors import FileFormatError
 from ..motion import Motion
-from . import atomic_path, count_nonfinite_words, length_scale, sanitise_positions
+from . import atomic_path, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
@@ -108,8 +118,9 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"expected line 1 to start with 'PathFileType', found {first[:40]!r}",
             path=path, line=1,
         )
-    keys = _cells(lines[1], delim)
-    values = _cells(lines[2], delim)
+    # empty cells dropped: some writers separate the header values by double tabs
+    keys = [c for c in _cells(lines[1], delim) if c]
+    values = [c for c in _cells(lines[2], delim) if c]
     if "DataRate" not in keys:
         raise FileFormatError(
             f"expected the header keys {', '.join(_HEADER_KEYS)} on line 2, found "
@@ -142,24 +153,16 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         unit = units
     scale = length_scale(unit, path=path)
 
-    # line 4: Frame#, Time, marker names every third cell
+    # line 4: Frame#, Time, then the marker names in the order of the data columns
+    # (each normally followed by two empty cells; OpenSim, like Mokka's exports and
+    # files written by hand, only takes the names in order)
     name_cells = [c.strip() for c in lines[3].rstrip("\r\n").split(delim)]
     if len(name_cells) < 2 or name_cells[0].lower().rstrip("#") != "frame":
         raise FileFormatError(
             f"expected line 4 to start with 'Frame#' and 'Time', found "
             f"{lines[3][:40]!r}", path=path, line=4,
         )
-    markers: list[str] = []
-    for j, cell in enumerate(name_cells[2:]):
-        if not cell:
-            continue
-        if j % 3:
-            raise FileFormatError(
-                f"expected each marker name followed by two empty cells (names in columns "
-                f"3, 6, 9, ...), found {cell!r} in column {j + 3}",
-                path=path, line=4, field=cell,
-            )
-        markers.append(cell)
+    markers = [cell for cell in name_cells[2:] if cell]
     n_markers = len(markers)
     if n_markers == 0:
         raise FileFormatError("expected marker names on line 4, found none", path=path, line=4)
@@ -169,7 +172,7 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"the header says NumMarkers = {declared} but line 4 names {n_markers} markers",
             path=path, line=4, field="NumMarkers",
         )
-    coords = [c for c in _cells(lines[4], delim)[2:] if c]
+    coords = [c for c in _cells(lines[4], delim) if c]
     if len(coords) != 3 * n_markers:
         raise FileFormatError(
             f"expected {3 * n_markers} coordinate labels (X1, Y1, Z1, ... for {n_markers} "
@@ -183,8 +186,56 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         raise FileFormatError("no data rows after the header", path=path, line=6)
     body = "\n".join(lines[i] for i in data_idx)
     max_cells = max(lines[i].count(delim) for i in data_idx) + 1
+    data = _fast_numbers(body, delim, max(max_cells, width), width)
+    if data is None:  # a text cell or a value past the last column: find it and say where
+        data = _slow_numbers(path, body, delim, max(max_cells, width), width, markers,
+                             data_idx)
+    n_rows = data.shape[0]
+    num_frames = header.get("NumFrames")
+    if isinstance(num_frames, int) and num_frames != n_rows:
+        warnings.warn(
+            f"{path}: the header (line 3) says NumFrames = {num_frames} but {n_rows} data "
+            f"rows follow; keeping the {n_rows} rows found",
+            UserWarning, stacklevel=2,
+        )
+    times, even = _times(path, data, rate, [i + 1 for i in data_idx])
+    # NaN is TRC's gap word (OpenSim writes it): only inf is counted in the warning
+    positions = sanitise_positions(data[:, 2:].reshape(n_rows, n_markers, 3) * scale, path)
+    metadata = {"source": str(path), "format": "trc", "units": unit, **header}
+    try:
+        if even:
+            return Motion(positions, markers, rate=rate, start_time=float(times[0]),
+                          metadata=metadata, name=path.stem)
+        return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
+    except ValueError as exc:  # e.g. repeated marker names
+        raise FileFormatError(str(exc), path=path, line=4) from None
+
+
+_NA_CELLS = ["", "nan", "NaN", "NAN", "-nan", "-NaN"]
+
+
+def _fast_numbers(body: str, delim: str, n_cols: int, width: int) -> np.ndarray | None:
+    """The data rows as floats in one pass (empty and NaN cells NaN), or ``None``."""
+    try:
+        table = pd.read_csv(
+            _io.StringIO(body), sep=delim, header=None, names=range(n_cols),
+            dtype=np.float64, keep_default_na=False, na_values=_NA_CELLS,
+            skipinitialspace=True, engine="c", quoting=3,
+        )
+    except (ValueError, TypeError):
+        return None
+    data = table.to_numpy(dtype=np.float64)
+    if data.shape[1] > width and not np.all(np.isnan(data[:, width:])):
+        return None
+    return np.ascontiguousarray(data[:, :width])
+
+
+def _slow_numbers(path: Path, body: str, delim: str, n_cols: int, width: int,
+                  markers: list[str], data_idx: list[int]) -> np.ndarray:
+    """Cell by cell, raising a FileFormatError at the first cell that is not a number."""
+    n_markers = len(markers)
     table = pd.read_csv(
-        _io.StringIO(body), sep=delim, header=None, names=range(max(max_cells, width)),
+        _io.StringIO(body), sep=delim, header=None, names=range(n_cols),
         dtype=str, keep_default_na=False, na_filter=False, engine="c", quoting=3,
     )
     cells = table.to_numpy(dtype=object)
@@ -216,38 +267,52 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
             f"expected a number, found {cells[r, c]!r}",
             path=path, line=data_idx[r] + 1, field=f"marker {where}" if c >= 2 else where,
         )
-    data = numbers.reshape(cells.shape)
-    n_rows = data.shape[0]
-    num_frames = header.get("NumFrames")
-    if isinstance(num_frames, int) and num_frames != n_rows:
-        warnings.warn(
-            f"{path}: the header (line 3) says NumFrames = {num_frames} but {n_rows} data "
-            f"rows follow; keeping the {n_rows} rows found",
-            UserWarning, stacklevel=2,
-        )
+    return numbers.reshape(cells.shape)
+
+
+def _times(path: Path, data: np.ndarray, rate: float,
+           lines: list[int]) -> tuple[np.ndarray, bool]:
+    """Frame times (s) and whether they are evenly spaced at ``rate``.
+
+    The rate is the header's ``DataRate`` and the times follow it, from the
+    first row's time and the frame numbers (the Time column is usually
+    rounded), as long as the Time column agrees with that to within half a
+    frame. Uneven times whose mean rate is DataRate (as motionreg writes
+    them) are kept as written. A Time column that disagrees otherwise (e.g.
+    an export of every 10th frame that kept the original DataRate) is
+    followed, with a warning.
+    """
     times = data[:, 1]
+    frames = data[:, 0]
+    n = len(times)
+    frames_ok = bool(np.all(np.isfinite(frames)))
     if not np.all(np.isfinite(times)):
-        frames = data[:, 0]
-        if not np.all(np.isfinite(frames)):
+        if not frames_ok:
             r = int(np.flatnonzero(~np.isfinite(times))[0])
             raise FileFormatError(
                 "expected a Time (or at least a Frame#) on every row, found neither",
-                path=path, line=data_idx[r] + 1, field="Time",
+                path=path, line=lines[r], field="Time",
             )
-        times = (frames - frames[0]) / rate
-    if n_rows > 1 and not np.all(np.diff(times) > 0):
+        return (frames - frames[0]) / rate, bool(np.all(np.diff(frames) == 1))
+    if n > 1 and not np.all(np.diff(times) > 0):
         r = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
         raise FileFormatError(
             f"expected strictly increasing times, found {times[r - 1]!r} then {times[r]!r}",
-            path=path, line=data_idx[r] + 1, field="Time",
+            path=path, line=lines[r], field="Time",
         )
-    positions = sanitise_positions(data[:, 2:].reshape(n_rows, n_markers, 3) * scale, path,
-                                   n_written=count_nonfinite_words(body))
-    metadata = {"source": str(path), "format": "trc", "units": unit, **header}
-    try:
-        return Motion(positions, markers, times=times, metadata=metadata, name=path.stem)
-    except ValueError as exc:  # e.g. repeated marker names
-        raise FileFormatError(str(exc), path=path, line=4) from None
+    steps = frames - frames[0] if frames_ok else np.arange(n, dtype=np.float64)
+    from_rate = times[0] + steps / rate
+    if np.all(np.abs(times - from_rate) <= 0.5 / rate):
+        even = not frames_ok or bool(np.all(np.diff(frames) == 1))
+        return from_rate, even
+    step = float(np.median(np.diff(times)))
+    mean_rate = (n - 1) / float(times[-1] - times[0])
+    if math.isclose(mean_rate, rate, rel_tol=1e-6):
+        return times, False  # uneven times, DataRate their mean rate: followed as written
+    warnings.warn(
+        f"{path}: the Time column (median step {step:.6g} s) disagrees with DataRate = "
+        f"{rate:g} Hz; following the Time column", UserWarning, stacklevel=3)
+    return times, False
 
 
 def write(
@@ -297,6 +362,6 @@ def write(
     buf = _io.StringIO()
     np.savetxt(buf, data, delimiter="\t", fmt=["%d", f"%.{precision}g"]
                + [f"%.{precision}g"] * (3 * k))
-    body = buf.getvalue().replace("nan", "")
+    body = buf.getvalue().replace("nan", "NaN")  # OpenSim's gap (empty trailing cells it drops)
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n" + body, encoding="utf-8")
