@@ -99,7 +99,17 @@ class Motion:
                 raise ShapeError("frame times must be strictly increasing")
             if not np.all(np.isfinite(tt)):
                 raise ShapeError("frame times must be finite")
-            if rate is None and n_frames > 2:
+            if rate is not None:
+                if not (rate > 0 and np.isfinite(rate)):
+                    raise ShapeError(f"rate must be a positive number of Hz, got {rate!r}")
+                if n_frames > 1 and not np.allclose(np.diff(tt), 1.0 / rate, rtol=1e-5,
+                                                    atol=1e-9):
+                    raise ShapeError(
+                        f"rate {rate:g} Hz disagrees with the frame times given (intervals "
+                        f"{np.diff(tt).min():g} to {np.diff(tt).max():g} s); give one or the "
+                        "other"
+                    )
+            elif n_frames > 2:
                 dt = np.diff(tt)
                 if np.allclose(dt, dt.mean(), rtol=1e-6, atol=1e-9):
                     rate = float(1.0 / dt.mean())
