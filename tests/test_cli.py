@@ -9,7 +9,6 @@ to be the thin layer it should be.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
@@ -40,7 +39,12 @@ def motionreg_cmd() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "motionreg"]
 
 
-def run(*args: str, cwd: Path | None = None, timeout: float = 120.0,
+#: A guard against a hung command only: a cold numba compile (about 40 s on one free core,
+#: several minutes on a loaded CI machine with coverage on) must never reach it.
+TIMEOUT_S = 1800.0
+
+
+def run(*args: str, cwd: Path | None = None, timeout: float = TIMEOUT_S,
         module: bool = False) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "motionreg"] if module else motionreg_cmd()
     return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd,
@@ -105,12 +109,17 @@ def model_file(lifts: Path) -> Path:
 # ------------------------------------------------------------------ help
 def in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     """``motionreg.cli.main(args)`` in this process: (exit code, stdout, stderr)."""
+    import warnings
+
     from motionreg.cli import main
 
+    shown = warnings.showwarning  # main() installs its one-line printer: put it back
     try:
         code = main(list(args))
     except SystemExit as exc:  # --help, --version
         code = int(exc.code or 0)
+    finally:
+        warnings.showwarning = shown
     out = capsys.readouterr()
     return code, out.out, out.err
 
@@ -352,8 +361,6 @@ def test_real_c3d_to_trc_and_back(tmp_path: Path) -> None:
 
 def test_view_real_bvh(tmp_path: Path) -> None:
     src = shared_path("cmu_boxlift", "115_02.bvh")
-    if importlib.util.find_spec("motionreg.io.bvh") is None:
-        pytest.skip("motionreg.io.bvh (BVH reader) is not written yet")
     html = tmp_path / "bvh.html"
     res = ok(run("view", str(src), "-o", str(html), "--length-unit", "0.05644"))
     motion = read_motion(src, length_unit=0.05644)  # CMU: 1 unit = 1/0.45 inch
@@ -371,12 +378,8 @@ def test_view_real_bvh(tmp_path: Path) -> None:
 
 def test_evaluate_real_ue_adl_subset(tmp_path: Path) -> None:
     root = shared_path("ue_adl")
-    from motionreg.datasets import ue_adl
-
-    if not hasattr(ue_adl, "moving_arm"):
-        pytest.skip("motionreg.datasets.ue_adl.moving_arm is not written yet")
     res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--json",
-                 "--subjects", "ADL001", "ADL002", "ADL003", "ADL004", "-q", timeout=300))
+                 "--subjects", "ADL001", "ADL002", "ADL003", "ADL004", "-q"))
     doc = json.loads(res.stdout)
     # (each fold must keep more subjects than the 2 terms of the segment-length model)
     assert doc["protocol"] == "leave-one-subject-out" and doc["extra"]["n_folds"] == 4

@@ -48,7 +48,7 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.Com
     res = subprocess.run(
         [*_cmd(), "demo", "--quick", "--out", str(out), "--stature", "1.7", "--age", "40",
          "--sex", "M", "--shelf", *map(str, SHELF)],
-        capture_output=True, text=True, timeout=300)
+        capture_output=True, text=True, timeout=1800)  # a hang guard, never a compile
     assert res.returncode == 0, res.stderr[-3000:]
     assert "Traceback" not in res.stderr
     return out, res

@@ -7,6 +7,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import motionreg
 from motionreg.datasets.ue_adl import moving_arm
@@ -43,8 +44,9 @@ def test_upper_limb_on_real_reaches(ue_adl_dir: Path) -> None:
     _check_exact(model, ds)
 
 
-def test_box_lift_on_synthetic_lifts(tmp_path: Path) -> None:
-    logging.getLogger("motionreg.preprocess").setLevel(logging.ERROR)
+def test_box_lift_on_synthetic_lifts(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # quiet the gap-filling log of the synthetic gaps; caplog restores the level afterwards
+    caplog.set_level(logging.ERROR, logger="motionreg.preprocess")
     ds = make_box_lifts(n_subjects=5, n_targets=6, seed=2, progress=False)
     model = MotionModel("box-lift-23", local=Partition("shelf_z", (0.8,))).fit(
         ds, progress=False)

@@ -486,7 +486,29 @@ def devtools(tmp_path: Path) -> Iterator[DevTools]:
         dt.close()
 
 
-def load(dt: DevTools, url: str) -> None:
+#: Replaces the page's animation-frame clock before its scripts run: frames run only when
+#: the test calls ``__mrClock.step(ms)``, with timestamps that advance by exactly ``ms``.
+#: The viewer's clock (``state.t``) is then driven by the test, not by the wall clock.
+FAKE_FRAMES = """
+(function () {
+  var queue = [], now = 1000;
+  window.requestAnimationFrame = function (cb) { queue.push(cb); return queue.length; };
+  window.cancelAnimationFrame = function () {};
+  window.__mrClock = {
+    step: function (ms) {
+      now += ms;
+      var run = queue; queue = [];
+      run.forEach(function (cb) { cb(now); });
+      return queue.length;
+    }
+  };
+})();
+"""
+
+
+def load(dt: DevTools, url: str, *, fake_frames: bool = False) -> None:
+    if fake_frames:
+        dt.call("Page.addScriptToEvaluateOnNewDocument", source=FAKE_FRAMES)
     dt.call("Page.navigate", url=url)
     dt.wait_event("Page.loadEventFired")
     deadline = time.monotonic() + 10
@@ -494,6 +516,11 @@ def load(dt: DevTools, url: str) -> None:
         if time.monotonic() > deadline:
             raise TimeoutError("viewer never reported data-status=ok")
         time.sleep(0.05)
+
+
+def step_frames(dt: DevTools, n: int, ms: float) -> None:
+    """Run ``n`` animation frames, ``ms`` milliseconds apart on the page's (fake) clock."""
+    dt.js(f"(function(){{for (var i = 0; i < {n}; i++) __mrClock.step({ms});}})()")
 
 
 def centre_of(dt: DevTools, selector: str) -> tuple[float, float]:
@@ -525,21 +552,30 @@ def test_play_pause_scrub_orbit_zoom(
 ) -> None:
     dt = devtools
     out = write_viewer(two_arms, tmp_path / "v.html", links=LINKS, targets=TARGET)
-    load(dt, out.resolve().as_uri())
+    load(dt, out.resolve().as_uri(), fake_frames=True)
 
-    # It plays on load: the clock advances in real time (t in seconds).
+    # It plays on load: the clock advances by the frame timestamps (t in seconds). The
+    # first frame only records its timestamp; 25 frames 16 ms apart then add exactly 0.4 s.
     assert dt.js("motionregViewer.state.playing") is True
+    step_frames(dt, 1, 16.0)
     t0 = dt.js("motionregViewer.state.t")
-    time.sleep(0.4)
+    step_frames(dt, 25, 16.0)
     t1 = dt.js("motionregViewer.state.t")
-    assert 0.05 < t1 - t0 < 1.5
+    assert t1 - t0 == pytest.approx(0.4, abs=1e-9)
+    # the speed control scales it
+    dt.js("(function(){var s=document.getElementById('speed'); s.value='0.5';"
+          "s.dispatchEvent(new Event('change'));})()")
+    assert dt.js("motionregViewer.state.speed") == 0.5
+    step_frames(dt, 10, 20.0)
+    assert dt.js("motionregViewer.state.t") - t1 == pytest.approx(0.1, abs=1e-9)
 
     # The Pause button (a real mouse click) stops the clock.
     click(dt, "#play")
     assert dt.js("motionregViewer.state.playing") is False
+    step_frames(dt, 1, 16.0)  # the button text follows on the next frame
     assert dt.js("document.getElementById('play').textContent") == "Play"
     ta = dt.js("motionregViewer.state.t")
-    time.sleep(0.2)
+    step_frames(dt, 50, 20.0)  # a second of frames
     assert dt.js("motionregViewer.state.t") == ta
 
     # Scrubbing: slider position v shows clock time v * dt and the matching frames.
@@ -550,7 +586,8 @@ def test_play_pause_scrub_orbit_zoom(
     )
     t = v / 60.0
     assert dt.js("motionregViewer.state.t") == pytest.approx(t, abs=1e-9)
-    wait_drawn(dt, t)  # readouts follow on the next animation frame
+    step_frames(dt, 1, 16.0)  # readouts follow on the next animation frame
+    wait_drawn(dt, t)
     frames = dt.js("document.body.getAttribute('data-frames')")
     assert [int(f) for f in frames.split(",")] == expected_frames(two_arms, t)
     assert dt.js("document.getElementById('clock').textContent") == f"t = {t:.3f} s / 1.500 s"
@@ -582,6 +619,10 @@ def test_play_pause_scrub_orbit_zoom(
             "Input.dispatchKeyEvent", type=kind, key=" ", code="Space", windowsVirtualKeyCode=32
         )
     assert dt.js("motionregViewer.state.playing") is True
+    tb = dt.js("motionregViewer.state.t")
+    step_frames(dt, 1, 16.0)
+    step_frames(dt, 10, 10.0)  # 0.1 s of page time at half speed
+    assert dt.js("motionregViewer.state.t") - tb == pytest.approx(0.05, abs=1e-9)
     assert dt.problems() == []
     assert dt.js("document.body.getAttribute('data-errors')") == "0"
 
