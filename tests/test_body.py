@@ -8,6 +8,7 @@ import pytest
 
 from motionreg.body import body_from_dict, builtin_bodies, load_body
 from motionreg.errors import SpecError
+from motionreg.stretchpivot import Chain
 
 
 def _minimal(**over: object) -> dict[str, object]:
@@ -27,7 +28,15 @@ def test_builtins_load_and_plan() -> None:
     body = load_body("box-lift-23")
     assert len(body.markers) == 23
     main = body.chains[0]
-    assert len(main.markers) - 1 == 10 and 2 * 10 - 3 == 17
+    assert len(main.markers) - 1 == 10  # LBALL ... RGRIP: ten links
+    # the decoding tree of the chain: every interior marker is one node, decoded once, and
+    # the node parameters count the paper's 2 n - 3 degrees of freedom of a chain with both
+    # ends fixed (each node's stretch scalars plus one angle of its normal about the axis)
+    names = Chain(main.markers, main.pivots).param_names
+    nodes = {n.split(".")[0] for n in names}
+    assert nodes == set(main.markers[1:-1])
+    scalars = [n for n in names if ".n_" not in n]
+    assert len(scalars) + len(nodes) == 2 * 10 - 3
     for phase in ("to_shelf", "release_return", "reach_back", "return_with_box"):
         steps = body.plan({"phase": phase})
         determined = [m for s in steps for m in s.determines]

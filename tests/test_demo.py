@@ -23,6 +23,7 @@ import pytest
 from motionreg import Motion, read_motion
 from motionreg.body import load_body
 from motionreg.demo import PHASES, concat_phases, rest_positions
+from motionreg.errors import SpecError
 
 HERE = Path(__file__).resolve().parent
 SHELF = (0.25, 0.45, 1.3)
@@ -136,7 +137,7 @@ def test_concat_phases_plays_motions_in_a_row() -> None:
     assert m.times[-1] == pytest.approx(0.4 + 0.15 + 0.4)
     # each later part loses its first frame (equal to the previous part's last pose here)
     np.testing.assert_array_equal(m.positions[:, 0, 0], [0, 1, 2, 3, 4, 5, 6, 7, 8, 9])
-    with pytest.raises(Exception, match="markers"):
+    with pytest.raises(SpecError, match=r"motion 1 \(None\) has markers \['C', 'B'\]"):
         concat_phases([parts[0], parts[0].rename({"A": "C"})])
 
 

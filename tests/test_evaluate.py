@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from helpers.arm_data import make_arm_reaches
+from helpers.images import assert_figure
 from motionreg import alternatives as alt
 from motionreg.body import load_body
 from motionreg.errors import DatasetError, PredictorError
@@ -223,9 +224,12 @@ def test_write_report(reaches: MotionDataset, tmp_path: Path,
     assert text.startswith("# Test report")
     assert "| model |" in text and "| min-jerk |" in text and "python x.py" in text
     for f in ("rep_by_marker.png", "rep_paths.png", "rep_stature.png"):
-        assert (tmp_path / f).stat().st_size > 1000
+        assert_figure(tmp_path / f)  # a decodable, drawn figure
         assert f"]({f})" in text
-    assert isinstance(res["model"], EvaluationResult)
+    # the report's table holds the results' own figures, in cm
+    for name, r in res.items():
+        row = next(ln for ln in text.splitlines() if ln.startswith(f"| {name} |"))
+        assert f"{100 * r.median('all'):.2f}" in row, (row, r.median("all"))
 
 
 def test_unreachable_target_is_counted_not_fatal(reaches: MotionDataset) -> None:

@@ -96,8 +96,31 @@ def test_predict_keywords_and_duration(fitted: MotionModel, arms: MotionDataset)
         start=row[["start_x", "start_y", "start_z"]].to_numpy(dtype=float),
         target=row[["target_x", "target_y", "target_z"]].to_numpy(dtype=float), n_frames=30)
     assert motion.n_frames == 30
-    assert motion.duration == pytest.approx(motion.metadata["duration_s"])
-    assert 0.3 < motion.duration < 3.0
+    # the keyword form is the table form: the same duration, played over even frames
+    _, dur, _ = fitted.predict_positions(fitted.inputs_from_dataset(arms).iloc[[0]])
+    assert motion.duration == pytest.approx(dur[0], rel=1e-12)
+    assert motion.metadata["duration_s"] == pytest.approx(dur[0], rel=1e-12)
+    np.testing.assert_allclose(motion.times, np.linspace(0.0, dur[0], 30), rtol=0, atol=1e-12)
+
+
+def test_durations_are_the_least_squares_fit_of_log_duration(arms: MotionDataset) -> None:
+    """Duration is exp of a regression of log duration. Without robustness and shrinkage
+    that regression is least squares with an intercept per group, so (exactly, up to
+    rounding) the mean of the fitted log durations over each group's training rows equals
+    the mean observed log duration, and an intercept-only model predicts each group's
+    geometric mean duration."""
+    inputs = MotionModel("upper-limb").inputs_from_dataset(arms)
+    observed = np.log([m.duration for m in arms.motions])
+    groups = inputs[["task", "hand"]].astype(str).agg("|".join, axis=1).to_numpy()
+    for formula in (FORMULA, "1"):
+        model = MotionModel("upper-limb", formula=formula, robust=None, shrinkage=0.0,
+                            hand_curves="polar").fit(arms, progress=False)
+        _, dur, _ = model.predict_positions(inputs, n_frames=5)
+        for g in np.unique(groups):
+            rows = groups == g
+            assert np.log(dur[rows]).mean() == pytest.approx(observed[rows].mean(), abs=1e-9)
+            if formula == "1":
+                np.testing.assert_allclose(dur[rows], np.exp(observed[rows].mean()), rtol=1e-9)
 
 
 def test_save_load_identical(fitted: MotionModel, arms: MotionDataset, tmp_path: Path) -> None:
@@ -132,7 +155,15 @@ def test_bad_model_files(fitted: MotionModel, tmp_path: Path) -> None:
     np.savez(tmp_path / "future.npz", **arrays)
     with pytest.raises(ModelFileError, match="version 99"):
         MotionModel.load(tmp_path / "future.npz")
-    assert members  # the original file is a zip with members
+    # one array left out of an otherwise intact zip: named as missing
+    with zipfile.ZipFile(tmp_path / "short.npz", "w") as z:
+        for n, data in members.items():
+            if n != "length_coef.npy":
+                z.writestr(n, data)
+    with pytest.raises(ModelFileError, match=r"arrays \['length_coef'\] missing"):
+        MotionModel.load(tmp_path / "short.npz")
+    # none of this touched the original, which still loads
+    assert MotionModel.load(path).groups_ == fitted.groups_
 
 
 def test_errors(arms: MotionDataset, fitted: MotionModel) -> None:
@@ -174,13 +205,22 @@ def test_local_models_exact_and_continuous(arms: MotionDataset, local: object) -
     np.testing.assert_allclose(pos[:, -1, idx], inputs[["target_x", "target_y",
                                                         "target_z"]].to_numpy(), atol=1e-12)
     if isinstance(local, KernelLocal):
-        # a tiny move of the target moves the whole prediction only a little
+        # The kernel weights are smooth in the predictors, so the prediction is a smooth
+        # function of the target: a move h of the target moves the hand's end by exactly h
+        # and the whole prediction by a first-order amount, c h + O(h^2). Shown by a move of
+        # 1e-4 m doing ten times what 1e-5 m does (a jump, as at a partition edge, would not
+        # scale; a tolerance on one move could not tell).
         row = inputs.iloc[[0]].copy()
-        moved = row.copy()
-        moved["target_z"] += 1e-4
         a = model.predict_positions(row)[0]
-        b = model.predict_positions(moved)[0]
-        assert np.abs(a - b).max() < 1e-2
+        moves = {}
+        for h in (1e-4, 1e-5):
+            moved = row.copy()
+            moved["target_z"] += h
+            b = model.predict_positions(moved)[0]
+            np.testing.assert_allclose(b[0, -1, idx] - a[0, -1, idx], [0.0, 0.0, h],
+                                       rtol=0, atol=1e-12)
+            moves[h] = float(np.abs(b - a).max())
+        assert moves[1e-4] == pytest.approx(10 * moves[1e-5], rel=0.05), moves
 
 
 def test_shrinkage_limit_is_the_mean_shape_model(arms: MotionDataset) -> None:

@@ -152,9 +152,7 @@ def test_unreachable_target_same_error(arms: MotionDataset) -> None:
 # ------------------------------------------------------------------ box lift
 @pytest.fixture(scope="module")
 def lifts() -> MotionDataset:
-    ds = make_box_lifts(n_subjects=4, n_targets=5, progress=False)
-    assert isinstance(ds, MotionDataset)
-    return ds
+    return make_box_lifts(n_subjects=4, n_targets=5, progress=False)
 
 
 @pytest.fixture(scope="module")

@@ -115,8 +115,15 @@ def test_root_rotation_order(tmp_path: Path, order: str) -> None:
         for ax, deg in zip(axes, ang[k], strict=True):
             r = r @ mats[ax](np.deg2rad(deg))
         assert np.allclose(m["C1"][k], np.array([1, 2, 3]) + r @ [0, 0, 2], atol=1e-12)
-    # the three orders really differ: a 90-degree pair gives distinct results
-    assert len(set(order.split())) == 3
+    # the order is honoured, not only accepted: composing the same angles in the reverse
+    # order puts C1 elsewhere (centimetres off on these random angles)
+    rev = []
+    for k in range(10):
+        r = np.eye(3)
+        for ax, deg in reversed(list(zip(axes, ang[k], strict=True))):
+            r = r @ mats[ax](np.deg2rad(deg))
+        rev.append(np.array([1, 2, 3]) + r @ [0, 0, 2])
+    assert np.abs(m["C1"] - np.array(rev)).max() > 0.1
 
 
 def test_hand_computed_quarter_turns(tmp_path: Path) -> None:
