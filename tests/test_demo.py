@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers.images import assert_figure
 from motionreg import Motion, read_motion
 from motionreg.body import load_body
 from motionreg.demo import PHASES, concat_phases, rest_positions
@@ -43,44 +44,75 @@ def _cmd() -> list[str]:
     return [str(beside)] if beside.exists() else [sys.executable, "-m", "motionreg"]
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
-    out = tmp_path_factory.mktemp("demo") / "out"
+Demo = tuple[Path, subprocess.CompletedProcess[str], dict[str, object]]
+#: the quick run: options given on the command line
+QUICK = {"args": ["--quick", "--stature", "1.7", "--age", "40", "--sex", "M", "--shelf",
+                  *map(str, SHELF)], "shelf": SHELF, "who": "1.70 m M aged 40"}
+#: the README's quickstart command exactly (``motionreg demo``): the documented defaults,
+#: 12 subjects x 12 shelves, a 1.55 m woman aged 60, shelf (0.2, 0.5, 1.4)
+DEFAULT = {"args": [], "shelf": (0.2, 0.5, 1.4), "who": "1.55 m F aged 60"}
+
+
+@pytest.fixture(scope="module", params=["default", "quick"])
+def demo(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Demo:
+    how = DEFAULT if request.param == "default" else QUICK
+    cwd = tmp_path_factory.mktemp(f"demo_{request.param}")
     res = subprocess.run(
-        [*_cmd(), "demo", "--quick", "--out", str(out), "--stature", "1.7", "--age", "40",
-         "--sex", "M", "--shelf", *map(str, SHELF)],
-        capture_output=True, text=True, timeout=1800)  # a hang guard, never a compile
+        [*_cmd(), "demo", *how["args"]],  # type: ignore[misc]
+        capture_output=True, text=True, cwd=cwd,
+        timeout=1800)  # a guard against a hang only, never reached by a cold compile
     assert res.returncode == 0, res.stderr[-3000:]
     assert "Traceback" not in res.stderr
-    return out, res
+    return cwd / "motionreg-demo", res, how
+
+
+def _payload_motions(out: Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Markers and the (predicted, observed) held-out lifts drawn in demo.html, metres."""
+    data, _ = _viewer_tests().payload(out / "demo.html")
+    motions = []
+    for d in data["motions"][:2]:
+        raw = np.array([np.nan if v is None else v for v in d["pos"]], float)
+        motions.append(raw.reshape(d["n_frames"], len(d["markers"]), 3) * data["scale"])
+    return data["motions"][0]["markers"], motions[0], motions[1]
 
 
 # ------------------------------------------------------------------ the command
-def test_demo_writes_its_files_and_summary(demo: tuple[Path, subprocess.CompletedProcess[str]]
-                                           ) -> None:
-    out, res = demo
-    for name in ("demo.html", "demo.png", "predicted_lift.trc", "predicted_lift.c3d",
-                 "summary.txt"):
-        assert (out / name).stat().st_size > 1000 or name == "summary.txt", name
-    assert (out / "demo.png").read_bytes()[:4] == b"\x89PNG"
+def test_demo_writes_its_files_and_summary(demo: Demo) -> None:
+    out, res, how = demo
+    for name in ("demo.html", "predicted_lift.trc", "predicted_lift.c3d", "summary.txt"):
+        assert (out / name).is_file(), name  # (their content: the tests below)
+    assert_figure(out / "demo.png", min_size=(600, 400))
     text = res.stdout
     assert text.strip() == (out / "summary.txt").read_text().strip()
     errors = {}
     for key in ("RGRIP", "C7T1", "all markers"):
         m = re.search(rf"^\s+{key}.*?([\d.]+) cm$", text, re.M)
         assert m, f"no error line for {key}:\n{text}"
-        errors[key] = float(m.group(1))
-    assert all(0.0 < v < 100.0 for v in errors.values()), errors
+        errors[key] = float(m.group(1)) / 100
     m = re.search(r"endpoint error max ([\d.e+-]+) m", text)
-    assert m and float(m.group(1)) < 1e-9
-    assert "Held-out S" in text and "1.70 m M aged 40" in text
+    assert m and float(m.group(1)) < 1e-9  # the method meets the endpoints exactly
+    assert "Held-out S" in text and how["who"] in text  # type: ignore[operator]
     # progress shown on stderr, step by step
     assert res.stderr.count("motionreg demo:") >= 4
+    # The errors are those of a prediction for a subject left out of the fit: not zero
+    # (the data are noisy and the subject unseen) and, for the hand the model is built
+    # around, far better than the baseline of holding the observed start posture still,
+    # computed here from the lifts drawn in the viewer (the same predicted and observed
+    # frames; 0.1 mm rounding). The margin (half) is that of a model against no model.
+    markers, pred, obs = _payload_motions(out)
+    still = np.nanmean(np.linalg.norm(obs - obs[:1], axis=-1), axis=0)  # per marker
+    model = np.nanmean(np.linalg.norm(pred - obs, axis=-1), axis=0)
+    g = markers.index("RGRIP")
+    assert 0 < errors["RGRIP"] < 0.5 * still[g], (errors, still[g])
+    assert 0 < model[g] < 0.5 * still[g], (model[g], still[g])
+    # (no such claim for the trunk: on these synthetic lifts the neck and, with the quick
+    # data, the mean over all markers are not better than holding still)
+    assert errors["all markers"] > 0 and errors["C7T1"] > 0
 
 
-def test_predicted_lift_files_are_exact(demo: tuple[Path, subprocess.CompletedProcess[str]]
-                                        ) -> None:
-    out, _ = demo
+def test_predicted_lift_files_are_exact(demo: Demo) -> None:
+    out, _, how = demo
+    shelf = np.array(how["shelf"])
     body = load_body("box-lift-23")
     trc, c3d = read_motion(out / "predicted_lift.trc"), read_motion(out / "predicted_lift.c3d")
     for m, tol in ((trc, 1e-7), (c3d, 1e-5)):  # c3d stores float32 millimetres
@@ -96,7 +128,7 @@ def test_predicted_lift_files_are_exact(demo: tuple[Path, subprocess.CompletedPr
             assert np.ptp(d) < 10 * tol, (a, b, np.ptp(d))
         grip = m.marker("RGRIP")
         # reaches the shelf exactly (end of to_shelf, start of release_return, ...)
-        assert np.min(np.linalg.norm(grip - np.array(SHELF), axis=1)) < tol
+        assert np.min(np.linalg.norm(grip - shelf, axis=1)) < tol
         # and puts the box back exactly where it started (rest position of the box)
         np.testing.assert_allclose(grip[-1], grip[0], atol=tol)
         # the box is held at its width while carried: LGRIP 0.3 m from RGRIP at both ends
@@ -105,15 +137,14 @@ def test_predicted_lift_files_are_exact(demo: tuple[Path, subprocess.CompletedPr
     np.testing.assert_allclose(trc.positions, c3d.positions, atol=1e-5)
 
 
-def test_demo_page_loads_in_chromium(demo: tuple[Path, subprocess.CompletedProcess[str]],
-                                     tmp_path: Path) -> None:
-    out, _ = demo
+def test_demo_page_loads_in_chromium(demo: Demo, tmp_path: Path) -> None:
+    out, _, how = demo
     vt = _viewer_tests()
     data, _ = vt.payload(out / "demo.html")
     labels = [d["label"] for d in data["motions"]]
     assert len(labels) == 3
     assert labels[0].startswith("predicted: held-out") and labels[1].startswith("observed")
-    assert "1.70 m M aged 40" in labels[2] and "aged" in labels[1]
+    assert how["who"] in labels[2] and "aged" in labels[1]  # type: ignore[operator]
     url = (out / "demo.html").resolve().as_uri() + "#t=1.0&paused"
     res = vt.run_chromium(tmp_path, "--virtual-time-budget=2000", "--dump-dom", url)
     assert res.returncode == 0, res.stderr[-2000:]
