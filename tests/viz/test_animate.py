@@ -136,27 +136,27 @@ def test_mp4_written_with_ffmpeg(tmp_path: Path) -> None:
     out = animate([arm_motion(11, 1.0, "a")], tmp_path / "a.mp4", fps=10)
     head = out.read_bytes()[:64]
     assert b"ftyp" in head  # an ISO media (MP4) file
-    ffprobe = shutil.which("ffprobe")
-    if ffprobe:
-        res = subprocess.run(
-            [
-                ffprobe,
-                "-v",
-                "error",
-                "-count_frames",
-                "-select_streams",
-                "v:0",
-                "-show_entries",
-                "stream=nb_read_frames,width,height",
-                "-of",
-                "json",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=True,
-        )
-        stream = json.loads(res.stdout)["streams"][0]
-        assert int(stream["nb_read_frames"]) == 11  # 1 s at 10 fps, both ends included
-        assert (stream["width"], stream["height"]) == (480, 400)
+    ffprobe = shutil.which("ffprobe")  # part of every ffmpeg install: required, not optional
+    assert ffprobe, "ffmpeg is installed without ffprobe: cannot count the frames written"
+    res = subprocess.run(
+        [
+            ffprobe,
+            "-v",
+            "error",
+            "-count_frames",
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=nb_read_frames,width,height",
+            "-of",
+            "json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    stream = json.loads(res.stdout)["streams"][0]
+    assert int(stream["nb_read_frames"]) == 11  # 1 s at 10 fps, both ends included
+    assert (stream["width"], stream["height"]) == (480, 400)
