@@ -23,6 +23,7 @@ import dataclasses
 import re
 import warnings
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -341,3 +342,55 @@ def test_out_array_is_filled_and_checked(box_models: dict[str, MotionModel],
     _predict(model, inputs, program=program, fused=fused, n_frames=20, out=shifted)
     np.testing.assert_array_equal(shifted, fresh[0])
     assert np.isnan(buf[0])
+
+
+# ------------------------------------------------------------------ threads, files
+def test_chunked_path_with_threads_equals_one_thread(box_models: dict[str, MotionModel],
+                                                    lifts: MotionDataset) -> None:
+    """The chunked path (models whose coefficients come from Python) shared by threads:
+    each thread writes its own chunks of the output, so the result is the one-thread
+    result bit for bit, equal to the step reference, and a worker's error reaches the
+    caller with the same message."""
+    model = box_models["kernel"]
+    inputs = model.inputs_from_dataset(lifts).sample(frac=1.0, random_state=5)
+    inputs = pd.concat([inputs] * 2, ignore_index=True)
+    one = _predict(model, inputs, program=True, fused=False, n_frames=20, chunk_size=7)
+    for n_jobs in (2, 3, -1):
+        many = _predict(model, inputs, program=True, fused=False, n_frames=20, chunk_size=7,
+                        n_jobs=n_jobs)
+        np.testing.assert_array_equal(many[0], one[0])
+        np.testing.assert_array_equal(many[1], one[1])
+        np.testing.assert_array_equal(many[2]["n_clamped"], one[2]["n_clamped"])
+    step = _predict(model, inputs, program=False, n_frames=20)
+    _assert_same(one, step, clamped_atol=1e-7)
+    # an unreachable target in a chunk of the second thread
+    far = inputs.copy()
+    far.loc[len(far) - 3, "target_y"] = far.loc[len(far) - 3, "anchor_y"] + 5.0
+    messages = []
+    for n_jobs in (1, 2):
+        with pytest.raises(UnreachableTargetError) as err:
+            _predict(model, far, program=True, fused=False, n_frames=20, chunk_size=7,
+                     n_jobs=n_jobs)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert f"(row {len(far) - 3} of the prediction table)" in messages[0]
+
+
+@pytest.mark.parametrize("which", ["kernel", "partition"])
+def test_local_model_saved_and_loaded_predicts_the_same(
+        box_models: dict[str, MotionModel], lifts: MotionDataset, which: str,
+        tmp_path: Path) -> None:
+    """A local model's regions (kernel centres and widths, partition edges) survive the
+    file: the loaded model predicts bit for bit what the fitted one does, on every path."""
+    model = box_models[which]
+    loaded = MotionModel.load(model.save(tmp_path / f"{which}.model"))
+    assert loaded.local == model.local
+    inputs = model.inputs_from_dataset(lifts)
+    for fused in (True, False):
+        a = _predict(model, inputs, program=True, fused=fused, n_frames=15)
+        b = _predict(loaded, inputs, program=True, fused=fused, n_frames=15)
+        for x, y in zip(a[:2], b[:2], strict=True):
+            np.testing.assert_array_equal(x, y)
+    # and the regions matter: the same rows through a global model differ
+    glob = box_models["global"].predict_positions(inputs, n_frames=15)[0]
+    assert np.abs(glob - a[0]).max() > 1e-3
