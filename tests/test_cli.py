@@ -376,14 +376,121 @@ def test_view_real_bvh(tmp_path: Path) -> None:
                                atol=1e-4)
 
 
-def test_evaluate_real_ue_adl_subset(tmp_path: Path) -> None:
+def _text_table(stdout: str) -> dict[str, tuple[float, float, float]]:
+    """The per-marker rows of ``motionreg evaluate``'s text output: cm."""
+    rows = re.findall(r"^\s+(\S+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)$", stdout, re.M)
+    return {m: (float(a), float(b), float(c)) for m, a, b, c in rows}
+
+
+def test_evaluate_real_ue_adl_subset_readme_example(tmp_path: Path) -> None:
+    """The README's example (text output and a report), on four subjects to be quick: the
+    printed table is the library's cross-validation, and the fingertip beats the straight
+    line to the target (minimum-jerk path, the usual baseline) cross-validated alike."""
     root = shared_path("ue_adl")
-    res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--json",
-                 "--subjects", "ADL001", "ADL002", "ADL003", "ADL004", "-q"))
-    doc = json.loads(res.stdout)
+    import motionreg
+    from motionreg import alternatives as alt
+    from motionreg.datasets.ue_adl import moving_arm
+    from motionreg.evaluate import cross_validate
+
+    subjects = ["ADL001", "ADL002", "ADL003", "ADL004"]
+    res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--report",
+                 str(tmp_path / "report"), "--subjects", *subjects, "-q"))
+    lines = res.stdout.splitlines()
     # (each fold must keep more subjects than the 2 terms of the segment-length model)
-    assert doc["protocol"] == "leave-one-subject-out" and doc["extra"]["n_folds"] == 4
-    assert doc["n_motions"] > 20
-    assert set(doc["markers"]) == set(load_body("upper-limb").markers)
-    assert 0.0 < doc["markers"]["FTP"]["median_error_m"] < 0.2
-    assert doc["endpoint_error_max_m"] < 1e-9
+    assert lines[0] == ("MotionModel (leave-one-subject-out): 80 motions; time-averaged "
+                        "error, cm")
+    table = _text_table(res.stdout)
+    assert list(table) == [*load_body("upper-limb").markers, "all"]
+    m = re.search(r"^endpoint error max: ([\d.e+-]+) m; link length error max: ([\d.e+-]+) m$",
+                  res.stdout, re.M)
+    assert m and float(m.group(1)) < 1e-9 and float(m.group(2)) < 1e-9
+    assert res.stdout.rstrip().endswith(f"wrote {tmp_path / 'report' / 'report.md'}")
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "leave-one-subject-out" in report and "| MotionModel |" in report
+
+    ds = moving_arm(motionreg.load_ue_adl(root, max_gap=0.25, progress=False,
+                                          subjects=subjects))
+    lib = cross_validate(lambda: MotionModel("upper-limb"), ds, progress=False)
+    for marker, (med, mean, p90) in table.items():
+        row = lib.summary.loc[marker]
+        assert (med, mean, p90) == tuple(round(100 * row[c], 2) for c in (
+            "median_error_m", "mean_error_m", "p90_error_m")), marker
+    line = cross_validate(lambda: alt.MinimumJerkModel("upper-limb"), ds, progress=False)
+    assert table["FTP"][0] < 100 * line.median("FTP"), (table["FTP"], line.median("FTP"))
+
+
+def test_evaluate_text_output_is_the_library_result(model_file: Path, lifts: Path) -> None:
+    """``evaluate MODEL DATA`` without --json: the table a user reads, value by value."""
+    from motionreg.evaluate import evaluate_fitted
+
+    res = ok(run("evaluate", str(model_file), str(lifts), "-q"))
+    expected = evaluate_fitted(MotionModel.load(model_file), _prepared(lifts),
+                               method="MotionModel")
+    head = res.stdout.splitlines()[0]
+    assert head == (f"MotionModel (fitted): {expected.n_motions} motions; time-averaged "
+                    "error, cm")
+    table = _text_table(res.stdout)
+    assert list(table) == [*map(str, expected.summary.index)]
+    for marker, values in table.items():
+        row = expected.summary.loc[marker]
+        assert values == tuple(round(100 * row[c], 2) for c in (
+            "median_error_m", "mean_error_m", "p90_error_m")), marker
+    assert (f"endpoint error max: {expected.endpoint_error_max_m:.2e} m; link length error "
+            f"max: {expected.link_length_error_max_m:.2e} m") in res.stdout
+
+
+def test_convert_units_and_rate(model_file: Path, tmp_path: Path) -> None:
+    src = tmp_path / "lift.c3d"
+    ok(run("predict", str(model_file), *INPUTS, "--frames", "20", "-o", str(src)))
+    a = read_motion(src)
+    # --units: the TRC is written in centimetres, and says so
+    out = tmp_path / "cm.trc"
+    res = ok(run("convert", str(src), str(out), "--units", "cm"))
+    assert res.stdout.strip() == (f"wrote {out} (20 frames, 23 markers, "
+                                  f"{a.rate:g} Hz)")
+    lines = out.read_text().splitlines()
+    keys, values = lines[1].split("\t"), lines[2].split("\t")
+    assert values[keys.index("Units")] == "cm"
+    first = np.array([float(v) for v in lines[6].split("\t")[2:5]])
+    np.testing.assert_allclose(first, 100 * a.positions[0, 0], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(read_motion(out).positions, a.positions, atol=1e-7, rtol=0)
+    # --rate: a motion with uneven frame times cannot go to C3D without one
+    uneven = a.replace(times=np.cumsum(np.linspace(0.01, 0.03, a.n_frames)))
+    from motionreg import write_motion
+
+    write_motion(uneven, tmp_path / "uneven.trc")
+    one_line_error(run("convert", str(tmp_path / "uneven.trc"), str(tmp_path / "u.c3d")),
+                   "rate")
+    assert not (tmp_path / "u.c3d").exists()
+    res = ok(run("convert", str(tmp_path / "uneven.trc"), str(tmp_path / "u.c3d"),
+                 "--rate", "40"))
+    assert "uneven frame times" in res.stdout
+    b = read_motion(tmp_path / "u.c3d")
+    assert b.rate == pytest.approx(40.0) and b.n_frames == 20
+    np.testing.assert_allclose(np.diff(b.times), 1 / 40, rtol=1e-9)
+    np.testing.assert_allclose(b.positions, a.positions, atol=1e-5, rtol=0)
+
+
+def test_view_links_from_a_body_name_or_file(model_file: Path, tmp_path: Path) -> None:
+    src = tmp_path / "lift.trc"
+    ok(run("predict", str(model_file), *INPUTS, "--frames", "10", "-o", str(src)))
+    m = read_motion(src)
+    body = load_body("box-lift-23")
+    html = tmp_path / "named.html"
+    res = ok(run("view", str(src), "-o", str(html), "--links", "box-lift-23"))
+    got = load_viewer_payload(html)["motions"][0]["links"]
+    assert [tuple(m.markers[i] for i in pair) for pair in got] == list(body.draw_links)
+    assert f"(1 motion(s), {len(body.draw_links)} links)" in res.stdout
+    # a TOML file of one's own: its chain is drawn, nothing else
+    spec = tmp_path / "arm.toml"
+    spec.write_text('name = "arm"\nmarkers = ["RSHOULDER", "RELBOW", "RWRIST", "RGRIP"]\n'
+                    'anchor = "RSHOULDER"\nprimary = "RGRIP"\n[[chain]]\nname = "arm"\n'
+                    'markers = ["RSHOULDER", "RELBOW", "RWRIST", "RGRIP"]\n'
+                    'pivots = ["RELBOW"]\n')
+    ok(run("view", str(src), "-o", str(tmp_path / "own.html"), "--links", str(spec)))
+    got = load_viewer_payload(tmp_path / "own.html")["motions"][0]["links"]
+    assert [tuple(m.markers[i] for i in pair) for pair in got] == [
+        ("RSHOULDER", "RELBOW"), ("RELBOW", "RWRIST"), ("RWRIST", "RGRIP")]
+    one_line_error(run("view", str(src), "-o", str(tmp_path / "x.html"), "--links", "octopus"),
+                   "octopus")
+    assert not (tmp_path / "x.html").exists()
