@@ -12,9 +12,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from helpers.strategies import ChainCase, chain_cases, search
 from motionreg import stretchpivot
 from motionreg.errors import ShapeError, SpecError, UnreachableTargetError
 from motionreg.stretchpivot import Chain, DecodeResult, reach_range
+from motionreg.trajectory import decode as decode_path
 
 HAVE_NUMBA = stretchpivot.numba_available()
 needs_numba = pytest.mark.skipif(
@@ -430,3 +432,27 @@ def test_trajectory_decode_broadcasting_and_round_trip() -> None:
     assert one.shape == (2, 3, 201, 3)
     with pytest.raises(ShapeError):
         trajectory.decode(C[0, 0], np.zeros(4), np.ones(4), backend="numba")
+
+
+# ------------------------------------------------------------- searched single cases
+SEARCH = search(300)
+
+
+@needs_numba
+@given(chain_cases(outside=True))
+@SEARCH
+def test_searched_numba_equals_numpy(case: ChainCase) -> None:
+    """Every number drawn by hypothesis (lengths over six orders of magnitude,
+    near-degenerate chains, targets at and beyond the ends of the reach): the compiled
+    decoder gives the reference's posture and flags the same clamped frames."""
+    args = (case.params, case.proximal, case.distal, case.lengths)
+    ref, got = both(case.chain, *args, on_unreachable="clamp")
+    assert_same(ref, got, case.scale)
+    # the trajectory kernel too: a hand path between the same two points
+    t = np.linspace(0.0, 1.0, 7)
+    curves = np.stack([np.sin(np.pi * t), 0.05 * case.lengths.sum() * t * (1 - t),
+                       np.full_like(t, case.params[-1]), np.full_like(t, case.params[-2])])
+    a = decode_path(curves, case.proximal, case.distal, t=t, backend="numpy")
+    b = decode_path(curves, case.proximal, case.distal, t=t, backend="numba")
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-14 * case.scale)
+    np.testing.assert_array_equal(b[[0, -1]], [case.proximal, case.distal])

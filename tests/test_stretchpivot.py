@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from helpers.strategies import ChainCase, chain_cases, search
 from motionreg.errors import OutOfRangeWarning, ShapeError, SpecError, UnreachableTargetError
 from motionreg.stretchpivot import (
     Chain,
@@ -510,3 +511,71 @@ def test_logit_expit() -> None:
         x = expit(np.array([-1000.0, 0.0, 1000.0]))
     np.testing.assert_array_equal(x, [0.0, 0.5, 1.0])
     assert logit(0.0) == -np.inf and logit(1.0) == np.inf
+
+
+# ------------------------------------------------------------- searched single cases
+# One posture per example, every number drawn by hypothesis (tests/helpers/strategies.py):
+# lengths over six orders of magnitude, near-degenerate chains, targets at the ends of the
+# reach. Many examples, each a few milliseconds; a failure shrinks to a minimal chain.
+SEARCH = search(300)
+
+
+def assert_searched_valid(X: np.ndarray, case: ChainCase) -> None:
+    """Endpoints exact; each link exact to 1e-9 of itself or 1e-11 of the whole chain.
+
+    The second term is rounding at the chain's scale: near a fold a medial sits at the
+    square root of a difference of nearly equal squares, so an error of eps x (chain
+    length) grows ~10^4-fold there, which matters for a link 10^-3 of the chain (found by
+    the search: 2e-12 m on a 1.7 mm link of a 2 m chain folded to 2e-12 m).
+    """
+    L = case.lengths
+    assert np.all(np.isfinite(X))
+    np.testing.assert_array_equal(X[..., 0, :], case.proximal)
+    np.testing.assert_array_equal(X[..., -1, :], case.distal)
+    err = np.abs(link_lengths(X) - L)
+    assert np.all(err <= 1e-9 * L + 1e-11 * L.sum()), (err / L).max()
+
+
+@given(chain_cases())
+@SEARCH
+def test_searched_postures_decode_exactly(case: ChainCase) -> None:
+    X = case.chain.decode(case.params, case.proximal, case.distal, case.lengths)
+    assert_searched_valid(X, case)
+
+
+@given(chain_cases(corners=False, margin=0.02))
+@SEARCH
+def test_searched_stretches_round_trip(case: ChainCase) -> None:
+    """Inside the ranges, encode(decode(q)) = q: the stretch coordinates lose nothing."""
+    ch = case.chain
+    X = ch.decode(case.params, case.proximal, case.distal, case.lengths)
+    enc = ch.encode(X, case.lengths)
+    assert enc.n_clipped == 0
+    m = ch.stretch_mask
+    np.testing.assert_allclose(enc.params[m], case.params[m], atol=1e-6)
+    X2 = ch.decode(enc.params, case.proximal, case.distal, case.lengths)
+    np.testing.assert_allclose(X2, X, atol=1e-6 * case.scale)
+
+
+@given(chain_cases(outside=True))
+@SEARCH
+def test_searched_unreachable_targets_raise_or_clamp(case: ChainCase) -> None:
+    """Out of the reach: an error by default; with clamping, a valid chain on the reach."""
+    ch, L, P, D = case.chain, case.lengths, case.proximal, case.distal
+    lo, hi = reach_range(L)
+    dist = float(np.linalg.norm(D - P))
+    res = ch.decode_full(case.params, P, D, L, on_unreachable="clamp")
+    X = res.positions
+    np.testing.assert_array_equal(X[0], P)
+    err = np.abs(link_lengths(X) - L)
+    assert np.all(err <= 1e-9 * L + 1e-11 * L.sum())  # as in assert_searched_valid
+    if lo * (1 + 1e-9) <= dist <= hi * (1 - 1e-9):
+        assert res.n_clamped == 0
+        np.testing.assert_array_equal(X[-1], D)
+    if dist > hi * (1 + 1e-9) or dist < lo * (1 - 1e-9) - 1e-12 * hi:
+        assert res.n_clamped == 1
+        # the distal end moved onto the nearest reachable distance, along the same line
+        reached = float(np.linalg.norm(X[-1] - P))
+        assert reached == pytest.approx(min(max(dist, lo), hi), rel=1e-9, abs=1e-12 * hi)
+        with pytest.raises(UnreachableTargetError):
+            ch.decode(case.params, P, D, L)

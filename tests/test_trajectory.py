@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from helpers.strategies import search
 from motionreg.errors import ShapeError, SpecError
 from motionreg.trajectory import VERTICAL_BLEND_DEG, decode, encode, reach_frame
 
@@ -252,3 +253,38 @@ def test_bad_inputs() -> None:
         encode(np.zeros((3, 3)), t=[0.0, 1.0])
     with pytest.raises(SpecError, match="parallel"):
         encode(np.zeros((3, 3)), forward=(0, 0, 2))
+
+
+# ------------------------------------------------------------- searched single cases
+@st.composite
+def path_cases(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Curves (4, n_t), start, end, t: every number drawn, over orders of magnitude."""
+    def num(lo: float, hi: float) -> st.SearchStrategy[float]:
+        return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+    n = draw(st.integers(2, 40))
+    steps = np.array([10.0 ** draw(num(-6.0, 0.0)) for _ in range(n - 1)])
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    scale = 10.0 ** draw(num(-3.0, 3.0))
+    v = np.array([draw(st.one_of(st.just(0.0), num(-1e3, 1e3))) for _ in range(n)])
+    r = np.array([draw(st.one_of(st.just(0.0), num(0.0, 10.0))) for _ in range(n)]) * scale
+    cs = np.array([[draw(st.one_of(st.just(0.0), num(-1.0, 1.0))) for _ in range(n)]
+                   for _ in range(2)])
+    S = np.array([draw(num(-1.0, 1.0)) for _ in range(3)]) * scale
+    if draw(st.booleans()):
+        E = S.copy()  # a zero-length reach
+    else:
+        E = S + np.array([draw(num(-1.0, 1.0)) for _ in range(3)]) * scale
+    if draw(st.booleans()):
+        E[:2] = S[:2]  # straight up or down: the vertical blend of the frame
+    return np.vstack([v, r, cs]), S, E, t
+
+
+@given(path_cases())
+@search(200)
+def test_searched_paths_meet_their_endpoints(case: tuple[np.ndarray, ...]) -> None:
+    C, S, E, t = case
+    H = decode(C, S, E, t=t)
+    assert H.shape == (t.size, 3) and np.all(np.isfinite(H))
+    np.testing.assert_array_equal(H[0], S)
+    np.testing.assert_array_equal(H[-1], E)
