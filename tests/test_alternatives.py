@@ -70,6 +70,9 @@ def test_minimum_jerk_closed_form() -> None:
     lam = ((p - s[:, None]) * (e - s)[:, None]).sum(-1) / ((e - s) ** 2).sum(-1)[:, None]
     np.testing.assert_allclose(p, s[:, None] + lam[..., None] * (e - s)[:, None], atol=1e-12)
     assert (np.diff(lam, axis=1) >= 0).all()
+    # the progress is Flash & Hogan's closed form, the same for every reach
+    np.testing.assert_allclose(lam, np.broadcast_to(10 * t**3 - 15 * t**4 + 6 * t**5,
+                                                    lam.shape), atol=1e-12)
     dt = t[1] - t[0]
     v = np.gradient(lam, dt, axis=1)
     assert np.abs(v[:, 0]).max() < 1e-3 and v[:, 100] == pytest.approx(1.875, rel=1e-3)

@@ -45,6 +45,7 @@ def track(
     from rich.progress import track as rich_track
 
     yield from rich_track(
-        items, description=description, total=total, console=Console(stderr=True),
+        items, description=description, total=total,
+        console=Console(stderr=True, force_terminal=True if force else None),
         transient=True,
     )
