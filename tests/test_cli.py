@@ -22,6 +22,7 @@ import pandas as pd
 import pytest
 
 from conftest import shared_path
+from helpers.images import assert_figure
 from motionreg import load_dataset, read_motion
 from motionreg.body import load_body
 from motionreg.model import MotionModel
@@ -236,8 +237,10 @@ def test_evaluate_cross_validation_is_worse_than_same_data_and_writes_report(
     assert cv["endpoint_error_max_m"] < 1e-9
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "motionreg evaluate" in text
-    for png in re.findall(r"\]\(([^)]+\.png)\)", text):
-        assert (tmp_path / "rep" / png).read_bytes()[:4] == b"\x89PNG"
+    pngs = re.findall(r"\]\(([^)]+\.png)\)", text)
+    assert len(pngs) == 3
+    for png in pngs:
+        assert_figure(tmp_path / "rep" / png)
 
 
 # ------------------------------------------------------------------ convert / view / plot
@@ -289,9 +292,30 @@ def test_plot_commands_write_figures(model_file: Path, lifts: Path, tmp_path: Pa
     }
     for name, args in jobs.items():
         ok(run(*args, "-o", str(tmp_path / name)))
-    assert (tmp_path / "fig1.png").read_bytes()[:4] == b"\x89PNG"
-    assert (tmp_path / "beta.png").read_bytes()[:4] == b"\x89PNG"
-    assert b"<svg" in (tmp_path / "mean.svg").read_bytes()[:2000]
+    # what the user sees: drawn figures, pixel for pixel the library's own
+    from motionreg.viz.curves import plot_beta, plot_mean_band, plot_path_curves
+
+    body = load_body("box-lift-23")
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    plot_path_curves(_prepared(lifts), body.primary, "radial",
+                     select={"target": 2, "phase": "to_shelf"}, color_by="subject",
+                     up=body.up, forward=body.forward, path=lib / "fig1.png")
+    model = MotionModel.load(model_file)
+    plot_beta(model, ["stature_m", "target_z"], group="to_shelf", path=lib / "beta.png")
+    for name in ("fig1.png", "beta.png"):
+        np.testing.assert_array_equal(assert_figure(tmp_path / name),
+                                      assert_figure(lib / name), err_msg=name)
+    plot_mean_band(model, library_inputs(), prediction=True, path=lib / "mean.svg")
+    import xml.etree.ElementTree as ET
+
+    def paths(p: Path) -> list[str]:
+        root = ET.parse(p).getroot()
+        assert root.tag.endswith("svg")
+        return [e.get("d", "") for e in root.iter() if e.tag.endswith("path")]
+
+    got = paths(tmp_path / "mean.svg")
+    assert len(got) > 10 and got == paths(lib / "mean.svg")
 
 
 # ------------------------------------------------------------------ bad input
