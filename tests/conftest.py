@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -32,3 +33,30 @@ def pyomeca_dir() -> Path:
 @pytest.fixture
 def cmu_dir() -> Path:
     return shared_path("cmu_boxlift")
+
+
+def _global_state() -> dict[str, object]:
+    """Process-wide settings a test might change and forget to put back."""
+    import logging
+    import warnings
+
+    from motionreg import model, stretchpivot
+
+    return {
+        "motionreg.preprocess log level": logging.getLogger("motionreg.preprocess").level,
+        "motionreg log level": logging.getLogger("motionreg").level,
+        "warnings.showwarning": warnings.showwarning,
+        "stretchpivot.DECODE_BACKEND": stretchpivot.DECODE_BACKEND,
+        "model._USE_PROGRAM": model._USE_PROGRAM,
+        "model._USE_FUSED": model._USE_FUSED,
+    }
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_globals() -> Iterator[None]:
+    """Every test leaves the global settings as it found them (else it errors, named)."""
+    before = _global_state()
+    yield
+    after = _global_state()
+    changed = {k: (before[k], after[k]) for k in before if after[k] != before[k]}
+    assert not changed, f"the test changed global state and did not restore it: {changed}"

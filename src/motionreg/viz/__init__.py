@@ -17,6 +17,8 @@ are imported only when one of them is first used:
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -61,6 +63,24 @@ _WHERE = {
     "plot_path_curves": "curves",
     "write_viewer": "viewer",
 }
+
+
+class _Package(types.ModuleType):
+    """This package: a public function keeps its name when its submodule is imported.
+
+    ``animate`` is both a function and the submodule that defines it; importing the
+    submodule (``from motionreg.viz.animate import ...``) would otherwise bind the
+    module to ``motionreg.viz.animate``, and ``motionreg.viz.animate(...)`` would
+    fail with "module is not callable".
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _WHERE and isinstance(value, types.ModuleType):
+            return  # the submodule stays reachable through sys.modules
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str) -> Any:
