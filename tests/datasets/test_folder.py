@@ -35,9 +35,7 @@ def _dataset() -> MotionDataset:
 
 @pytest.mark.parametrize(("fmt", "atol"), [("csv", 1e-10), ("trc", 1e-8), ("c3d", 1e-6)])
 def test_round_trip(tmp_path: Path, fmt: str, atol: float) -> None:
-    if fmt == "c3d":
-        pytest.importorskip("ezc3d")
-    ds = _dataset()
+    ds = _dataset()  # (ezc3d is a dependency of motionreg: c3d is never skipped)
     root = save_dataset(ds, tmp_path / "data", format=fmt, progress=False)
     back = load_dataset(root, progress=False)
     pd.testing.assert_frame_equal(back.trials, ds.trials)

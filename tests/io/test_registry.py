@@ -93,7 +93,7 @@ def test_real_writers_fail_atomically(tmp_path: Path, monkeypatch: pytest.Monkey
     target = tmp_path / f"keep{ext}"
     target.write_bytes(b"precious")
     if ext == ".c3d":
-        ezc3d = pytest.importorskip("ezc3d")
+        import ezc3d  # a dependency of motionreg, not optional
 
         def partial_c3d(self: Any, path: str, **_: Any) -> None:
             Path(path).write_bytes(b"\x02\x50half")
