@@ -43,11 +43,14 @@ def chains(draw: st.DrawFn) -> Case:
     interior = markers[1:-1]
     pivots = draw(st.permutations(interior))
     k = draw(st.integers(0, len(interior)))
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    lengths = 10.0 ** rng.uniform(-2.0, 0.0, size=n_links)  # two orders of magnitude
+    # the lengths drawn by hypothesis (two orders of magnitude), so that a failure shrinks
+    # them; the generator only fills the batch of postures each example decodes
+    exps = draw(st.lists(st.floats(-2.0, 0.0), min_size=n_links, max_size=n_links))
+    lengths = 10.0 ** np.array(exps)
     if draw(st.booleans()):
         # one dominant link: the minimum reach is positive (true lower bounds matter)
-        lengths[rng.integers(n_links)] = lengths.sum()
+        lengths[draw(st.integers(0, n_links - 1))] = lengths.sum()
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     return Chain(markers, pivots[:k]), lengths, rng
 
 

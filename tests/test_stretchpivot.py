@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from helpers.strategies import ChainCase, chain_cases, search
+from motionreg import stretchpivot
 from motionreg.errors import OutOfRangeWarning, ShapeError, SpecError, UnreachableTargetError
 from motionreg.stretchpivot import (
     Chain,
@@ -72,9 +73,11 @@ def chains(draw: st.DrawFn) -> tuple[Chain, np.ndarray, int]:
     interior = markers[1:-1]
     pivots = draw(st.permutations(interior))
     k = draw(st.integers(0, len(interior)))
+    # the lengths drawn by hypothesis (two orders of magnitude), so that a failure shrinks
+    # them; the seed only fills the batch of postures each example decodes
+    exps = draw(st.lists(st.floats(-2.0, 0.0), min_size=n_links, max_size=n_links))
+    lengths = 10.0 ** np.array(exps)
     seed = draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    lengths = 10.0 ** rng.uniform(-2.0, 0.0, size=n_links)  # two orders of magnitude
     return Chain(markers, pivots[:k]), lengths, seed
 
 
@@ -579,3 +582,22 @@ def test_searched_unreachable_targets_raise_or_clamp(case: ChainCase) -> None:
         assert reached == pytest.approx(min(max(dist, lo), hi), rel=1e-9, abs=1e-12 * hi)
         with pytest.raises(UnreachableTargetError):
             ch.decode(case.params, P, D, L)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_vanishing_normal_counts_as_zero(backend: str) -> None:
+    """Found by the search: a normal of length 4e-162 (nonzero, but its squared norm
+    underflows to a subnormal) was normalised to a vector 1.7% short, and the decoded
+    links came out 1.7% short. Below 1e-150 a normal now takes the zero-normal fallback,
+    on both backends."""
+    if backend == "numba" and not stretchpivot.numba_available():
+        pytest.skip("numba is not installed")
+    ch = Chain(["M0", "M1", "M2"])
+    L = np.array([1.0, 1.0])
+    P, D = np.zeros(3), np.array([0.0, 0.0, 0.04])
+    for tiny in (4.36925856e-162, 1e-200, 5e-324):
+        Q = np.array([0.0, tiny, 0.0])
+        X = ch.decode_full(Q, P, D, L, backend=backend).positions  # type: ignore[arg-type]
+        np.testing.assert_allclose(link_lengths(X), L, rtol=1e-12)
+        zero = ch.decode_full(np.zeros(3), P, D, L, backend=backend).positions  # type: ignore[arg-type]
+        np.testing.assert_array_equal(X, zero)

@@ -80,6 +80,9 @@ NODE_VAR_DISTAL = 6  # stretch node: 1 if the distal side's span varies
 
 #: Frames decoded together, node by node (X of a block stays in the L1/L2 cache).
 _BLOCK = 64
+#: Normals shorter than this count as zero: their squared norm would underflow (as in
+#: motionreg.stretchpivot._NORMAL_MIN).
+_NORMAL_MIN = 1e-150
 
 # columns of the per-row geometry table
 _LO_P, _M_P, _LO_D, _M_D, _LO_ALL, _HI_ALL = 0, 1, 2, 3, 4, 5
@@ -300,12 +303,12 @@ def _place_values(
     q1 = n1 - dne * e1
     q2 = n2 - dne * e2
     npn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-    if not npn > 1e-12 * nn:
+    if not (npn > 1e-12 * nn and npn > _NORMAL_MIN):
         q0, q1, q2 = _perp_fallback(e0, e1, e2)
         npn = 1.0
     if fold or not ok:
         # folded sub-chain: the normal slot is the direction from P to M
-        if np.isfinite(nn) and nn > 0:
+        if np.isfinite(nn) and nn > _NORMAL_MIN:
             u0, u1, u2 = n0 / nn, n1 / nn, n2 / nn
         else:
             u0, u1, u2 = q0 / npn, q1 / npn, q2 / npn
@@ -538,7 +541,7 @@ def _node_block(
         q1 = n1 - dne * e1
         q2 = n2 - dne * e2
         npn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-        good = npn > 1e-12 * nn
+        good = npn > 1e-12 * nn and npn > _NORMAL_MIN
         slow[j] = fold or not ok or not good
         ca = a * rs
         ch = h * rs / npn
@@ -973,7 +976,7 @@ def _place_fast(
     xm[0, j] = xp[0, j] + a * e0 + ch * (e1 * w2 - e2 * w1)
     xm[1, j] = xp[1, j] + a * e1 + ch * (e2 * w0 - e0 * w2)
     xm[2, j] = xp[2, j] + a * e2 + ch * (e0 * w1 - e1 * w0)
-    return npn2 > 1e-24 * (n0 * n0 + n1 * n1 + n2 * n2)
+    return npn2 > 1e-24 * (n0 * n0 + n1 * n1 + n2 * n2) and npn2 > _NORMAL_MIN * _NORMAL_MIN
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")

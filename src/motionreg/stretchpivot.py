@@ -95,6 +95,8 @@ REACH_RTOL = 1e-12
 #: A sub-chain whose ends are closer than this (relative to its length) counts as folded.
 FOLD_RTOL = 1e-11
 _TINY = 1e-300
+#: Normals shorter than this count as zero: their squared norm would underflow.
+_NORMAL_MIN = 1e-150
 
 #: Default backend of :meth:`Chain.decode_full` when its ``backend`` is None:
 #: ``"auto"`` (compiled numba kernel when numba is importable, else numpy),
@@ -940,7 +942,9 @@ def _place(
     nn = _norm(n)
     n_perp = n - _dot(n, e)[..., None] * e
     npn = _norm(n_perp)
-    good = npn > 1e-12 * nn  # False for zero, parallel or non-finite normals
+    # False for zero, parallel, non-finite or vanishing normals (below _NORMAL_MIN the
+    # squared norm underflows and the normalised vector is not of unit length)
+    good = (npn > 1e-12 * nn) & (npn > _NORMAL_MIN)
     if not good.all():
         n_perp = np.where(good[..., None], n_perp, _perp_fallback(e))
         npn = np.where(good, npn, 1.0)
@@ -950,7 +954,7 @@ def _place(
     if bad.any():
         # folded sub-chain (|D - P| ~ 0): the medial may be anywhere on the sphere of
         # radius l_p = l_d; the "normal" is then read as the direction from P to M
-        nd_ok = np.isfinite(nn) & (nn > 0)
+        nd_ok = np.isfinite(nn) & (nn > _NORMAL_MIN)
         unit_perp = n_perp / npn[..., None]
         dirn = np.where(nd_ok[..., None], n / np.where(nd_ok, nn, 1.0)[..., None], unit_perp)
         M = np.where(bad[..., None], P + l_p[..., None] * dirn, M)
