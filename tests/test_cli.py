@@ -9,7 +9,6 @@ to be the thin layer it should be.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import shutil
@@ -23,6 +22,7 @@ import pandas as pd
 import pytest
 
 from conftest import shared_path
+from helpers.images import assert_figure
 from motionreg import load_dataset, read_motion
 from motionreg.body import load_body
 from motionreg.model import MotionModel
@@ -40,7 +40,12 @@ def motionreg_cmd() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "motionreg"]
 
 
-def run(*args: str, cwd: Path | None = None, timeout: float = 120.0,
+#: A guard against a hung command only: a cold numba compile (about 40 s on one free core,
+#: several minutes on a loaded CI machine with coverage on) must never reach it.
+TIMEOUT_S = 1800.0
+
+
+def run(*args: str, cwd: Path | None = None, timeout: float = TIMEOUT_S,
         module: bool = False) -> subprocess.CompletedProcess[str]:
     cmd = [sys.executable, "-m", "motionreg"] if module else motionreg_cmd()
     return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd,
@@ -105,12 +110,17 @@ def model_file(lifts: Path) -> Path:
 # ------------------------------------------------------------------ help
 def in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     """``motionreg.cli.main(args)`` in this process: (exit code, stdout, stderr)."""
+    import warnings
+
     from motionreg.cli import main
 
+    shown = warnings.showwarning  # main() installs its one-line printer: put it back
     try:
         code = main(list(args))
     except SystemExit as exc:  # --help, --version
         code = int(exc.code or 0)
+    finally:
+        warnings.showwarning = shown
     out = capsys.readouterr()
     return code, out.out, out.err
 
@@ -227,8 +237,10 @@ def test_evaluate_cross_validation_is_worse_than_same_data_and_writes_report(
     assert cv["endpoint_error_max_m"] < 1e-9
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "motionreg evaluate" in text
-    for png in re.findall(r"\]\(([^)]+\.png)\)", text):
-        assert (tmp_path / "rep" / png).read_bytes()[:4] == b"\x89PNG"
+    pngs = re.findall(r"\]\(([^)]+\.png)\)", text)
+    assert len(pngs) == 3
+    for png in pngs:
+        assert_figure(tmp_path / "rep" / png)
 
 
 # ------------------------------------------------------------------ convert / view / plot
@@ -280,9 +292,30 @@ def test_plot_commands_write_figures(model_file: Path, lifts: Path, tmp_path: Pa
     }
     for name, args in jobs.items():
         ok(run(*args, "-o", str(tmp_path / name)))
-    assert (tmp_path / "fig1.png").read_bytes()[:4] == b"\x89PNG"
-    assert (tmp_path / "beta.png").read_bytes()[:4] == b"\x89PNG"
-    assert b"<svg" in (tmp_path / "mean.svg").read_bytes()[:2000]
+    # what the user sees: drawn figures, pixel for pixel the library's own
+    from motionreg.viz.curves import plot_beta, plot_mean_band, plot_path_curves
+
+    body = load_body("box-lift-23")
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    plot_path_curves(_prepared(lifts), body.primary, "radial",
+                     select={"target": 2, "phase": "to_shelf"}, color_by="subject",
+                     up=body.up, forward=body.forward, path=lib / "fig1.png")
+    model = MotionModel.load(model_file)
+    plot_beta(model, ["stature_m", "target_z"], group="to_shelf", path=lib / "beta.png")
+    for name in ("fig1.png", "beta.png"):
+        np.testing.assert_array_equal(assert_figure(tmp_path / name),
+                                      assert_figure(lib / name), err_msg=name)
+    plot_mean_band(model, library_inputs(), prediction=True, path=lib / "mean.svg")
+    import xml.etree.ElementTree as ET
+
+    def paths(p: Path) -> list[str]:
+        root = ET.parse(p).getroot()
+        assert root.tag.endswith("svg")
+        return [e.get("d", "") for e in root.iter() if e.tag.endswith("path")]
+
+    got = paths(tmp_path / "mean.svg")
+    assert len(got) > 10 and got == paths(lib / "mean.svg")
 
 
 # ------------------------------------------------------------------ bad input
@@ -352,8 +385,6 @@ def test_real_c3d_to_trc_and_back(tmp_path: Path) -> None:
 
 def test_view_real_bvh(tmp_path: Path) -> None:
     src = shared_path("cmu_boxlift", "115_02.bvh")
-    if importlib.util.find_spec("motionreg.io.bvh") is None:
-        pytest.skip("motionreg.io.bvh (BVH reader) is not written yet")
     html = tmp_path / "bvh.html"
     res = ok(run("view", str(src), "-o", str(html), "--length-unit", "0.05644"))
     motion = read_motion(src, length_unit=0.05644)  # CMU: 1 unit = 1/0.45 inch
@@ -369,18 +400,121 @@ def test_view_real_bvh(tmp_path: Path) -> None:
                                atol=1e-4)
 
 
-def test_evaluate_real_ue_adl_subset(tmp_path: Path) -> None:
-    root = shared_path("ue_adl")
-    from motionreg.datasets import ue_adl
+def _text_table(stdout: str) -> dict[str, tuple[float, float, float]]:
+    """The per-marker rows of ``motionreg evaluate``'s text output: cm."""
+    rows = re.findall(r"^\s+(\S+)\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)$", stdout, re.M)
+    return {m: (float(a), float(b), float(c)) for m, a, b, c in rows}
 
-    if not hasattr(ue_adl, "moving_arm"):
-        pytest.skip("motionreg.datasets.ue_adl.moving_arm is not written yet")
-    res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--json",
-                 "--subjects", "ADL001", "ADL002", "ADL003", "ADL004", "-q", timeout=300))
-    doc = json.loads(res.stdout)
+
+def test_evaluate_real_ue_adl_subset_readme_example(tmp_path: Path) -> None:
+    """The README's example (text output and a report), on four subjects to be quick: the
+    printed table is the library's cross-validation, and the fingertip beats the straight
+    line to the target (minimum-jerk path, the usual baseline) cross-validated alike."""
+    root = shared_path("ue_adl")
+    import motionreg
+    from motionreg import alternatives as alt
+    from motionreg.datasets.ue_adl import moving_arm
+    from motionreg.evaluate import cross_validate
+
+    subjects = ["ADL001", "ADL002", "ADL003", "ADL004"]
+    res = ok(run("evaluate", str(root), "--format", "ue-adl", "--cv", "subject", "--report",
+                 str(tmp_path / "report"), "--subjects", *subjects, "-q"))
+    lines = res.stdout.splitlines()
     # (each fold must keep more subjects than the 2 terms of the segment-length model)
-    assert doc["protocol"] == "leave-one-subject-out" and doc["extra"]["n_folds"] == 4
-    assert doc["n_motions"] > 20
-    assert set(doc["markers"]) == set(load_body("upper-limb").markers)
-    assert 0.0 < doc["markers"]["FTP"]["median_error_m"] < 0.2
-    assert doc["endpoint_error_max_m"] < 1e-9
+    assert lines[0] == ("MotionModel (leave-one-subject-out): 80 motions; time-averaged "
+                        "error, cm")
+    table = _text_table(res.stdout)
+    assert list(table) == [*load_body("upper-limb").markers, "all"]
+    m = re.search(r"^endpoint error max: ([\d.e+-]+) m; link length error max: ([\d.e+-]+) m$",
+                  res.stdout, re.M)
+    assert m and float(m.group(1)) < 1e-9 and float(m.group(2)) < 1e-9
+    assert res.stdout.rstrip().endswith(f"wrote {tmp_path / 'report' / 'report.md'}")
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "leave-one-subject-out" in report and "| MotionModel |" in report
+
+    ds = moving_arm(motionreg.load_ue_adl(root, max_gap=0.25, progress=False,
+                                          subjects=subjects))
+    lib = cross_validate(lambda: MotionModel("upper-limb"), ds, progress=False)
+    for marker, (med, mean, p90) in table.items():
+        row = lib.summary.loc[marker]
+        assert (med, mean, p90) == tuple(round(100 * row[c], 2) for c in (
+            "median_error_m", "mean_error_m", "p90_error_m")), marker
+    line = cross_validate(lambda: alt.MinimumJerkModel("upper-limb"), ds, progress=False)
+    assert table["FTP"][0] < 100 * line.median("FTP"), (table["FTP"], line.median("FTP"))
+
+
+def test_evaluate_text_output_is_the_library_result(model_file: Path, lifts: Path) -> None:
+    """``evaluate MODEL DATA`` without --json: the table a user reads, value by value."""
+    from motionreg.evaluate import evaluate_fitted
+
+    res = ok(run("evaluate", str(model_file), str(lifts), "-q"))
+    expected = evaluate_fitted(MotionModel.load(model_file), _prepared(lifts),
+                               method="MotionModel")
+    head = res.stdout.splitlines()[0]
+    assert head == (f"MotionModel (fitted): {expected.n_motions} motions; time-averaged "
+                    "error, cm")
+    table = _text_table(res.stdout)
+    assert list(table) == [*map(str, expected.summary.index)]
+    for marker, values in table.items():
+        row = expected.summary.loc[marker]
+        assert values == tuple(round(100 * row[c], 2) for c in (
+            "median_error_m", "mean_error_m", "p90_error_m")), marker
+    assert (f"endpoint error max: {expected.endpoint_error_max_m:.2e} m; link length error "
+            f"max: {expected.link_length_error_max_m:.2e} m") in res.stdout
+
+
+def test_convert_units_and_rate(model_file: Path, tmp_path: Path) -> None:
+    src = tmp_path / "lift.c3d"
+    ok(run("predict", str(model_file), *INPUTS, "--frames", "20", "-o", str(src)))
+    a = read_motion(src)
+    # --units: the TRC is written in centimetres, and says so
+    out = tmp_path / "cm.trc"
+    res = ok(run("convert", str(src), str(out), "--units", "cm"))
+    assert res.stdout.strip() == (f"wrote {out} (20 frames, 23 markers, "
+                                  f"{a.rate:g} Hz)")
+    lines = out.read_text().splitlines()
+    keys, values = lines[1].split("\t"), lines[2].split("\t")
+    assert values[keys.index("Units")] == "cm"
+    first = np.array([float(v) for v in lines[6].split("\t")[2:5]])
+    np.testing.assert_allclose(first, 100 * a.positions[0, 0], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(read_motion(out).positions, a.positions, atol=1e-7, rtol=0)
+    # --rate: a motion with uneven frame times cannot go to C3D without one
+    uneven = a.replace(times=np.cumsum(np.linspace(0.01, 0.03, a.n_frames)))
+    from motionreg import write_motion
+
+    write_motion(uneven, tmp_path / "uneven.trc")
+    one_line_error(run("convert", str(tmp_path / "uneven.trc"), str(tmp_path / "u.c3d")),
+                   "rate")
+    assert not (tmp_path / "u.c3d").exists()
+    res = ok(run("convert", str(tmp_path / "uneven.trc"), str(tmp_path / "u.c3d"),
+                 "--rate", "40"))
+    assert "uneven frame times" in res.stdout
+    b = read_motion(tmp_path / "u.c3d")
+    assert b.rate == pytest.approx(40.0) and b.n_frames == 20
+    np.testing.assert_allclose(np.diff(b.times), 1 / 40, rtol=1e-9)
+    np.testing.assert_allclose(b.positions, a.positions, atol=1e-5, rtol=0)
+
+
+def test_view_links_from_a_body_name_or_file(model_file: Path, tmp_path: Path) -> None:
+    src = tmp_path / "lift.trc"
+    ok(run("predict", str(model_file), *INPUTS, "--frames", "10", "-o", str(src)))
+    m = read_motion(src)
+    body = load_body("box-lift-23")
+    html = tmp_path / "named.html"
+    res = ok(run("view", str(src), "-o", str(html), "--links", "box-lift-23"))
+    got = load_viewer_payload(html)["motions"][0]["links"]
+    assert [tuple(m.markers[i] for i in pair) for pair in got] == list(body.draw_links)
+    assert f"(1 motion(s), {len(body.draw_links)} links)" in res.stdout
+    # a TOML file of one's own: its chain is drawn, nothing else
+    spec = tmp_path / "arm.toml"
+    spec.write_text('name = "arm"\nmarkers = ["RSHOULDER", "RELBOW", "RWRIST", "RGRIP"]\n'
+                    'anchor = "RSHOULDER"\nprimary = "RGRIP"\n[[chain]]\nname = "arm"\n'
+                    'markers = ["RSHOULDER", "RELBOW", "RWRIST", "RGRIP"]\n'
+                    'pivots = ["RELBOW"]\n')
+    ok(run("view", str(src), "-o", str(tmp_path / "own.html"), "--links", str(spec)))
+    got = load_viewer_payload(tmp_path / "own.html")["motions"][0]["links"]
+    assert [tuple(m.markers[i] for i in pair) for pair in got] == [
+        ("RSHOULDER", "RELBOW"), ("RELBOW", "RWRIST"), ("RWRIST", "RGRIP")]
+    one_line_error(run("view", str(src), "-o", str(tmp_path / "x.html"), "--links", "octopus"),
+                   "octopus")
+    assert not (tmp_path / "x.html").exists()
