@@ -110,17 +110,12 @@ def model_file(lifts: Path) -> Path:
 # ------------------------------------------------------------------ help
 def in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     """``motionreg.cli.main(args)`` in this process: (exit code, stdout, stderr)."""
-    import warnings
-
     from motionreg.cli import main
 
-    shown = warnings.showwarning  # main() installs its one-line printer: put it back
-    try:
+    try:  # main() puts back the warning printer it installs (conftest checks that)
         code = main(list(args))
     except SystemExit as exc:  # --help, --version
         code = int(exc.code or 0)
-    finally:
-        warnings.showwarning = shown
     out = capsys.readouterr()
     return code, out.out, out.err
 

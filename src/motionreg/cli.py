@@ -1024,7 +1024,8 @@ def _on_signal(signum: int, frame: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 2 bad input, 130 interrupted,
-    128 + N ended by signal N).
+    128 + N ended by signal N). Global state it changes for the run (signal handlers,
+    the warning printer) is put back on return, so it can be called in-process.
 
     SIGTERM and SIGHUP unwind like Ctrl-C while a command runs, so that writers
     remove their temporary files and leave existing outputs untouched.
@@ -1032,6 +1033,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import signal
     import threading
 
+    shown = warnings.showwarning  # _main installs its one-line printer for the run
     old: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
         for name in ("SIGTERM", "SIGHUP"):
@@ -1041,6 +1043,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _main(argv)
     finally:
+        warnings.showwarning = shown
         for sig, handler in old.items():
             signal.signal(sig, handler)
 
