@@ -47,15 +47,13 @@ def test_the_valid_file_reads(tmp_path: Path) -> None:
     np.testing.assert_allclose(m["B"][1], [0.010, 0.011, 0.012])
 
 
-@pytest.mark.xfail(strict=True, reason="reader bug (readers issue 14): trc.read decodes with "
-                   "errors='replace', so a Latin-1 marker name silently becomes U+FFFD "
-                   "instead of an error naming the byte")
 def test_not_utf8_is_an_error_naming_the_byte(tmp_path: Path) -> None:
+    """A Latin-1 marker name is refused (it was read as U+FFFD), naming byte and line."""
     p = tmp_path / "latin1.trc"
     p.write_bytes(("\n".join(_lines(names="Épaule\t\t\tB")) + "\n").encode("latin-1"))
-    with pytest.raises(FileFormatError, match="UTF-8") as e:
+    with pytest.raises(FileFormatError, match="UTF-8.*0xc9") as e:
         read_motion(p)
-    assert e.value.path == str(p)
+    assert e.value.path == str(p) and e.value.line == 4
 
 
 @pytest.mark.parametrize("names", ["", "\t\t\t\t\t"])
@@ -72,7 +70,9 @@ def test_missing_name_of_the_second_marker(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError, match="NumMarkers = 2 but line 4 names 1") as e:
         read_motion(p)
     assert e.value.line == 4 and e.value.field == "NumMarkers"
-    lines = _lines(names="A", n_markers="")  # no NumMarkers to compare with
+    lines = _lines(names="A")
+    lines[1] = lines[1].replace("NumMarkers\t", "")  # no NumMarkers to compare with
+    lines[2] = lines[2].replace("\t2\tmm", "\tmm")
     with pytest.raises(FileFormatError, match=r"expected 3 coordinate labels.*found 6") as e:
         read_motion(_write(tmp_path, lines, "g.trc"))
     assert e.value.line == 5

@@ -104,7 +104,14 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
         line and the marker).
     """
     path = Path(path)
-    text = path.read_text(encoding="utf-8-sig", errors="replace")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(
+            f"not UTF-8 text ({exc.reason}: byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); save the file as UTF-8", path=path,
+            line=raw.count(b"\n", 0, exc.start) + 1) from None
     lines = text.splitlines()
     if len(lines) < 5:
         raise FileFormatError(
