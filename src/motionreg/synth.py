@@ -58,13 +58,14 @@ every subject can reach every shelf; nominal heights 0.07-1.8 m).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from scipy.special import betainc, ndtri
 
 from ._progress import track
 from .errors import SpecError
@@ -319,6 +320,165 @@ def clearances(positions: FloatArray) -> dict[str, FloatArray]:
             "min_z": X[..., 2].min(axis=-1)}
 
 
+# ------------------------------------------------------- balance (COM, support)
+#: Segment inertia parameters of de Leva (1996), *Adjustments to
+#: Zatsiorsky-Seluyanov's segment inertia parameters*, J. Biomech. 29:1223-1230,
+#: Table 4: mass in % of body mass and longitudinal centre of mass in % of the
+#: segment from its first end point, (female, male). Head and hand: the centre
+#: of mass is placed at a point of this skeleton (head: 0.2 of the way from
+#: tragion to nasion, just in front of the ear canal; hand: the grip, the palm
+#: centre, where de Leva's 75-79 % of wrist to third knuckle lies). Foot:
+#: de Leva's 40-44 % of heel to toe tip falls about 0.4 of the way from the
+#: ankle to the ball of foot (heel 0.5 and toe tip 1.55 ankle-ball lengths
+#: behind and ahead of the ankle).
+SEGMENT_INERTIA: dict[str, tuple[str, str, tuple[float, float], tuple[float, float]]] = {
+    "head": ("TRAGION", "NASION", (6.68, 6.94), (20.0, 20.0)),
+    "trunk": ("C7T1", "MIDHIP", (42.57, 43.46), (41.51, 44.86)),
+    "upper_arm": ("SHOULDER", "ELBOW", (2.55, 2.71), (57.54, 57.72)),
+    "forearm": ("ELBOW", "WRIST", (1.38, 1.62), (45.59, 45.74)),
+    "hand": ("GRIP", "GRIP", (0.56, 0.61), (0.0, 0.0)),
+    "thigh": ("HIP", "KNEE", (14.78, 14.16), (36.12, 40.95)),
+    "shank": ("KNEE", "ANKLE", (4.81, 4.33), (44.16, 44.59)),
+    "foot": ("ANKLE", "BALL", (1.29, 1.37), (40.0, 40.0)),
+}
+
+
+def _com_points() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Index pairs and weights of the segment centres (female, male rows)."""
+    ia, ib, frac, mass = [], [], [], []
+    for a, b, m, f in SEGMENT_INERTIA.values():
+        sides = ("L", "R") if a in ("SHOULDER", "ELBOW", "GRIP", "HIP", "KNEE", "ANKLE") else ("",)
+        for side in sides:
+            def name(x: str, side: str = side) -> str:
+                return x if x in ("C7T1", "MIDHIP", "TRAGION", "NASION") else side + x
+            ia.append(name(a))
+            ib.append(name(b))
+            frac.append(np.array(f) / 100.0)
+            mass.append(np.array(m) / 100.0)
+    return (np.array(ia, dtype=object), np.array(ib, dtype=object), np.array(frac).T,
+            np.array(mass).T)
+
+
+_COM_A, _COM_B, _COM_FRAC, _COM_MASS = _com_points()
+
+
+def centre_of_mass(
+    positions: FloatArray, male: bool | NDArray[np.bool_] = True, *,
+    box_mass_ratio: float | FloatArray = 0.0,
+) -> FloatArray:
+    """Whole-body centre of mass of postures, box included.
+
+    Segment masses and centre-of-mass locations from de Leva (1996), see
+    :data:`SEGMENT_INERTIA`; a held box is a point mass at the midpoint of
+    the two grips.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (..., 23, 3)
+        Joint centres in :data:`MARKERS` order, metres.
+    male : bool or ndarray of bool, shape broadcastable to (...)
+        Male (True) or female (False) table.
+    box_mass_ratio : float or ndarray, shape broadcastable to (...)
+        Box mass over body mass; 0 when no box is held.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Centre of mass, metres.
+    """
+    X = np.asarray(positions, dtype=np.float64)
+    pts = {m: X[..., i, :] for m, i in _I.items()}
+    pts["MIDHIP"] = 0.5 * (pts["LHIP"] + pts["RHIP"])
+    sex = np.asarray(male, dtype=bool).astype(int)
+    frac = _COM_FRAC[sex]  # (..., k)
+    mass = _COM_MASS[sex]
+    A = np.stack([pts[a] for a in _COM_A], axis=-2)  # (..., k, 3)
+    B = np.stack([pts[b] for b in _COM_B], axis=-2)
+    C = A + frac[..., None] * (B - A)
+    box = np.asarray(box_mass_ratio, dtype=np.float64)[..., None]
+    com = np.sum(mass[..., None] * C, axis=-2) + box * 0.5 * (pts["LGRIP"] + pts["RGRIP"])
+    return np.asarray(com / (np.sum(mass, axis=-1)[..., None] + box))
+
+
+def support_polygon(positions: FloatArray) -> FloatArray:
+    """Corners of the two feet on the floor, the base of support's vertices.
+
+    Each foot is a rectangle on the floor from the heel (half the
+    ankle-to-ball distance behind the ankle) to the toe tip (0.55 of it
+    beyond the ball: foot length 0.152 H with the ankle-ball distance
+    0.076 H, Drillis & Contini), 0.72 ankle-ball lengths wide (foot breadth
+    0.055 H).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (..., 23, 3)
+
+    Returns
+    -------
+    ndarray, shape (..., 8, 2)
+        Floor (x, y) of the corners, metres.
+    """
+    X = np.asarray(positions, dtype=np.float64)
+    out = []
+    for side in ("L", "R"):
+        ank = X[..., _I[side + "ANKLE"], :2]
+        ball = X[..., _I[side + "BALL"], :2]
+        d = ball - ank
+        ln = np.linalg.norm(d, axis=-1, keepdims=True)
+        f = d / np.maximum(ln, 1e-9)
+        lat = np.stack([f[..., 1], -f[..., 0]], axis=-1)
+        heel = ank - 0.5 * ln * f
+        toe = ball + 0.55 * ln * f
+        w = 0.36 * ln * lat
+        out += [heel - w, heel + w, toe - w, toe + w]
+    return np.stack(out, axis=-2)
+
+
+def _balance_point(X: FloatArray) -> FloatArray:
+    """Where a standing person keeps the centre of mass (..., 2): between the
+    feet, 0.3 of the ankle-ball distance ahead of the ankles (about 4 cm for a
+    1.75 m person; quiet standing, Winter 1995, Gait Posture 3:193-214)."""
+    ank = 0.5 * (X[..., _I["LANKLE"], :2] + X[..., _I["RANKLE"], :2])
+    ball = 0.5 * (X[..., _I["LBALL"], :2] + X[..., _I["RBALL"], :2])
+    return np.asarray(ank + 0.3 * (ball - ank))
+
+
+_PAIRS = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)])
+
+
+def support_margin(positions: FloatArray, com: FloatArray) -> FloatArray:
+    """Signed distance of the centre of mass's floor projection to the edge of
+    the base of support (the convex hull of :func:`support_polygon`): positive
+    inside, negative outside, metres.
+
+    Computed from the support function of the hull: ``min over directions n
+    of (max_i V_i . n - c . n)``, over the normals of every pair of corners
+    (which include the normals of the hull's edges). Inside the hull this is
+    exactly the distance to its edge; outside, the sign is exact and the size
+    is at most the distance (exact when the nearest point is on an edge
+    rather than a corner).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (..., 23, 3)
+    com : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (...)
+    """
+    V = support_polygon(positions)  # (..., 8, 2)
+    e = V[..., _PAIRS[:, 1], :] - V[..., _PAIRS[:, 0], :]  # (..., 28, 2)
+    n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    n = np.concatenate([n, -n], axis=-2)  # (..., 56, 2)
+    nx, ny = n[..., :, None, 0], n[..., :, None, 1]
+    h = np.max(nx * V[..., None, :, 0] + ny * V[..., None, :, 1], axis=-1)  # (..., 56)
+    c = np.asarray(com, dtype=np.float64)
+    return np.asarray(np.min(h - nx[..., 0] * c[..., None, 0] - ny[..., 0] * c[..., None, 1],
+                             axis=-1))
+
+
 # ------------------------------------------------------------- posture solve
 @dataclass
 class _Problem:
@@ -329,6 +489,9 @@ class _Problem:
     c: FloatArray  # (N, NQ) comfortable posture
     w: FloatArray  # (N, NQ) comfort weights
     gaze: FloatArray  # (N, 3) gaze target
+    male: NDArray[np.bool_]  # (N,) segment table
+    box: FloatArray  # (N,) box mass / body mass (0: no box held)
+    balance: bool = True  # include the balance residuals
 
 
 def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
@@ -343,15 +506,38 @@ def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
     cl = clearances(X)
     r_clear = np.concatenate([300.0 * np.maximum(0.18 - cl["grip_spine"], 0.0),
                               300.0 * np.maximum(0.13 - cl["grip_thigh"], 0.0)], axis=-1)
-    leg = np.linalg.norm(X[..., _I["RANKLE"], :] - X[..., _I["RHIP"], :], axis=-1)
-    r_leg = 300.0 * np.maximum(leg / (pb.P[:, None, _SHANK] + pb.P[:, None, _THIGH]) - 0.97, 0.0)
+    # the commanded right ankle (before the leg closure lifts an unreachable foot)
+    zero = np.zeros(q.shape[:-1])
+    R_rf = _post(_rot(2, -q[..., 26]), 0, -q[..., 0])
+    Pq = np.broadcast_to(P, (*q.shape[:-1], P.shape[-1]))
+    rank = _vec(q[..., 24], q[..., 25], zero) + _ap(R_rf, _vec(zero, -Pq[..., _BALL],
+                                                              Pq[..., _ANKH]))
+    leg = np.linalg.norm(rank - X[..., _I["RHIP"], :], axis=-1)
+    r_leg = 300.0 * np.maximum(leg / (pb.P[:, None, _SHANK] + pb.P[:, None, _THIGH]) - 0.995, 0.0)
     look = X[..., _I["NASION"], :] - X[..., _I["TRAGION"], :]
     look = look / np.linalg.norm(look, axis=-1, keepdims=True)
     want = pb.gaze[:, None] - X[..., _I["TRAGION"], :]
     want = want / np.linalg.norm(want, axis=-1, keepdims=True)
     # the face looks about 0.3 rad above the gaze line (eyes look down)
     r_gaze = 0.6 * (look - want - np.array([0.0, 0.0, 0.3]))
-    return np.concatenate([r_hand, r_comf, r_floor, r_clear, r_leg[..., None], r_gaze], axis=-1)
+    # balance: the centre of mass over the feet (soft), and at
+    # least _MARGIN_SOLVE inside the base of support (hard)
+    if pb.balance:
+        com = centre_of_mass(X, pb.male[:, None], box_mass_ratio=pb.box[:, None])
+        r_bal = np.concatenate([
+            _BALANCE_W * (com[..., :2] - _balance_point(X)),
+            300.0 * np.maximum(_MARGIN_SOLVE - support_margin(X, com), 0.0)[..., None]],
+            axis=-1)
+    else:
+        r_bal = np.zeros((*q.shape[:-1], 0))
+    return np.concatenate([r_hand, r_comf, r_floor, r_clear, r_leg[..., None], r_gaze, r_bal],
+                          axis=-1)
+
+
+def _margins(q: FloatArray, pb: _Problem) -> FloatArray:
+    """Balance margins (N,) of postures q (N, NQ) of the problems, metres."""
+    X = _fk(q, pb.P)[0]
+    return support_margin(X, centre_of_mass(X, pb.male, box_mass_ratio=pb.box))
 
 
 def _solve(pb: _Problem, q0: FloatArray, *, n_iter: int, progress: bool) -> FloatArray:
@@ -498,6 +684,37 @@ def _fix_body(
     return q, np.linalg.norm(X[:, _I["RGRIP"]] - target, axis=-1)
 
 
+def _fix_balance(
+    q: FloatArray, P: FloatArray, target: FloatArray, male: NDArray[np.bool_],
+    box: FloatArray, n_iter: int = 20,
+) -> tuple[FloatArray, FloatArray]:
+    """Bring the centre of mass of postures ``q`` (M, NQ) ``_MARGIN_SOLVE``
+    inside the base of support, the right grip kept on ``target`` (M, 3):
+    minimum-norm Gauss-Newton on every angle but the left arm's, the right
+    foot's floor position included (a step). For the few solved postures the
+    posture solver leaves off balance. Returns the postures and their margins.
+    """
+    q = q.copy()
+    dofs = np.r_[0:16, 22:26]
+    eps = 1e-6
+    steps = np.zeros((dofs.size + 1, _NQ))
+    steps[np.arange(1, dofs.size + 1), dofs] = eps
+    m = np.zeros(q.shape[0])
+    for _ in range(n_iter):
+        Pb = np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1, P.shape[1]))
+        X = _fk(q[:, None] + steps[None], Pb)[0]
+        com = centre_of_mass(X, male[:, None], box_mass_ratio=box[:, None])
+        mg = support_margin(X, com)
+        m = mg[:, 0]
+        r = np.concatenate([X[:, :, _I["RGRIP"]] - target[:, None],
+                            np.minimum(mg - _MARGIN_SOLVE - 0.005, 0.0)[..., None]], axis=-1)
+        J = np.swapaxes((r[:, 1:] - r[:, :1]) / eps, 1, 2)  # (M, 4, D)
+        dq = _min_norm_step(J, r[:, 0], q[:, dofs], _LO[dofs], _HI[dofs])
+        q[:, dofs] = np.clip(q[:, dofs] + dq, _LO[dofs], _HI[dofs])
+    X = _fk(q, P)[0]
+    return q, support_margin(X, centre_of_mass(X, male, box_mass_ratio=box))
+
+
 def _hands_on(
     q: FloatArray, P: FloatArray, target: FloatArray, width: float
 ) -> tuple[FloatArray, FloatArray]:
@@ -580,14 +797,157 @@ _BUMP_SD[16:19] = 0.12
 _BUMP_SD[[13, 19]] = 0.15
 _BUMP_SD[[14, 15, 20, 21]] = 0.08
 _BUMP_SD[[22, 23]] = 0.08
+# ---- variation: every standard deviation below was calibrated (issue 19; the
+#      figures and the command are in the module docstring and docs/results.md)
+#: Per-repeat perturbation of the end postures (radians; metres for the right
+#: foot). The leg angles at the root of the foot-anchored chain get little.
 _PERTURB_SD = np.zeros(_NQ)
-_PERTURB_SD[:7] = 0.025
-_PERTURB_SD[7:10] = 0.035
-_PERTURB_SD[10:22] = 0.06
-_PERTURB_SD[22:24] = 0.1
-_PERTURB_SD[24:26] = 0.015
-_PERTURB_SD[26] = 0.05
+_PERTURB_SD[[_A[n] for n in ("heel_raise", "shank_lean", "ankle_roll", "hip_roll")]] = 0.008
+_PERTURB_SD[[_A[n] for n in ("knee_flex", "hip_flex", "hip_yaw")]] = 0.02
+_PERTURB_SD[7:10] = 0.02
+_PERTURB_SD[10:22] = 0.05
+_PERTURB_SD[22:24] = 0.08
+_PERTURB_SD[24:26] = 0.01
+_PERTURB_SD[26] = 0.04
+#: Per-person offsets of the comfortable posture (radians): knees, hips, spine,
+#: arms and head only; the ankles are left to balance.
+_STYLE_SD = np.zeros(_NQ)
+_STYLE_SD[[_A[n] for n in ("knee_flex", "hip_flex", "lumbar_flex")]] = 0.05
+_STYLE_SD[[_A[n] for n in ("hip_yaw", "lumbar_twist", "lumbar_lateral")]] = 0.02
+_STYLE_SD[10:22] = 0.05
+_STYLE_SD[22:24] = 0.05
+#: Where the per-person offsets apply at the rest postures (arms and head).
+_REST_STYLE = np.zeros(_NQ)
+_REST_STYLE[10:24] = 1.0
+_WSTYLE_SD = 0.2  # log-sd of the per-person comfort weights
+_BUMP_STYLE = 0.5  # per-person share of the mid-motion excursion, times _BUMP_SD
+_REST_SD = 0.015  # per-person offset of the rest hand position, metres
+_REST_NOISE_M = 0.01  # per-repeat offset of the rest hand position, metres
+_SPEED_SD = 0.15  # log-sd of the per-person speed factor
+_DUR_A, _DUR_B, _DUR_SD = 0.35, 0.22, 0.07  # duration law (s) and its per-repeat log-sd
+_LAG_SD = 0.025  # per-repeat sd of the joint lags (normalised time)
+_SHELF_LAG = 0.3  # lags at the shelf end of a phase, relative to a rest end
+_REST_EXP, _SHELF_EXP = 2.0, 1.2  # velocity-profile exponents at rest and shelf ends
+#: Balance: the solver keeps the centre of mass _MARGIN_SOLVE inside the base of
+#: support; a repeat's posture is rejected below _MARGIN_MIN, and motion frames
+#: below _MARGIN_MIN are leaned back by the ankles.
+_MARGIN_SOLVE, _MARGIN_MIN, _BALANCE_W = 0.03, 0.01, 4.0
 
+#: Lifting strategies, in the order of the knee-bending score.
+STRATEGIES: tuple[str, ...] = ("stoop", "semi-squat", "squat")
+#: Comfortable (knee, shank lean, hip, lumbar, heel raise) at the deepest
+#: reach of each strategy, and standing; radians.
+_DEEP = np.array([[0.55, -0.10, 1.35, 0.80, 0.0],
+                  [1.25, 0.45, 1.40, 0.60, 0.05],
+                  [2.30, 0.85, 1.75, 0.40, 0.30]])
+_STAND = np.array([0.05, 0.03, 0.03, 0.03, 0.0])
+#: Comfort weights of (knee, shank lean, hip, lumbar) per strategy, and standing.
+_DEEP_W = np.array([[4.0, 4.0, 0.6, 0.8], [2.5, 1.5, 0.8, 1.2], [4.0, 1.5, 1.0, 2.0]])
+_STAND_W = np.array([4.0, 1.5, 6.0, 6.0])
+_STRATEGY_CUTS = (1.48, 2.385)  # semi-squat and squat above these scores
+
+
+def _lowness(tz: FloatArray) -> FloatArray:
+    """0 for a grip above 0.45 statures, 1 at or below 0.07: how low the reach is."""
+    return np.asarray(np.clip((0.45 - tz) / 0.38, 0.0, 1.0))
+
+
+def strategy_of(preference: FloatArray, shelf_z_over_stature: FloatArray,
+                box_width_m: float | FloatArray) -> NDArray[np.int_]:
+    """Lifting strategy (index into :data:`STRATEGIES`) of a person at a shelf.
+
+    The knee-bending score is the person's preference (standard normal over
+    people) plus twice the lowness of the shelf (0 above 0.45 statures, 1 at
+    0.07), less 1 per 0.3 m of box width beyond 0.3 m (a box that does not
+    pass between the knees is lifted in front of them, which favours the
+    stoop). Scores above 1.48 semi-squat, above 2.385 squat: at the floor with
+    a 0.3 m box, 30 % of people stoop, 35 % semi-squat and 35 % squat, and
+    each person switches abruptly at heights of their own.
+
+    Parameters
+    ----------
+    preference : ndarray, shape (n,)
+    shelf_z_over_stature : ndarray, shape (n,)
+        Grip height on the shelf over stature.
+    box_width_m : float or ndarray, shape (n,)
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+    """
+    score = (np.asarray(preference) + 2.0 * _lowness(np.asarray(shelf_z_over_stature))
+             - (np.asarray(box_width_m) - 0.3) / 0.3)
+    return np.asarray((score > _STRATEGY_CUTS[0]).astype(int) + (score > _STRATEGY_CUTS[1]))
+
+
+def _comfort(strat: NDArray[np.int_], tz: FloatArray, shelf: NDArray[np.bool_]
+             ) -> tuple[FloatArray, FloatArray]:
+    """Comfortable postures (n, NQ) and their weights (n, NQ) (arms, head and
+    right foot are set by the caller)."""
+    n = strat.size
+    lam = np.where(shelf, _lowness(tz), 0.0)
+    # a stoop bends the trunk from higher up than the knees bend
+    lam_t = np.where(shelf, np.clip((0.62 - tz) / 0.55, 0.0, 1.0), 0.0)
+    lt = np.where(strat == 0, lam_t, lam)
+    deep = _DEEP[strat]
+    legs = _STAND + np.column_stack([lam, lam, lt, lt, lam]) * (deep - _STAND)
+    c = np.zeros((n, _NQ))
+    cols = [_A[x] for x in ("knee_flex", "shank_lean", "hip_flex", "lumbar_flex", "heel_raise")]
+    c[:, cols] = legs
+    c[:, _A["heel_raise"]] += 2.0 * np.clip(tz - 0.95, 0.0, None)
+    w = np.full((n, _NQ), 0.3)
+    w[:, [_A["heel_raise"], _A["ankle_roll"], _A["hip_roll"], _A["lumbar_lateral"]]] = 3.0
+    ww = np.where(shelf[:, None], _DEEP_W[strat], _STAND_W[None])
+    w[:, cols[:4]] = ww
+    w[:, _A["lumbar_twist"]] = 1.0
+    w[:, _A["hip_yaw"]] = 1.0
+    w[:, [13, 19]] = 1.0
+    w[:, 24:26] = 6.0
+    w[:, 26] = 1.0
+    return c, w
+
+
+def _normal_scores(n: int, rng: np.random.Generator) -> FloatArray:
+    """n standard normal scores, stratified over their quantiles, in random order."""
+    return np.asarray(ndtri((rng.permutation(n) + rng.uniform(0.1, 0.9, n)) / n))
+
+
+def _rebalance(q: FloatArray, P: FloatArray, male: NDArray[np.bool_], box: FloatArray,
+               k_in: NDArray[np.int_], nf: NDArray[np.int_]) -> FloatArray:
+    """Lean frames (all motions, flat) back over the feet with the ankle.
+
+    Where the centre of mass is less than ``_MARGIN_MIN`` inside the base of
+    support, ``shank_lean`` is changed by the amount that moves it
+    ``_MARGIN_MIN`` + 1 cm inside (linearised), smoothed over neighbouring
+    frames; first and last frames (solved, balanced postures) are kept.
+    Returns the corrected angles.
+    """
+    q = q.copy()
+    j = _A["shank_lean"]
+    inner = (k_in > 0) & (k_in < nf - 1)
+    for _ in range(6):
+        X = _fk(q, P)[0]
+        com = centre_of_mass(X, male, box_mass_ratio=box)
+        marg = support_margin(X, com)
+        bad = np.flatnonzero((marg < _MARGIN_MIN) & inner)
+        if bad.size == 0:
+            break
+        qe = q[bad].copy()
+        qe[:, j] += 1e-4
+        Xe = _fk(qe, P[bad])[0]
+        dc = (centre_of_mass(Xe, male[bad], box_mass_ratio=box[bad])[:, :2] - com[bad, :2]) / 1e-4
+        to_mid = support_polygon(X[bad]).mean(axis=-2) - com[bad, :2]
+        to_mid /= np.maximum(np.linalg.norm(to_mid, axis=-1, keepdims=True), 1e-9)
+        gain = np.sum(dc * to_mid, axis=-1)
+        need = _MARGIN_MIN + 0.01 - marg[bad]
+        d = np.zeros(q.shape[0])
+        d[bad] = np.where(np.abs(gain) > 0.05, need / np.where(gain == 0, 1.0, gain), 0.0)
+        ii = np.flatnonzero(inner)
+        sm = d.copy()
+        sm[ii] = np.where(np.abs(d[ii]) > 0, d[ii],
+                          0.5 * (d[ii - 1] + d[ii + 1]))  # spread to the neighbours
+        q[:, j] = np.clip(q[:, j] + np.where(inner, sm, 0.0), _LO[j], _HI[j])
+    return q
 
 def make_box_lifts(
     n_subjects: int = 20,
@@ -600,6 +960,7 @@ def make_box_lifts(
     outlier_fraction: float = 0.01,
     rate: float = 20.0,
     box_width_m: float = 0.30,
+    box_mass_kg: float = 2.0,
     progress: bool = True,
     return_truth: bool = False,
 ) -> MotionDataset | tuple[MotionDataset, MotionDataset]:
@@ -654,18 +1015,22 @@ def make_box_lifts(
         raise SpecError(f"rate must be a positive number of Hz, got {rate!r}")
     if not (0.1 <= box_width_m <= 0.6):
         raise SpecError(f"box_width_m must be in [0.1, 0.6] metres, got {box_width_m!r}")
+    if not (0.0 <= box_mass_kg <= 25.0):
+        raise SpecError(f"box_mass_kg must be in [0, 25] kg, got {box_mass_kg!r}")
     rng = np.random.default_rng(seed)
     ns, nt, nr = int(n_subjects), int(n_targets), int(n_repeats)
     subj, Ps = _subjects(ns, rng)
     H = Ps[:, _STAT]
-    thr = H * rng.uniform(0.26, 0.44, ns)  # knee-bending threshold height
-    speed = np.exp(0.12 * rng.standard_normal(ns)) * (1.0 + 0.006 * (subj["age"].to_numpy() - 40))
-    style = 0.08 * rng.standard_normal((ns, _NQ))
-    style[:, 24:] = 0.0
-    wstyle = np.exp(0.3 * rng.standard_normal((ns, _NQ)))
-    bump_style = 0.6 * _BUMP_SD * rng.standard_normal((ns, _NQ))
-    rest_off = np.column_stack([0.02 * rng.standard_normal(ns), 0.02 * rng.standard_normal(ns),
-                                0.02 * rng.standard_normal(ns)])
+    male = (subj["sex"] == "M").to_numpy()
+    box_ratio = box_mass_kg / subj["weight_kg"].to_numpy(dtype=np.float64)
+    # per-person style (calibrated, see the module docstring)
+    pref = _normal_scores(ns, rng)  # knee-bending preference, stratified
+    speed = np.exp(_SPEED_SD * rng.standard_normal(ns)) * (
+        1.0 + 0.006 * (subj["age"].to_numpy() - 40))
+    style = _STYLE_SD * rng.standard_normal((ns, _NQ))
+    wstyle = np.exp(_WSTYLE_SD * rng.standard_normal((ns, _NQ)))
+    bump_style = _BUMP_STYLE * _BUMP_SD * rng.standard_normal((ns, _NQ))
+    rest_off = _REST_SD * rng.standard_normal((ns, 3))
     T = nominal_targets(nt)
 
     # ---- postures solved once: kind 0 shelf (subject x target), 1 rest with box,
@@ -688,23 +1053,9 @@ def make_box_lifts(
     width = np.where(k_i == 2, box_width_m + 0.06 * rng.uniform(-1, 1, n), box_width_m)
     tl = tr + width[:, None] * u
     wh = np.where(k_i == 2, 30.0, 1000.0)
-    squat = shelf & (tgt[:, 2] < thr[s_i])
-    c = np.zeros((n, _NQ))
     tz = np.where(shelf, tgt[:, 2], rest[:, 2]) / H[s_i]
-    # stoop family
-    c[:, _A["knee_flex"]] = 0.12
-    c[:, _A["shank_lean"]] = 0.06
-    c[:, _A["hip_flex"]] = 0.15 + 0.9 * np.clip(0.5 - tz, 0, None)
-    c[:, _A["lumbar_flex"]] = 0.1 + 1.0 * np.clip(0.5 - tz, 0, None)
-    # squat family
-    depth = np.clip(1.0 - tgt[:, 2] / thr[s_i], 0.0, 1.0)
-    c[squat, _A["knee_flex"]] = 1.3 + 0.7 * depth[squat]
-    c[squat, _A["shank_lean"]] = 0.45 + 0.2 * depth[squat]
-    c[squat, _A["hip_flex"]] = 1.0 + 0.4 * depth[squat]
-    c[squat, _A["lumbar_flex"]] = 0.35
-    c[squat, _A["heel_raise"]] = 0.15 * depth[squat]
-    high = np.clip(tz - 0.95, 0.0, None)
-    c[:, _A["heel_raise"]] += 2.0 * high
+    strat = np.where(shelf, strategy_of(pref[s_i], tz, box_width_m), 0)
+    c, w = _comfort(strat, tz, shelf)
     turn = np.where(shelf, yaw_t, 0.0)
     c[:, _A["hip_yaw"]] = 0.3 * turn
     c[:, _A["lumbar_twist"]] = 0.3 * turn
@@ -726,23 +1077,38 @@ def make_box_lifts(
     c[:, _A["rfoot_x"]] = 0.21 * scale + 0.25 * np.clip(tr[:, 0] - 0.3 * scale, 0, None)
     c[:, _A["rfoot_y"]] = -0.02 * scale
     c[:, _A["rfoot_yaw"]] = 0.15 + 0.3 * turn
-    c += style[s_i]
+    # style: the rest postures stand upright, so only the arms and head carry it there
+    c += np.where(shelf[:, None], 1.0, _REST_STYLE[None]) * style[s_i]
     c = np.clip(c, _LO, _HI)
-    w = np.full((n, _NQ), 0.3)
-    w[:, [_A["heel_raise"], _A["ankle_roll"], _A["hip_roll"], _A["lumbar_lateral"]]] = 3.0
-    w[:, _A["knee_flex"]] = np.where(squat, 2.0, 4.0)
-    w[:, _A["shank_lean"]] = np.where(squat, 1.5, 3.0)
-    w[:, _A["hip_flex"]] = np.where(squat, 1.0, 0.6)
-    w[:, _A["lumbar_flex"]] = np.where(squat, 2.0, 0.8)
-    w[:, _A["lumbar_twist"]] = 1.0
-    w[:, _A["hip_yaw"]] = 1.0
-    w[:, [13, 19]] = 1.0
-    w[:, 24:26] = 6.0
-    w[:, 26] = 1.0
     w *= wstyle[s_i]
     gaze = np.where(shelf[:, None], tgt, rest + 0.5 * box_width_m * u)
-    pb = _Problem(P=Ps[s_i], tr=tr, tl=tl, wh=wh, c=c, w=w, gaze=gaze)
-    qs = _solve(pb, c, n_iter=40, progress=progress)
+    pb = _Problem(P=Ps[s_i], tr=tr, tl=tl, wh=wh, c=c, w=w, gaze=gaze, male=male[s_i],
+                  box=np.where(k_i == 2, 0.0, box_ratio[s_i]))
+    # first without the balance terms (cheap), then with them
+    # (the hands pulled gently first, so that the cheap joints take the reach)
+    qs = _solve(replace(pb, balance=False, wh=0.05 * pb.wh), c, n_iter=10, progress=progress)
+    qs = _solve(replace(pb, balance=False), qs, n_iter=20, progress=progress)
+    qs = _solve(pb, qs, n_iter=15, progress=progress)
+    # the few postures left off balance: solved again from a start with the hips
+    # back (knees and hips more bent, shank upright), the better one kept
+    bal = _margins(qs, pb)
+    redo = np.flatnonzero(bal < _MARGIN_MIN)
+    if redo.size:
+        start = c[redo].copy()
+        start[:, _A["shank_lean"]] = 0.0
+        start[:, _A["knee_flex"]] += 0.3
+        start[:, _A["hip_flex"]] += 0.3
+        sub = _Problem(**{f: getattr(pb, f)[redo] for f in pb.__dataclass_fields__
+                          if f != "balance"})
+        q2 = _solve(replace(sub, balance=False), np.clip(start, _LO, _HI), n_iter=25,
+                    progress=False)
+        q2 = _solve(sub, q2, n_iter=25, progress=False)
+        better = _margins(q2, sub) > bal[redo]
+        qs[redo[better]] = q2[better]
+        bal = _margins(qs, pb)
+    redo = np.flatnonzero(bal < _MARGIN_MIN)
+    if redo.size:
+        qs[redo], _ = _fix_balance(qs[redo], pb.P[redo], tr[redo], pb.male[redo], pb.box[redo])
     box = k_i != 2
     qs[box], _ = _hands_on(qs[box], Ps[s_i[box]], tr[box], box_width_m)
     # ---- per repeat: 5 postures (rest+box, shelf+box, rest free, shelf grasp, rest+box),
@@ -756,14 +1122,18 @@ def make_box_lifts(
     q = np.clip(q, _LO, _HI)
     pbox = pk != 2
     q_tr = tr[src] + np.where((pk == 1) | (pk == 3), 0.0, 1.0)[:, None] * (
-        0.015 * rng.standard_normal((src.size, 3)))
+        _REST_NOISE_M * rng.standard_normal((src.size, 3)))
     Pq = Ps[ps]
     q[pbox], e_box = _hands_on(q[pbox], Pq[pbox], q_tr[pbox], box_width_m)
     fail = np.zeros(src.size, dtype=bool)
     fail[pbox] = e_box > 1e-9
-    cl = clearances(_fk(q, Pq)[0])
+    Xq = _fk(q, Pq)[0]
+    cl = clearances(Xq)
+    marg = support_margin(Xq, centre_of_mass(Xq, male[ps], box_mass_ratio=np.where(
+        pbox, box_ratio[ps], 0.0)))
     fail |= (np.max(np.abs(q - qs[src]), axis=1) > 0.5) | (cl["min_z"] < 0.0) | (
-        cl["grip_spine"].min(axis=1) < 0.15) | (cl["grip_thigh"].min(axis=1) < 0.10)
+        cl["grip_spine"].min(axis=1) < 0.15) | (cl["grip_thigh"].min(axis=1) < 0.10) | (
+        marg < _MARGIN_MIN)
     q[fail] = qs[src[fail]]  # fall back to the solved posture
     q = q.reshape(ns, nt, nr, 5, _NQ)
 
@@ -773,6 +1143,7 @@ def make_box_lifts(
     ends: list[FloatArray] = []
     subj_of: list[int] = []
     carry: list[bool] = []
+    strat_st = strat[: ns * nt].reshape(ns, nt)
     for s in range(ns):
         for t in range(nt):
             for r in range(nr):
@@ -787,7 +1158,7 @@ def make_box_lifts(
                         "subject": subj["subject"].iloc[s], "phase": ph, "target": t + 1,
                         "repeat": r + 1, "shelf_x": tx, "shelf_y": ty, "shelf_z": tz_,
                         "box_width_m": box_width_m, "carrying": _CARRY[ph],
-                        "strategy": "squat" if tz_ < thr[s] else "stoop",
+                        "strategy": STRATEGIES[strat_st[s, t]],
                     })
     q0 = np.array(starts)
     q1 = np.array(ends)
@@ -801,28 +1172,40 @@ def make_box_lifts(
     X0 = _fk(q0, Ps[sm])[0]
     X1 = _fk(q1, Ps[sm])[0]
     dist = np.linalg.norm(X1[:, _I["RGRIP"]] - X0[:, _I["RGRIP"]], axis=-1)
-    dur = speed[sm] * (0.35 + 0.22 * np.log2(1.0 + dist / 0.08)) * np.exp(
-        0.07 * rng.standard_normal(nm))
+    dur = speed[sm] * (_DUR_A + _DUR_B * np.log2(1.0 + dist / 0.08)) * np.exp(
+        _DUR_SD * rng.standard_normal(nm))
     dur = np.where(outl, dur * 1.6, dur)
     nf = np.maximum(np.round(dur * rate).astype(int) + 1, 8)
-    lag = _GROUP_LAG[None] + 0.025 * rng.standard_normal((nm, _NQ, 2))
+    phase_of = np.array([row["phase"] for row in trial_rows])
+    # the shelf end of each phase: the grasp or the release, passed through
+    # without a stop (the lags shrink there, the speed profile ends steeply)
+    shelf_end = np.isin(phase_of, ["to_shelf", "reach_back"])
+    lag = _GROUP_LAG[None] + _LAG_SD * rng.standard_normal((nm, _NQ, 2))
     lag = np.clip(lag, 0.0, 0.25)
+    lag[shelf_end, :, 1] *= _SHELF_LAG
+    lag[~shelf_end, :, 0] *= _SHELF_LAG
     glance_on = np.asarray(rng.uniform(0.0, 0.25, nm))
     glance_len = np.asarray(rng.uniform(0.3, 0.45, nm))
     lag[:, 22:24, 0] = glance_on[:, None]
     lag[:, 22:24, 1] = (1.0 - glance_on - glance_len)[:, None]
+    # velocity profiles ~ tau^alpha (1 - tau)^beta: 2 at a rest end (minimum jerk),
+    # _SHELF_EXP at the shelf; each its own asymmetry
+    e_rest = _REST_EXP * np.exp(0.2 * rng.standard_normal(nm))
+    e_shelf = _SHELF_EXP * np.exp(0.1 * rng.standard_normal(nm))
+    alpha = np.where(shelf_end, e_rest, e_shelf)
+    beta = np.where(shelf_end, e_shelf, e_rest)
     bump = bump_style[sm] + _BUMP_SD * rng.standard_normal((nm, _NQ))
     bump[:, [13, 19]] = np.abs(bump[:, [13, 19]])  # elbows flex more mid-motion, never less
     # the two arms of a two-handed lift are coupled: same timing and excursions
     lag[:, 16:22] = lag[:, 10:16]
-    low = np.array([row["strategy"] == "squat" for row in trial_rows])
-    bump[low, 10] += 0.15  # keep the hands in front of the knees on low shelves
+    low = np.array([row["strategy"] != "stoop" for row in trial_rows])
+    bump[low, 10] += 0.15  # keep the hands in front of the knees when the knees bend
     # rising from a squat: the legs extend with the arms, not ahead of them
-    rising = low & np.isin([row["phase"] for row in trial_rows],
-                           ["release_return", "return_with_box"])
+    rising = low & np.isin(phase_of, ["release_return", "return_with_box"])
     legs = [_A[x] for x in ("heel_raise", "shank_lean", "ankle_roll", "knee_flex", "hip_flex")]
     ri, legs_a = np.flatnonzero(rising), np.array(legs)
     lag[np.ix_(ri, legs_a)] = lag[np.ix_(ri, np.array([10]))] + 0.02
+    lag[ri[:, None], legs_a[None], 0] = np.minimum(lag[ri[:, None], legs_a[None], 0], 0.04)
     bump[:, 16:22] = bump[:, 10:16]
     bump[outl, 10] += rng.uniform(0.5, 0.8, n_out)  # wide detour forward/up ...
     bump[outl, 11] += rng.uniform(0.3, 0.5, n_out)  # ... and outward
@@ -834,10 +1217,10 @@ def make_box_lifts(
     tt = k_in / (nf[mi] - 1.0)
     a, b = lag[mi, :, 0], lag[mi, :, 1]
     tau = np.clip((tt[:, None] - a) / (1.0 - a - b), 0.0, 1.0)
-    qf = q0[mi] + (q1[mi] - q0[mi]) * _minjerk(tau) + bump[mi] * np.sin(np.pi * tau) ** 2
+    prof = betainc(alpha[mi, None] + 1.0, beta[mi, None] + 1.0, tau)
+    qf = q0[mi] + (q1[mi] - q0[mi]) * prof + bump[mi] * np.sin(np.pi * tau) ** 2
     qf = np.clip(qf, _LO, _HI)
     Pf = Ps[sm[mi]]
-    Xf, _ = _fk(qf, Pf)
     # box held: both arms corrected (minimum norm) so the grips are exactly one
     # box width apart (already exact at the ends)
     bf = cm[mi]
@@ -857,7 +1240,11 @@ def make_box_lifts(
             qb, _ = _fix_width(q_int + sm_d[bf], Pf[bf], box_width_m, both=True,
                                active_set=False)
         qf[bf] = qb
-        Xf[bf] = _fk(qb, Pf[bf])[0]
+    # balance at every frame: the ankles lean the body back over the feet where
+    # the interpolated posture would put the centre of mass outside them
+    fr_box = np.where(bf, box_ratio[sm[mi]], 0.0)
+    qf = _rebalance(qf, Pf, male[sm[mi]], fr_box, k_in, nf[mi])
+    Xf, _ = _fk(qf, Pf)
     # ---- observation
     times = k_in / rate
     noise = noise_m * rng.standard_normal(Xf.shape) if noise_m > 0 else np.zeros_like(Xf)
@@ -894,7 +1281,7 @@ def make_box_lifts(
     tsubj = subj.copy()
     for j, col in enumerate(SEGMENT_COLUMNS):
         tsubj[col] = Ps[:, j]
-    tsubj["knee_threshold_m"] = thr
+    tsubj["knee_preference"] = pref
     tsubj["speed_factor"] = speed
     return obs, MotionDataset(motions_true, ttrials, tsubj)
 
