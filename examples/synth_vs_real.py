@@ -23,8 +23,8 @@ Features (the same code for both):
 - *C7 drop*: standing minus lowest C7/T1 height, metres;
 - *duration*: the pick-up, down and up: C7/T1 more than 5 % of its drop below
   its standing height, seconds;
-- *grasp pause*: time around the lowest hand point with the hand's speed below
-  5 % of its peak in the pick-up, seconds;
+- *grasp pause*: time next to the grasp (the lowest hand point) with the hand's
+  speed below 5 % of its peak in the pick-up, speeds per frame interval, seconds;
 - *COM margin*: smallest signed distance of the whole-body centre of mass
   (de Leva 1996; box excluded for CMU, whose box mass is unknown, included
   for the synthetic lifts) to the edge of the feet's base of support over the
@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 
 from motionreg.io import read_motion
 from motionreg.motion import Motion, MotionDataset
-from motionreg.synth import LINKS, MARKERS, centre_of_mass, make_box_lifts, support_margin
+from motionreg.synth import MARKERS, centre_of_mass, make_box_lifts, support_margin
 
 FloatArray = NDArray[np.float64]
 CMU_UNIT = 0.05644
@@ -112,17 +112,9 @@ def features(X: FloatArray, rate: float, *, male: bool = True, box_ratio: FloatA
     c7 = X[:, _I["C7T1"]]
     trunk = _flexion(c7 - mid)
     hand = 0.5 * (X[:, _I["LGRIP"]] + X[:, _I["RGRIP"]])
-    v = np.linalg.norm(np.gradient(hand, 1.0 / rate, axis=0), axis=1)
     g = int(np.argmin(hand[:, 2])) if grasp is None else grasp
     on, off = _window(X)
-    thr = 0.05 * v[on:off + 1].max()
-    # grasp pause: contiguous run of slow frames containing the grasp frame
-    lo, hi = g, g
-    while lo > on and v[lo - 1] <= thr:
-        lo -= 1
-    while hi < off and v[hi + 1] <= thr:
-        hi += 1
-    pause = (hi - lo + 1) / rate if v[g] <= thr else 0.0
+    pause = grasp_pause(hand[on:off + 1], rate, g - on)
     com = centre_of_mass(X, male, box_mass_ratio=box_ratio)
     margin = support_margin(X, com)
     return {
@@ -138,6 +130,23 @@ def features(X: FloatArray, rate: float, *, male: bool = True, box_ratio: FloatA
         "standing trunk (deg)": float(trunk[0]),
         "standing C7 ahead of hips (m)": float((c7 - mid)[0, 1]),
     }
+
+
+def grasp_pause(hand: FloatArray, rate: float, grasp: int) -> float:
+    """Time the hand (frames, 3) spends slower than 5 % of its peak speed in the
+    run of slow inter-frame intervals next to the grasp frame, seconds. Speeds
+    are per interval (|x[k+1] - x[k]| * rate), so a hand that reverses at the
+    grasp without stopping has no pause."""
+    v = np.linalg.norm(np.diff(hand, axis=0), axis=1) * rate
+    slow = v < 0.05 * v.max()
+    n = 0
+    k = grasp - 1
+    while k >= 0 and slow[k]:
+        n, k = n + 1, k - 1
+    k = grasp
+    while k < len(slow) and slow[k]:
+        n, k = n + 1, k + 1
+    return n / rate
 
 
 def c7_path_difference(a: FloatArray, b: FloatArray, n: int = 50) -> float:
@@ -166,12 +175,115 @@ def cmu_features(folder: Path) -> tuple[pd.DataFrame, dict[str, Motion]]:
         motions[name] = m
         rows.append({"trial": name, "strategy": strat, **features(m.positions, m.rate)})
     tab = pd.DataFrame(rows)
-    for strat, g in tab.groupby("strategy"):
+    for _strat, g in tab.groupby("strategy"):
         a, b = (motions[t].positions for t in g["trial"])
         wa, wb = _window(a), _window(b)
         d = c7_path_difference(a[wa[0]:wa[1] + 1, _I["C7T1"]], b[wb[0]:wb[1] + 1, _I["C7T1"]])
         tab.loc[g.index, "C7 path difference (m)"] = d
     return tab, motions
+
+
+def synth_features(n_subjects: int, n_targets: int, seed: int
+                   ) -> tuple[pd.DataFrame, MotionDataset, dict[tuple[str, int], FloatArray]]:
+    """Features of every floor pick-up (lowest shelf; reach_back + return_with_box,
+    joined at the grasp) of the noise-free synthetic set, two repeats."""
+    out = make_box_lifts(n_subjects, n_targets, 2, seed=seed, progress=False, noise_m=0.0,
+                         gap_fraction=0.0, outlier_fraction=0.0, return_truth=True)
+    truth = cast(tuple[MotionDataset, MotionDataset], out)[1]
+    tab = truth.table()
+    low = int(tab.loc[tab["shelf_z"].idxmin(), "target"])
+    rows, paths = [], {}
+    for (s, r), g in tab[tab["target"] == low].groupby(["subject", "repeat"]):
+        i1 = int(g.index[g["phase"] == "reach_back"][0])
+        i2 = int(g.index[g["phase"] == "return_with_box"][0])
+        a, b = truth[i1].positions, truth[i2].positions
+        X = np.concatenate([a, b[1:]])
+        ratio = 2.0 / float(g["weight_kg"].iloc[0])  # make_box_lifts' default box, 2 kg
+        box = np.r_[np.zeros(len(a)), np.full(len(b) - 1, ratio)]
+        f = features(X, truth[i1].rate, male=bool(g["sex"].iloc[0] == "M"), box_ratio=box,
+                     grasp=len(a) - 1)
+        rows.append({"subject": s, "repeat": r, "strategy": g["strategy"].iloc[0],
+                     "stature_m": float(g["stature_m"].iloc[0]), **f})
+        paths[(str(s), int(r))] = X
+    F = pd.DataFrame(rows)
+    d = []
+    for s, g in F.groupby("subject"):
+        a, b = (paths[(str(s), int(r))] for r in g["repeat"])
+        d.append(c7_path_difference(a[:, _I["C7T1"]], b[:, _I["C7T1"]]))
+    F["C7 path difference (m)"] = np.repeat(d, 2)
+    return F, truth, paths
+
+
+FEATURES = ("peak trunk flexion (deg)", "peak knee flexion (deg)", "lowest hip / standing",
+            "C7 drop (m)", "grasp height (m)", "duration down+up (s)", "down (s)",
+            "grasp pause (s)", "COM margin, min (m)", "standing trunk (deg)",
+            "standing C7 ahead of hips (m)", "C7 path difference (m)")
+
+
+def _fmt(v: pd.Series) -> str:
+    digits = 0 if v.abs().max() >= 20 else 2
+    if len(v) == 1 or v.max() - v.min() < 10 ** -digits / 2:
+        return f"{v.mean():.{digits}f}"
+    return f"{v.mean():.{digits}f} ({v.min():.{digits}f} to {v.max():.{digits}f})"
+
+
+def feature_table(F: pd.DataFrame, cmu: pd.DataFrame) -> str:
+    """Markdown: mean (range) per strategy, synthetic and CMU, and the spreads."""
+    cols = [("synthetic stoop", F[F["strategy"] == "stoop"]),
+            ("synthetic semi-squat", F[F["strategy"] == "semi-squat"]),
+            ("synthetic squat", F[F["strategy"] == "squat"]),
+            ("CMU waist bend", cmu[cmu["strategy"] == "waist bend"]),
+            ("CMU knee bend", cmu[cmu["strategy"] == "knee bend"])]
+    head = ["feature", *(f"{n} (n={len(g)})" for n, g in cols),
+            "synthetic between-person sd", "synthetic within-person sd", "CMU within-person sd"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for f in FEATURES:
+        cells = [_fmt(g[f]) if len(g) else "-" for _, g in cols]
+        subj_mean = F.groupby("subject")[f].mean()
+        within = F.groupby("subject")[f].std(ddof=1)
+        cmu_w = cmu.groupby("strategy")[f].std(ddof=1)
+        cells += [f"{subj_mean.std(ddof=1):.3g}", f"{np.sqrt(np.mean(within**2)):.3g}",
+                  f"{np.sqrt(np.mean(cmu_w**2)):.3g}"]
+        lines.append("| " + " | ".join([f, *cells]) + " |")
+    return "\n".join(lines)
+
+
+def stick_figure(panels: list[tuple[str, FloatArray, float]], path: Path) -> None:
+    """Sagittal (Y forward, Z up) stick figures over each pick-up, one panel each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.0 * len(panels), 3.3), sharey=True)
+    chain = [("LBALL", "LANKLE"), ("LANKLE", "LKNEE"), ("LKNEE", "LHIP"), ("LHIP", "L5S1"),
+             ("L5S1", "C7T1"), ("C7T1", "TRAGION"), ("TRAGION", "NASION"),
+             ("C7T1", "LSHOULDER"), ("LSHOULDER", "LELBOW"), ("LELBOW", "LWRIST"),
+             ("LWRIST", "LGRIP")]
+    links = [(_I[a], _I[b]) for a, b in chain]
+    colours = ("#1b3a6b", "#3f7fbf", "#d62728", "#e6a532", "#7a7a7a")
+    for ax, (title, X, rate) in zip(axes, panels, strict=True):
+        on, off = _window(X)
+        g = on + int(np.argmin(X[on:off + 1, _I["RGRIP"], 2]))
+        frames = [on, (on + g) // 2, g, (g + off) // 2, off]
+        for fr, col in zip(frames, colours, strict=True):
+            for a, b in links:
+                ax.plot(X[fr, [a, b], 1], X[fr, [a, b], 2], color=col, lw=1.3)
+        ax.plot(X[on:off + 1, _I["C7T1"], 1], X[on:off + 1, _I["C7T1"], 2], "k:", lw=0.8)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_xlim(-0.5, 0.7)
+        ax.set_ylim(-0.02, 1.85)
+        ax.set_title(f"{title}\n{(off - on) / rate:.2f} s", fontsize=8)
+        ax.set_xlabel("forward (m)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    axes[0].set_ylabel("up (m)", fontsize=7)
+    fig.suptitle("Pick-ups seen from the left (left leg, spine, head, left arm): start (dark "
+                 "blue), half-way down, grasp (red), half-way up, end (grey); dotted: C7/T1 path",
+                 fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 def main() -> None:
@@ -183,9 +295,31 @@ def main() -> None:
     ap.add_argument("--n-targets", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    tab, _ = cmu_features(Path(args.cmu))
-    with pd.option_context("display.width", 200, "display.max_columns", 30):
-        print(tab.round(3).T)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cmu, cmu_motions = cmu_features(Path(args.cmu))
+    F, _truth, paths = synth_features(args.n_subjects, args.n_targets, args.seed)
+    table = feature_table(F, cmu)
+    panels: list[tuple[str, FloatArray, float]] = []
+    for strat in ("stoop", "squat"):
+        g = F[(F["strategy"] == strat) & (F["repeat"] == 1)]
+        if len(g):
+            med = g["peak knee flexion (deg)"].median()
+            row = g.iloc[int(np.argmin(np.abs(g["peak knee flexion (deg)"] - med)))]
+            panels.append((f"synthetic {strat} ({row['subject']})",
+                           paths[(str(row["subject"]), 1)], 20.0))
+    for name, strat in CMU_TRIALS.items():
+        panels.append((f"CMU {name} ({strat})", cmu_motions[name].positions, 120.0))
+    stick_figure(panels, out / "synth_vs_real.png")
+    cmd = (f"python examples/synth_vs_real.py --n-subjects {args.n_subjects} --n-targets "
+           f"{args.n_targets} --seed {args.seed}")
+    md = (f"# Synthetic floor pick-ups beside the CMU pick-ups\n\n`{cmd}`\n\n"
+          f"Synthetic: the lowest shelf of `make_box_lifts({args.n_subjects}, {args.n_targets}, "
+          f"2, seed={args.seed})` (noise-free truth), phases reach_back + return_with_box; "
+          f"CMU: subject 115, trials {', '.join(CMU_TRIALS)}. Mean (range).\n\n{table}\n")
+    (out / "synth_vs_real.md").write_text(md, encoding="utf-8")
+    print(md)
+    print(f"wrote {out / 'synth_vs_real.png'} and {out / 'synth_vs_real.md'}")
 
 
 if __name__ == "__main__":

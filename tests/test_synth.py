@@ -20,10 +20,15 @@ from motionreg.synth import (
     PHASES,
     RIGID_PAIRS,
     SEGMENT_COLUMNS,
+    STRATEGIES,
     body_parameters,
+    centre_of_mass,
     clearances,
     forward_kinematics,
     make_box_lifts,
+    strategy_of,
+    support_margin,
+    support_polygon,
     write_box_lifts,
 )
 from motionreg.viz.sticks import contact_sheet, plot_radial_deviation, radial_deviation
@@ -32,6 +37,15 @@ EXPECTED_MARKERS = (
     "LBALL LANKLE LKNEE LHIP RBALL RANKLE RKNEE RHIP L5S1 C7T1 SUPERSTERNALE LSHOULDER "
     "LELBOW LWRIST LGRIP LHANDBACK RSHOULDER RELBOW RWRIST RGRIP RHANDBACK TRAGION NASION"
 ).split()
+
+
+@pytest.fixture(scope="module")
+def floor() -> tuple[MotionDataset, MotionDataset]:
+    """Ten people, the default 30 shelves (the lowest at the floor), noise-free."""
+    out = make_box_lifts(10, 30, 1, seed=0, progress=False, return_truth=True, noise_m=0.0,
+                         gap_fraction=0.0, outlier_fraction=0.0)
+    assert isinstance(out, tuple)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -140,16 +154,177 @@ def test_body_clearance(data: tuple[MotionDataset, MotionDataset]) -> None:
     assert cl["grip_thigh"].min() > 0.05
 
 
-def test_knee_bending_switch(data: tuple[MotionDataset, MotionDataset]) -> None:
+def test_strategy_switch_is_abrupt_within_a_person(
+    data: tuple[MotionDataset, MotionDataset],
+) -> None:
     truth = data[1]
     tab = truth.table()
-    knee: dict[bool, list[float]] = {True: [], False: []}
-    for i in np.flatnonzero(tab["phase"] == "to_shelf"):
-        below = bool(tab["shelf_z"].iloc[i] < tab["knee_threshold_m"].iloc[i])
-        knee[below].append(float(truth[int(i)].metadata["joint_angles"][-1, 3]))
-    assert knee[True] and knee[False]
-    # an abrupt switch: every squat knee is far more bent than every stoop knee
-    assert min(knee[True]) > max(knee[False]) + 0.4
+    sel = tab[tab["phase"] == "to_shelf"]
+    for _subject, g in sel.groupby("subject"):
+        g = g.drop_duplicates("target").sort_values("shelf_z")
+        rank = g["strategy"].map(STRATEGIES.index).to_numpy()
+        # lower shelves never get a shallower strategy than higher ones
+        assert np.all(np.diff(rank) <= 0)
+        knee = np.array([truth[int(i)].metadata["joint_angles"][-1, 3] for i in g.index])
+        for k in np.flatnonzero(np.diff(rank) < 0):
+            # each change of strategy is a jump of the knee, not a drift
+            assert knee[k] > knee[k + 1] + 0.3
+
+
+def test_strategy_preference_modulated_by_height_and_box() -> None:
+    pref = np.linspace(-2.5, 2.5, 201)
+    floor = strategy_of(pref, np.full(201, 0.05), 0.3)
+    assert set(floor) == {0, 1, 2}  # at the floor people differ
+    high = strategy_of(pref, np.full(201, 0.5), 0.3)
+    assert set(high) == {0}  # above the knees everybody stoops
+    wide = strategy_of(pref, np.full(201, 0.05), 0.5)
+    assert np.all(wide <= floor) and np.any(wide < floor)  # a big box favours the stoop
+    z = np.linspace(0.0, 0.6, 61)
+    for p in (-1.0, 0.0, 1.0):  # each person: monotone, abrupt steps in height
+        st = strategy_of(np.full(61, p), z, 0.3)
+        assert np.all(np.diff(st) <= 0)
+
+
+def _trunk_and_knee(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mid = 0.5 * (X[:, _idx("LHIP")] + X[:, _idx("RHIP")])
+    v = X[:, _idx("C7T1")] - mid
+    trunk = np.degrees(np.arctan2(v[:, 1], v[:, 2]))
+    knees = []
+    for s in "LR":
+        a = X[:, _idx(s + "HIP")] - X[:, _idx(s + "KNEE")]
+        b = X[:, _idx(s + "ANKLE")] - X[:, _idx(s + "KNEE")]
+        c = np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+        knees.append(180.0 - np.degrees(np.arccos(np.clip(c, -1, 1))))
+    return trunk, 0.5 * (knees[0] + knees[1])
+
+
+def test_floor_pickups_include_real_stoops_and_squats(
+    floor: tuple[MotionDataset, MotionDataset],
+) -> None:
+    truth = floor[1]
+    tab = truth.table()
+    low = tab["target"] == tab.loc[tab["shelf_z"].idxmin(), "target"]
+    found: dict[str, list[bool]] = {s: [] for s in STRATEGIES}
+    for i in np.flatnonzero(low & (tab["phase"] == "reach_back")):
+        X = truth[int(i)].positions
+        trunk, knee = _trunk_and_knee(X)
+        mid_z = 0.5 * (X[:, _idx("LHIP"), 2] + X[:, _idx("RHIP"), 2])
+        strat = tab["strategy"].iloc[i]
+        t, k, hip = trunk.max(), knee.max(), mid_z.min() / mid_z[0]
+        if strat == "stoop":  # real stoops: trunk 80-100 deg, knees 10-40 deg
+            assert 80.0 <= t <= 105.0 and 10.0 <= k <= 45.0 and hip > 0.85
+            found[strat].append(80.0 <= t <= 100.0 and 10.0 <= k <= 40.0)
+        elif strat == "squat":  # real squats: knees 100-130 deg, hips to 0.55
+            assert 100.0 <= k <= 135.0 and hip < 0.6 and 40.0 <= t <= 65.0
+            found[strat].append(100.0 <= k <= 130.0 and hip < 0.58)
+        else:  # in between
+            assert 50.0 < k < 100.0 and 0.6 < hip < 0.9
+            found[strat].append(True)
+    for strat, ok in found.items():
+        assert ok and np.mean(ok) >= 0.5, strat
+
+
+def test_standing_postures_upright(data: tuple[MotionDataset, MotionDataset]) -> None:
+    truth = data[1]
+    tab = truth.trials
+    for i in np.flatnonzero(tab["phase"].isin(["to_shelf", "reach_back"])):
+        X = truth[int(i)].positions[:1]  # rest, with or without the box
+        trunk, _ = _trunk_and_knee(X)
+        mid = 0.5 * (X[0, _idx("LHIP")] + X[0, _idx("RHIP")])
+        assert abs(trunk[0]) <= 5.0
+        assert np.linalg.norm((X[0, _idx("C7T1")] - mid)[:2]) <= 0.05
+
+
+def _box_ratio(tab: pd.DataFrame, i: int) -> float:
+    return 2.0 / float(tab["weight_kg"].iloc[i]) if tab["carrying"].iloc[i] else 0.0
+
+
+@pytest.mark.parametrize("which", ["data", "floor"])
+def test_centre_of_mass_inside_the_feet_at_every_frame(
+    which: str, request: pytest.FixtureRequest,
+) -> None:
+    truth = request.getfixturevalue(which)[1]
+    tab = truth.table()
+    worst = np.inf
+    for i, m in enumerate(truth):
+        com = centre_of_mass(m.positions, tab["sex"].iloc[i] == "M",
+                             box_mass_ratio=_box_ratio(tab, i))
+        worst = min(worst, float(support_margin(m.positions, com).min()))
+    assert worst > 0.0
+
+
+DE_LEVA = {  # segment: (proximal, distal, mass % F, M, centre % F, M), de Leva 1996 Table 4
+    "trunk": ("C7T1", "MIDHIP", 42.57, 43.46, 41.51, 44.86),
+    "upper_arm": ("SHOULDER", "ELBOW", 2.55, 2.71, 57.54, 57.72),
+    "forearm": ("ELBOW", "WRIST", 1.38, 1.62, 45.59, 45.74),
+    "thigh": ("HIP", "KNEE", 14.78, 14.16, 36.12, 40.95),
+    "shank": ("KNEE", "ANKLE", 4.81, 4.33, 44.16, 44.59),
+}
+
+
+def test_centre_of_mass_against_segment_sum() -> None:
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(7, 23, 3))
+    box = 0.03
+    for male in (False, True):
+        k = int(male)
+        tot = np.zeros(3)
+        msum = 0.0
+        for x in range(7):
+            P = {m: X[x, _idx(m)] for m in MARKERS}
+            P["MIDHIP"] = 0.5 * (P["LHIP"] + P["RHIP"])
+            tot_x, m_x = np.zeros(3), 0.0
+            for a, b, mf, mm, cf, cmm in DE_LEVA.values():
+                mass, cm = (mf, cf) if not male else (mm, cmm)
+                sides = [""] if a == "C7T1" else ["L", "R"]
+                for sd in sides:
+                    pa = P[a] if a == "C7T1" else P[sd + a]
+                    pb = P[b] if b == "MIDHIP" else P[sd + b]
+                    tot_x += mass * (pa + cm / 100 * (pb - pa))
+                    m_x += mass
+            head = (6.68, 6.94)[k]
+            tot_x += head * (P["TRAGION"] + 0.2 * (P["NASION"] - P["TRAGION"]))
+            hand, foot = (0.56, 0.61)[k], (1.29, 1.37)[k]
+            for sd in "LR":
+                tot_x += hand * P[sd + "GRIP"]
+                tot_x += foot * (P[sd + "ANKLE"] + 0.4 * (P[sd + "BALL"] - P[sd + "ANKLE"]))
+            m_x += head + 2 * hand + 2 * foot
+            assert abs(m_x - 100.0) < 0.02  # the table sums to the whole body
+            tot_x += 100.0 * box * 0.5 * (P["LGRIP"] + P["RGRIP"])
+            got = centre_of_mass(X[x], male, box_mass_ratio=box)
+            np.testing.assert_allclose(got, tot_x / (m_x + 100.0 * box), atol=1e-12)
+            tot += tot_x
+            msum += m_x
+        both = centre_of_mass(X, np.full(7, male), box_mass_ratio=np.full(7, box))
+        assert both.shape == (7, 3)
+
+
+def test_support_margin_against_convex_hull() -> None:
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(5)
+    n = 300
+    X = np.zeros((n, 23, 3))
+    for k, (a, b) in enumerate((("LANKLE", "LBALL"), ("RANKLE", "RBALL"))):
+        A = rng.normal(size=(n, 2)) * 0.1 + [0.2 * k, -0.1]
+        ang = rng.uniform(-0.6, 0.6, n)
+        X[:, _idx(a), :2] = A
+        X[:, _idx(b), :2] = A + 0.13 * np.column_stack([np.sin(ang), np.cos(ang)])
+    c = np.column_stack([rng.normal(size=(n, 2)) * 0.15, np.ones(n)])
+    got = support_margin(X, c)
+    V = support_polygon(X)
+    for i in range(n):
+        hull = ConvexHull(V[i])
+        d = -(hull.equations[:, :2] @ c[i, :2] + hull.equations[:, 2])  # >= 0 inside
+        if d.min() >= 0:
+            assert got[i] == pytest.approx(d.min(), abs=1e-12)
+        else:
+            P = V[i][hull.vertices]
+            dist = min(np.linalg.norm(c[i, :2] - p - np.clip(np.dot(c[i, :2] - p, q - p)
+                                                             / np.dot(q - p, q - p), 0, 1)
+                                      * (q - p))
+                       for p, q in zip(P, np.roll(P, -1, axis=0), strict=True))
+            assert -dist - 1e-12 <= got[i] < 0.0
 
 
 def test_variability_and_curved_paths(data: tuple[MotionDataset, MotionDataset]) -> None:
@@ -179,6 +354,41 @@ def test_durations_fitts_like(data: tuple[MotionDataset, MotionDataset]) -> None
     assert np.corrcoef(dur, np.log1p(dist / 0.08))[0, 1] > 0.3
 
 
+def test_timing_about_one_second_no_stop_at_the_shelf(
+    floor: tuple[MotionDataset, MotionDataset],
+) -> None:
+    truth = floor[1]
+    tab = truth.table()
+    dur = np.array([m.duration for m in truth])
+    assert 0.85 < dur.mean() < 1.15  # the paper: about 1 s a phase
+    per_person = pd.Series(dur).groupby(tab["subject"]).mean()
+    assert per_person.std() / per_person.mean() > 0.08  # people differ in speed
+    peak_at, pauses = [], []
+    for (_s, _t, _r), g in tab.groupby(["subject", "target", "repeat"]):
+        for first, second in (("to_shelf", "release_return"), ("reach_back", "return_with_box")):
+            a = truth[int(g.index[g["phase"] == first][0])]["RGRIP"]
+            b = truth[int(g.index[g["phase"] == second][0])]["RGRIP"]
+            v = np.linalg.norm(np.diff(np.concatenate([a, b[1:]]), axis=0), axis=1) * 20.0
+            k = len(a) - 1  # the shelf frame: intervals k - 1 and k touch it
+            slow = v < 0.05 * v.max()
+            run = 0
+            j = k - 1
+            while j >= 0 and slow[j]:
+                run, j = run + 1, j - 1
+            j = k
+            while j < len(slow) and slow[j]:
+                run, j = run + 1, j + 1
+            pauses.append(run / 20.0)
+            va = v[: len(a) - 1]
+            peak_at.append((np.argmax(va) + 0.5) / len(va))
+    # no stop at the shelf: at 20 Hz at most one slow frame interval (0.05 s);
+    # where joint motions cancel at the hand it can be three (rare)
+    pauses_a = np.array(pauses)
+    assert np.mean(pauses_a > 0.07) < 0.01 and pauses_a.max() <= 0.15
+    # asymmetric speed profiles: the peak is often well off the middle
+    assert np.mean(np.abs(np.array(peak_at) - 0.5) > 0.1) > 0.3
+
+
 def test_observation_noise_and_gaps(data: tuple[MotionDataset, MotionDataset]) -> None:
     obs, truth = data
     res = np.concatenate([(o.positions - t.positions).ravel() for o, t in zip(obs, truth,
@@ -202,7 +412,8 @@ def test_determinism() -> None:
     assert isinstance(c, MotionDataset)
     assert all(x.allclose(y, atol=0.0) for x, y in zip(a, b, strict=True))
     pd.testing.assert_frame_equal(a.trials, b.trials)
-    assert not all(x.allclose(y) for x, y in zip(a, c, strict=True) if x.n_frames == y.n_frames)
+    assert not a.subjects.equals(c.subjects)
+    assert not np.allclose(a[0].positions[0], c[0].positions[0])
 
 
 def test_bad_options() -> None:

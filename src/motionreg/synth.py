@@ -52,7 +52,7 @@ foot's floor placement). Nothing here uses stretch pivot coordinates.
 World frame: Z up, X to the subject's right, Y forward, origin on the floor
 at the left ball of foot, which stays at the origin in every frame.
 Targets are given for a 1.75 m person and scaled by stature / 1.75 (so
-every subject can reach every shelf; nominal heights 0.07-1.8 m).
+every subject can reach every shelf; nominal heights 0.12-1.8 m).
 """
 
 from __future__ import annotations
@@ -407,7 +407,8 @@ def support_polygon(positions: FloatArray) -> FloatArray:
     ankle-to-ball distance behind the ankle) to the toe tip (0.55 of it
     beyond the ball: foot length 0.152 H with the ankle-ball distance
     0.076 H, Drillis & Contini), 0.72 ankle-ball lengths wide (foot breadth
-    0.055 H).
+    0.055 H). A foot whose ball of foot is more than 1 cm above the floor
+    (stepping) gives no support: its corners repeat the other foot's.
 
     Parameters
     ----------
@@ -419,7 +420,7 @@ def support_polygon(positions: FloatArray) -> FloatArray:
         Floor (x, y) of the corners, metres.
     """
     X = np.asarray(positions, dtype=np.float64)
-    out = []
+    out: list[FloatArray] = []
     for side in ("L", "R"):
         ank = X[..., _I[side + "ANKLE"], :2]
         ball = X[..., _I[side + "BALL"], :2]
@@ -431,7 +432,14 @@ def support_polygon(positions: FloatArray) -> FloatArray:
         toe = ball + 0.55 * ln * f
         w = 0.36 * ln * lat
         out += [heel - w, heel + w, toe - w, toe + w]
-    return np.stack(out, axis=-2)
+    V = np.stack(out, axis=-2)
+    # a foot whose ball is more than 1 cm off the floor (a step) supports nothing:
+    # its corners are replaced by the other foot's
+    for me, other in ((slice(0, 4), slice(4, 8)), (slice(4, 8), slice(0, 4))):
+        side = "L" if me.start == 0 else "R"
+        up = X[..., _I[side + "BALL"], 2] > 0.01
+        V[..., me, :] = np.where(up[..., None, None], V[..., other, :], V[..., me, :])
+    return V
 
 
 def _balance_point(X: FloatArray) -> FloatArray:
@@ -470,13 +478,15 @@ def support_margin(positions: FloatArray, com: FloatArray) -> FloatArray:
     V = support_polygon(positions)  # (..., 8, 2)
     e = V[..., _PAIRS[:, 1], :] - V[..., _PAIRS[:, 0], :]  # (..., 28, 2)
     n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
-    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    ln = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = n / np.maximum(ln, 1e-12)
     n = np.concatenate([n, -n], axis=-2)  # (..., 56, 2)
     nx, ny = n[..., :, None, 0], n[..., :, None, 1]
     h = np.max(nx * V[..., None, :, 0] + ny * V[..., None, :, 1], axis=-1)  # (..., 56)
     c = np.asarray(com, dtype=np.float64)
-    return np.asarray(np.min(h - nx[..., 0] * c[..., None, 0] - ny[..., 0] * c[..., None, 1],
-                             axis=-1))
+    gap = h - nx[..., 0] * c[..., None, 0] - ny[..., 0] * c[..., None, 1]
+    degenerate = np.concatenate([ln[..., 0], ln[..., 0]], axis=-1) < 1e-9  # repeated corners
+    return np.asarray(np.min(np.where(degenerate, np.inf, gap), axis=-1))
 
 
 # ------------------------------------------------------------- posture solve
@@ -699,13 +709,11 @@ def _fix_balance(
     eps = 1e-6
     steps = np.zeros((dofs.size + 1, _NQ))
     steps[np.arange(1, dofs.size + 1), dofs] = eps
-    m = np.zeros(q.shape[0])
     for _ in range(n_iter):
         Pb = np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1, P.shape[1]))
         X = _fk(q[:, None] + steps[None], Pb)[0]
         com = centre_of_mass(X, male[:, None], box_mass_ratio=box[:, None])
         mg = support_margin(X, com)
-        m = mg[:, 0]
         r = np.concatenate([X[:, :, _I["RGRIP"]] - target[:, None],
                             np.minimum(mg - _MARGIN_SOLVE - 0.005, 0.0)[..., None]], axis=-1)
         J = np.swapaxes((r[:, 1:] - r[:, :1]) / eps, 1, 2)  # (M, 4, D)
@@ -750,9 +758,10 @@ def _subjects(n: int, rng: np.random.Generator) -> tuple[pd.DataFrame, FloatArra
 def nominal_targets(n_targets: int = 30) -> FloatArray:
     """The shelf targets for a 1.75 m subject (fixed design, seed-independent).
 
-    Heights are stratified over 0.07-1.8 m (target 1 lowest), lateral offset
+    Heights are stratified over 0.12-1.8 m (target 1 lowest), lateral offset
     0-0.6 m to the right of the left ball of foot, forward distance 0.3-0.8 m
-    (nearer at the extremes of height, where reach is shorter).
+    (nearer at the extremes of height, where reach is shorter; 0.15-0.3 m
+    at the floor, where a box sits just ahead of the feet).
 
     Returns
     -------
@@ -762,12 +771,17 @@ def nominal_targets(n_targets: int = 30) -> FloatArray:
     if n_targets < 1:
         raise SpecError(f"n_targets must be a positive integer, got {n_targets}")
     rng = np.random.default_rng(20030101)
-    z = 0.07 + 1.73 * (np.arange(n_targets) + rng.uniform(0.2, 0.8, n_targets)) / n_targets
+    z = 0.12 + 1.68 * (np.arange(n_targets) + rng.uniform(0.2, 0.8, n_targets)) / n_targets
     if n_targets == 1:
         z = np.array([1.0])
     x = rng.uniform(0.0, 0.6, n_targets)
     ymax = 0.8 - 0.38 * np.abs(z - 1.05) / 0.85
-    y = 0.3 + rng.uniform(0.0, 1.0, n_targets) * (ymax - 0.3)
+    # low shelves come nearer the feet: a box on the floor sits 0.15-0.3 m ahead
+    # of the left ball of foot (0.3 m to ymax from 0.45 m up)
+    low = np.clip((0.45 - z) / 0.38, 0.0, 1.0)
+    ymin = 0.3 - 0.15 * low
+    ymax = np.minimum(ymax, 0.3 + (1.0 - low) * (ymax - 0.3))
+    y = ymin + rng.uniform(0.0, 1.0, n_targets) * (ymax - ymin)
     return np.column_stack([x, y, z])
 
 
@@ -819,6 +833,10 @@ _STYLE_SD[22:24] = 0.05
 #: Where the per-person offsets apply at the rest postures (arms and head).
 _REST_STYLE = np.zeros(_NQ)
 _REST_STYLE[10:24] = 1.0
+_REPEAT = 0.75  # per-repeat noise: times _PERTURB_SD (end postures) and _BUMP_SD (excursion)
+_INTERACT = 2.7  # per person and shelf, shared by the repeats: times _PERTURB_SD ...
+_INTERACT_BUMP = 1.3  # ... and times _BUMP_SD
+_STYLE = 0.5  # scale of the per-person style (_STYLE_SD, _WSTYLE_SD, _BUMP_STYLE)
 _WSTYLE_SD = 0.2  # log-sd of the per-person comfort weights
 _BUMP_STYLE = 0.5  # per-person share of the mid-motion excursion, times _BUMP_SD
 _REST_SD = 0.015  # per-person offset of the rest hand position, metres
@@ -826,8 +844,8 @@ _REST_NOISE_M = 0.01  # per-repeat offset of the rest hand position, metres
 _SPEED_SD = 0.15  # log-sd of the per-person speed factor
 _DUR_A, _DUR_B, _DUR_SD = 0.35, 0.22, 0.07  # duration law (s) and its per-repeat log-sd
 _LAG_SD = 0.025  # per-repeat sd of the joint lags (normalised time)
-_SHELF_LAG = 0.3  # lags at the shelf end of a phase, relative to a rest end
-_REST_EXP, _SHELF_EXP = 2.0, 1.2  # velocity-profile exponents at rest and shelf ends
+_SHELF_LAG = 0.0  # lags at the shelf end of a phase, relative to a rest end
+_REST_EXP, _SHELF_EXP = 2.0, 1.0  # velocity-profile exponents at rest and shelf ends
 #: Balance: the solver keeps the centre of mass _MARGIN_SOLVE inside the base of
 #: support; a repeat's posture is rejected below _MARGIN_MIN, and motion frames
 #: below _MARGIN_MIN are leaned back by the ankles.
@@ -837,13 +855,13 @@ _MARGIN_SOLVE, _MARGIN_MIN, _BALANCE_W = 0.03, 0.01, 4.0
 STRATEGIES: tuple[str, ...] = ("stoop", "semi-squat", "squat")
 #: Comfortable (knee, shank lean, hip, lumbar, heel raise) at the deepest
 #: reach of each strategy, and standing; radians.
-_DEEP = np.array([[0.55, -0.10, 1.35, 0.80, 0.0],
+_DEEP = np.array([[0.60, -0.10, 1.00, 0.60, 0.0],
                   [1.25, 0.45, 1.40, 0.60, 0.05],
-                  [2.30, 0.85, 1.75, 0.40, 0.30]])
-_STAND = np.array([0.05, 0.03, 0.03, 0.03, 0.0])
+                  [2.20, 0.85, 1.75, 0.40, 0.30]])
+_STAND = np.array([0.05, 0.03, 0.0, 0.03, 0.0])
 #: Comfort weights of (knee, shank lean, hip, lumbar) per strategy, and standing.
 _DEEP_W = np.array([[4.0, 4.0, 0.6, 0.8], [2.5, 1.5, 0.8, 1.2], [4.0, 1.5, 1.0, 2.0]])
-_STAND_W = np.array([4.0, 1.5, 6.0, 6.0])
+_STAND_W = np.array([4.0, 1.5, 10.0, 10.0])
 _STRATEGY_CUTS = (1.48, 2.385)  # semi-squat and squat above these scores
 
 
@@ -860,9 +878,10 @@ def strategy_of(preference: FloatArray, shelf_z_over_stature: FloatArray,
     people) plus twice the lowness of the shelf (0 above 0.45 statures, 1 at
     0.07), less 1 per 0.3 m of box width beyond 0.3 m (a box that does not
     pass between the knees is lifted in front of them, which favours the
-    stoop). Scores above 1.48 semi-squat, above 2.385 squat: at the floor with
-    a 0.3 m box, 30 % of people stoop, 35 % semi-squat and 35 % squat, and
-    each person switches abruptly at heights of their own.
+    stoop). Scores above 1.48 semi-squat, above 2.385 squat (and only where
+    the lowness is above 0.3 and 0.4: nobody squats to a shelf at the hips):
+    at the floor with a 0.3 m box, 30 % of people stoop, 35 % semi-squat and
+    35 % squat, and each person switches abruptly at heights of their own.
 
     Parameters
     ----------
@@ -875,9 +894,10 @@ def strategy_of(preference: FloatArray, shelf_z_over_stature: FloatArray,
     -------
     ndarray of int, shape (n,)
     """
-    score = (np.asarray(preference) + 2.0 * _lowness(np.asarray(shelf_z_over_stature))
-             - (np.asarray(box_width_m) - 0.3) / 0.3)
-    return np.asarray((score > _STRATEGY_CUTS[0]).astype(int) + (score > _STRATEGY_CUTS[1]))
+    lam = _lowness(np.asarray(shelf_z_over_stature))
+    score = np.asarray(preference) + 2.0 * lam - (np.asarray(box_width_m) - 0.3) / 0.3
+    return np.asarray(((score > _STRATEGY_CUTS[0]) & (lam > 0.3)).astype(int)
+                      + ((score > _STRATEGY_CUTS[1]) & (lam > 0.4)))
 
 
 def _comfort(strat: NDArray[np.int_], tz: FloatArray, shelf: NDArray[np.bool_]
@@ -888,9 +908,12 @@ def _comfort(strat: NDArray[np.int_], tz: FloatArray, shelf: NDArray[np.bool_]
     lam = np.where(shelf, _lowness(tz), 0.0)
     # a stoop bends the trunk from higher up than the knees bend
     lam_t = np.where(shelf, np.clip((0.62 - tz) / 0.55, 0.0, 1.0), 0.0)
-    lt = np.where(strat == 0, lam_t, lam)
+    # once adopted, a knee-bending strategy bends the knees at least half-way:
+    # the switch is abrupt
+    lk = np.where(strat == 0, lam, 0.5 + 0.5 * lam)
+    lt = np.where(strat == 0, lam_t, lk)
     deep = _DEEP[strat]
-    legs = _STAND + np.column_stack([lam, lam, lt, lt, lam]) * (deep - _STAND)
+    legs = _STAND + np.column_stack([lk, lk, lt, lt, lk]) * (deep - _STAND)
     c = np.zeros((n, _NQ))
     cols = [_A[x] for x in ("knee_flex", "shank_lean", "hip_flex", "lumbar_flex", "heel_raise")]
     c[:, cols] = legs
@@ -917,37 +940,45 @@ def _rebalance(q: FloatArray, P: FloatArray, male: NDArray[np.bool_], box: Float
     """Lean frames (all motions, flat) back over the feet with the ankle.
 
     Where the centre of mass is less than ``_MARGIN_MIN`` inside the base of
-    support, ``shank_lean`` is changed by the amount that moves it
-    ``_MARGIN_MIN`` + 1 cm inside (linearised), smoothed over neighbouring
-    frames; first and last frames (solved, balanced postures) are kept.
-    Returns the corrected angles.
+    support, ``shank_lean`` and ``ankle_roll`` are changed (minimum norm,
+    linearised) so that it moves ``_MARGIN_MIN`` + 1 cm inside, toward the
+    middle of the support, and the change is spread to neighbouring frames;
+    first and last frames (solved, balanced postures) are kept. Returns the
+    corrected angles.
     """
     q = q.copy()
-    j = _A["shank_lean"]
+    js = [_A["shank_lean"], _A["ankle_roll"]]
     inner = (k_in > 0) & (k_in < nf - 1)
-    for _ in range(6):
+    for _ in range(15):
         X = _fk(q, P)[0]
         com = centre_of_mass(X, male, box_mass_ratio=box)
         marg = support_margin(X, com)
         bad = np.flatnonzero((marg < _MARGIN_MIN) & inner)
         if bad.size == 0:
             break
-        qe = q[bad].copy()
-        qe[:, j] += 1e-4
-        Xe = _fk(qe, P[bad])[0]
-        dc = (centre_of_mass(Xe, male[bad], box_mass_ratio=box[bad])[:, :2] - com[bad, :2]) / 1e-4
+        dc = np.empty((bad.size, 2, 2))
+        for c_, j in enumerate(js):
+            qe = q[bad].copy()
+            qe[:, j] += 1e-4
+            Xe = _fk(qe, P[bad])[0]
+            dc[:, :, c_] = (centre_of_mass(Xe, male[bad], box_mass_ratio=box[bad])[:, :2]
+                            - com[bad, :2]) / 1e-4
         to_mid = support_polygon(X[bad]).mean(axis=-2) - com[bad, :2]
         to_mid /= np.maximum(np.linalg.norm(to_mid, axis=-1, keepdims=True), 1e-9)
-        gain = np.sum(dc * to_mid, axis=-1)
-        need = _MARGIN_MIN + 0.01 - marg[bad]
-        d = np.zeros(q.shape[0])
-        d[bad] = np.where(np.abs(gain) > 0.05, need / np.where(gain == 0, 1.0, gain), 0.0)
+        need = (_MARGIN_MIN + 0.01 - marg[bad])[:, None] * to_mid  # wanted COM shift
+        JJt = dc @ np.swapaxes(dc, 1, 2) + 1e-9 * np.eye(2)
+        dq = (np.swapaxes(dc, 1, 2) @ np.linalg.solve(JJt, need[..., None]))[..., 0]
+        dq = np.clip(dq, -0.15, 0.15)
+        d = np.zeros((q.shape[0], 2))
+        d[bad] = dq
         ii = np.flatnonzero(inner)
         sm = d.copy()
-        sm[ii] = np.where(np.abs(d[ii]) > 0, d[ii],
-                          0.5 * (d[ii - 1] + d[ii + 1]))  # spread to the neighbours
-        q[:, j] = np.clip(q[:, j] + np.where(inner, sm, 0.0), _LO[j], _HI[j])
+        quiet = np.all(d[ii] == 0, axis=1)
+        sm[ii[quiet]] = 0.5 * (d[ii[quiet] - 1] + d[ii[quiet] + 1])  # spread to neighbours
+        for c_, j in enumerate(js):
+            q[:, j] = np.clip(q[:, j] + np.where(inner, sm[:, c_], 0.0), _LO[j], _HI[j])
     return q
+
 
 def make_box_lifts(
     n_subjects: int = 20,
@@ -1027,9 +1058,9 @@ def make_box_lifts(
     pref = _normal_scores(ns, rng)  # knee-bending preference, stratified
     speed = np.exp(_SPEED_SD * rng.standard_normal(ns)) * (
         1.0 + 0.006 * (subj["age"].to_numpy() - 40))
-    style = _STYLE_SD * rng.standard_normal((ns, _NQ))
-    wstyle = np.exp(_WSTYLE_SD * rng.standard_normal((ns, _NQ)))
-    bump_style = _BUMP_STYLE * _BUMP_SD * rng.standard_normal((ns, _NQ))
+    style = _STYLE * _STYLE_SD * rng.standard_normal((ns, _NQ))
+    wstyle = np.exp(_STYLE * _WSTYLE_SD * rng.standard_normal((ns, _NQ)))
+    bump_style = _STYLE * _BUMP_STYLE * _BUMP_SD * rng.standard_normal((ns, _NQ))
     rest_off = _REST_SD * rng.standard_normal((ns, 3))
     T = nominal_targets(nt)
 
@@ -1118,7 +1149,12 @@ def make_box_lifts(
     ps, pt, pk = S_.ravel(), T_.ravel(), K_.ravel()
     src = np.where((pk == 1) | (pk == 3), ps * nt + pt,
                    np.where(pk == 2, ns * nt + ns + ps, ns * nt + ps))
-    q = qs[src] + _PERTURB_SD * rng.standard_normal((src.size, _NQ))
+    # a person's own way with each shelf, the same in every repeat (subject x
+    # target interaction), then each repeat's own perturbation
+    inter = _INTERACT * _PERTURB_SD * rng.standard_normal((ns, nt, _NQ))
+    on_shelf = (pk == 1) | (pk == 3)
+    q = qs[src] + np.where(on_shelf[:, None], inter[ps, pt], 0.0) + (
+        _REPEAT * _PERTURB_SD * rng.standard_normal((src.size, _NQ)))
     q = np.clip(q, _LO, _HI)
     pbox = pk != 2
     q_tr = tr[src] + np.where((pk == 1) | (pk == 3), 0.0, 1.0)[:, None] * (
@@ -1160,6 +1196,8 @@ def make_box_lifts(
                         "box_width_m": box_width_m, "carrying": _CARRY[ph],
                         "strategy": STRATEGIES[strat_st[s, t]],
                     })
+    tg_of = np.array([row["target"] - 1 for row in trial_rows])
+    ph_of = np.array([PHASES.index(row["phase"]) for row in trial_rows])
     q0 = np.array(starts)
     q1 = np.array(ends)
     sm = np.array(subj_of)
@@ -1194,7 +1232,9 @@ def make_box_lifts(
     e_shelf = _SHELF_EXP * np.exp(0.1 * rng.standard_normal(nm))
     alpha = np.where(shelf_end, e_rest, e_shelf)
     beta = np.where(shelf_end, e_shelf, e_rest)
-    bump = bump_style[sm] + _BUMP_SD * rng.standard_normal((nm, _NQ))
+    bump_inter = _INTERACT_BUMP * _BUMP_SD * rng.standard_normal((ns, nt, len(PHASES), _NQ))
+    bump = (bump_style[sm] + bump_inter[sm, tg_of, ph_of]
+            + _REPEAT * _BUMP_SD * rng.standard_normal((nm, _NQ)))
     bump[:, [13, 19]] = np.abs(bump[:, [13, 19]])  # elbows flex more mid-motion, never less
     # the two arms of a two-handed lift are coupled: same timing and excursions
     lag[:, 16:22] = lag[:, 10:16]
@@ -1218,7 +1258,10 @@ def make_box_lifts(
     a, b = lag[mi, :, 0], lag[mi, :, 1]
     tau = np.clip((tt[:, None] - a) / (1.0 - a - b), 0.0, 1.0)
     prof = betainc(alpha[mi, None] + 1.0, beta[mi, None] + 1.0, tau)
-    qf = q0[mi] + (q1[mi] - q0[mi]) * prof + bump[mi] * np.sin(np.pi * tau) ** 2
+    # the excursion leaves a rest end tangentially and a shelf end steeply too
+    ea, eb = np.where(shelf_end, 2.0, 1.0)[mi, None], np.where(shelf_end, 1.0, 2.0)[mi, None]
+    shape = tau**ea * (1.0 - tau) ** eb / ((ea / (ea + eb)) ** ea * (eb / (ea + eb)) ** eb)
+    qf = q0[mi] + (q1[mi] - q0[mi]) * prof + bump[mi] * shape
     qf = np.clip(qf, _LO, _HI)
     Pf = Ps[sm[mi]]
     # box held: both arms corrected (minimum norm) so the grips are exactly one
