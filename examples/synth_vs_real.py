@@ -3,7 +3,11 @@
 Usage (from the project root)::
 
     python examples/synth_vs_real.py [--out docs] [--cmu ../shared/data/cmu_boxlift]
-        [--n-subjects 20] [--n-targets 30] [--seed 0]
+        [--n-subjects 20] [--n-targets 30] [--seed 0] [--calibration]
+
+``--calibration`` prints the calibration figures of docs/results.md instead
+(model / oracle ratios on the default data set, repeat-to-repeat C7/T1
+path differences).
 
 Reads the four CMU subject-115 pick-ups (BVH, 1 unit = 0.05644 m, the
 T-pose frame skipped), maps their joints onto the 23 joint centres of the
@@ -28,7 +32,8 @@ Features (the same code for both):
 - *COM margin*: smallest signed distance of the whole-body centre of mass
   (de Leva 1996; box excluded for CMU, whose box mass is unknown, included
   for the synthetic lifts) to the edge of the feet's base of support over the
-  pick-up (:func:`motionreg.synth.support_margin`), metres;
+  pick-up (:func:`motionreg.synth.support_margin`; a foot whose ball is
+  more than 1 cm up, 5 cm for CMU, gives no support), metres;
 - *standing trunk / C7 ahead of hips*: trunk lean and how far C7/T1 is ahead of
   the mid-hip (negative: behind) in the first frame.
 
@@ -72,7 +77,10 @@ _I = {m: i for i, m in enumerate(MARKERS)}
 
 def read_cmu(path: Path) -> Motion:
     """A CMU pick-up as the 23 joint centres, feet-anchored: origin at the
-    left ball of foot of the first frame, Y forward (mean foot direction), Z up."""
+    left ball of foot of the first frame, Y forward (mean foot direction), Z up,
+    the lower ball of foot (BVH toe-base joint) of the first frame on the floor
+    (the synthetic skeleton's balls of foot are on it; a ball more than 1 cm up
+    counts as a lifted foot in :func:`motionreg.synth.support_polygon`)."""
     m = read_motion(path, length_unit=CMU_UNIT, skip_frames=1, end_sites=True)
     X = np.stack([m[CMU_MAP[k]] for k in MARKERS], axis=1)
     fwd = (X[0, _I["LBALL"]] - X[0, _I["LANKLE"]]) + (X[0, _I["RBALL"]] - X[0, _I["RANKLE"]])
@@ -83,7 +91,7 @@ def read_cmu(path: Path) -> Motion:
     o = X[0, _I["LBALL"]].copy()
     o[2] = 0.0
     Y = (X - o) @ R.T
-    Y[..., 2] -= min(Y[0, _I["LBALL"], 2], Y[0, _I["RBALL"], 2]) - 0.03  # ball 3 cm up
+    Y[..., 2] -= min(Y[0, _I["LBALL"], 2], Y[0, _I["RBALL"], 2])  # balls on the floor
     return Motion(Y, MARKERS, rate=m.rate, name=path.stem)
 
 
@@ -103,10 +111,11 @@ def _knee(X: FloatArray) -> FloatArray:
 
 
 def features(X: FloatArray, rate: float, *, male: bool = True, box_ratio: FloatArray | float = 0.0,
-             grasp: int | None = None) -> dict[str, float]:
+             grasp: int | None = None, lift_m: float = 0.01) -> dict[str, float]:
     """Features of one pick-up ``X`` (frames, 23, 3) sampled at ``rate`` Hz.
 
-    ``grasp``: frame of the grasp (default: the right grip's lowest frame).
+    ``grasp``: frame of the grasp (default: the right grip's lowest frame);
+    ``lift_m``: ball-of-foot height above which a foot gives no support.
     """
     mid = 0.5 * (X[:, _I["LHIP"]] + X[:, _I["RHIP"]])
     c7 = X[:, _I["C7T1"]]
@@ -116,7 +125,7 @@ def features(X: FloatArray, rate: float, *, male: bool = True, box_ratio: FloatA
     on, off = _window(X)
     pause = grasp_pause(hand[on:off + 1], rate, g - on)
     com = centre_of_mass(X, male, box_mass_ratio=box_ratio)
-    margin = support_margin(X, com)
+    margin = support_margin(X, com, lift_m)
     return {
         "peak trunk flexion (deg)": float(trunk.max()),
         "peak knee flexion (deg)": float(_knee(X).max()),
@@ -173,7 +182,10 @@ def cmu_features(folder: Path) -> tuple[pd.DataFrame, dict[str, Motion]]:
     for name, strat in CMU_TRIALS.items():
         m = read_cmu(folder / f"{name}.bvh")
         motions[name] = m
-        rows.append({"trial": name, "strategy": strat, **features(m.positions, m.rate)})
+        # BVH toe-base joints move 2-4 cm up and down with the skin markers while
+        # the feet stay flat: a CMU foot counts as lifted only above 5 cm
+        rows.append({"trial": name, "strategy": strat,
+                     **features(m.positions, m.rate, lift_m=0.05)})
     tab = pd.DataFrame(rows)
     for _strat, g in tab.groupby("strategy"):
         a, b = (motions[t].positions for t in g["trial"])
@@ -242,8 +254,11 @@ def feature_table(F: pd.DataFrame, cmu: pd.DataFrame) -> str:
         subj_mean = F.groupby("subject")[f].mean()
         within = F.groupby("subject")[f].std(ddof=1)
         cmu_w = cmu.groupby("strategy")[f].std(ddof=1)
-        cells += [f"{subj_mean.std(ddof=1):.3g}", f"{np.sqrt(np.mean(within**2)):.3g}",
-                  f"{np.sqrt(np.mean(cmu_w**2)):.3g}"]
+        if f == "C7 path difference (m)":  # already a within-person measure
+            cells += ["-", "-", "-"]
+        else:
+            cells += [f"{subj_mean.std(ddof=1):.3g}", f"{np.sqrt(np.mean(within**2)):.3g}",
+                      f"{np.sqrt(np.mean(cmu_w**2)):.3g}"]
         lines.append("| " + " | ".join([f, *cells]) + " |")
     return "\n".join(lines)
 
@@ -281,9 +296,49 @@ def stick_figure(panels: list[tuple[str, FloatArray, float]], path: Path) -> Non
     fig.suptitle("Pick-ups seen from the left (left leg, spine, head, left arm): start (dark "
                  "blue), half-way down, grasp (red), half-way up, end (grey); dotted: C7/T1 path",
                  fontsize=8)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def calibration(n_subjects: int, n_targets: int, seed: int) -> str:
+    """The calibration figures of the generator's variation (docs/results.md):
+    model / oracle ratios fitted and evaluated on the same data (the default
+    model, the better oracle per marker, as in examples/evaluate_synth.py),
+    and the repeat-to-repeat C7/T1 path differences (10 x 10 x 2, seed 1)."""
+    import warnings
+
+    from motionreg import alternatives as alt
+    from motionreg.evaluate import fit_and_evaluate, oracle_ratios
+    from motionreg.model import MotionModel
+    from motionreg.preprocess import fill_gaps_dataset
+
+    body = "box-lift-23"
+    out = make_box_lifts(min(n_subjects, 10), min(n_targets, 10), 2, seed=seed + 1,
+                         progress=False, return_truth=True)
+    truth = cast(tuple[MotionDataset, MotionDataset], out)[1]
+    d = [c7_path_difference(*(truth[int(i)]["C7T1"] for i in g.index))
+         for _, g in truth.trials.groupby(["subject", "target", "phase"])]
+    ds = cast(MotionDataset, make_box_lifts(n_subjects, n_targets, seed=seed, progress=False))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds, _ = fill_gaps_dataset(ds, max_gap=0.2)
+        model = fit_and_evaluate(lambda: MotionModel(body), ds, progress=False)
+        paper = fit_and_evaluate(lambda: MotionModel(body, shrinkage=0.0, hand_curves="polar"),
+                                 ds, progress=False)
+        orc = [fit_and_evaluate(lambda hc=hc: alt.oracle_model(body, ds, hand_curves=hc), ds,
+                                progress=False) for hc in ("polar", "plane")]
+    lines = [f"repeat-to-repeat C7/T1 path difference: median {np.median(d) * 100:.2f} cm, "
+             f"mean {np.mean(d) * 100:.2f} cm"]
+    for name, r in (("default model", model), ("paper's estimator", paper)):
+        rat = oracle_ratios(r, orc)
+        lines.append(f"{name}: RGRIP {r.median('RGRIP') * 100:.2f} cm, C7T1 "
+                     f"{r.median('C7T1') * 100:.2f} cm; / oracle RGRIP {rat['RGRIP']:.3f}, "
+                     f"C7T1 {rat['C7T1']:.3f}")
+    lines.append("oracle (better per marker): RGRIP "
+                 f"{min(o.median('RGRIP') for o in orc) * 100:.2f} cm, C7T1 "
+                 f"{min(o.median('C7T1') for o in orc) * 100:.2f} cm")
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -294,7 +349,12 @@ def main() -> None:
     ap.add_argument("--n-subjects", type=int, default=20)
     ap.add_argument("--n-targets", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--calibration", action="store_true",
+                    help="print the calibration figures instead (several minutes)")
     args = ap.parse_args()
+    if args.calibration:
+        print(calibration(args.n_subjects, args.n_targets, args.seed))
+        return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cmu, cmu_motions = cmu_features(Path(args.cmu))

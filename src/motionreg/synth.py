@@ -29,25 +29,71 @@ foot's floor placement). Nothing here uses stretch pivot coordinates.
    Levenberg-Marquardt on the joint angles minimising a weighted sum of the
    hand-on-target error (both grips, a fixed box width apart, when the box
    is held), deviation from a comfortable posture, gaze toward the box,
-   floor and body-clearance penalties. The comfortable posture has two
-   families: below a per-subject shelf height (``knee_threshold_m``) the
-   *squat* family (knees and ankles bent, trunk upright), above it the
-   *stoop* family (straight knees, trunk flexed), so knee flexion jumps at
-   the threshold as in the paper. Each subject has its own style (offsets
-   of the comfortable posture, weights, speed), and each repeat its own
-   perturbation.
+   floor and body-clearance penalties, and **balance**: the whole-body
+   centre of mass (segment masses and centres of de Leva 1996,
+   :data:`SEGMENT_INERTIA`; the box, ``box_mass_kg``, at the grips' midpoint
+   while held) is pulled over the feet and kept at least 3 cm inside the
+   base of support (:func:`support_margin`). The few postures left off
+   balance are solved again from a start with the hips back, and if still
+   off, corrected by a minimum-norm step that may move the right foot (a
+   step). Repeats whose perturbed posture falls below 1 cm are replaced by
+   the solved one.
+
+   **Strategies.** Each person has a knee-bending preference (standard
+   normal scores over the people); with the shelf's lowness and the box
+   width it gives a stoop, semi-squat or squat (:func:`strategy_of`): at the
+   floor with the default box about 30 % stoop, 35 % semi-squat, 35 % squat
+   (the semi-squat is the most common freely chosen technique,
+   Burgess-Limerick et al. 1995, Hum. Factors 37:395; many people stoop
+   small loads, van Dieen et al. 1999, Clin. Biomech. 14:685), and each
+   person switches abruptly at shelf heights of their own, as the paper
+   describes. Each strategy has its comfortable posture at the deepest
+   reach (stoop: knees 0.6 rad, trunk flexed at the hips and spine;
+   semi-squat; squat: knees 2.2 rad, heels up, trunk inclined about 50 deg)
+   interpolated toward standing as the shelf rises. Standing postures are
+   upright: at the rest postures only the arms and head carry personal
+   offsets.
 3. **Motions.** Joint angles move between the phase's start and end
-   postures with minimum-jerk profiles, joint-specific lags (proximal joints
-   lead, distal joints follow, the head makes a quick glance) and a smooth
-   mid-motion excursion (style + trial noise), so hand paths curve as a
+   postures with a velocity profile ``tau^a (1 - tau)^b`` (``a = b = 2``
+   is minimum jerk): at a rest end the exponent is about 2 (each motion its
+   own, so profiles are asymmetric), at the shelf end (the grasp, the
+   release) about 1.2, a steep arrival with no stop (real pick-ups pass the
+   grasp in under 0.07 s); joint-specific lags (proximal joints lead,
+   distal joints follow, less at the shelf end; the head makes a quick
+   glance) and a smooth mid-motion excursion, so hand paths curve as a
    consequence of the joint interpolation. The right leg is closed onto the
-   right foot analytically. While the box is held, the left arm's angles
-   are corrected (minimum-norm Gauss-Newton) so that the left grip is
-   exactly ``box_width_m`` from the right grip, along the box axis.
-   Durations follow a Fitts-like law in the hand's travel, times a subject
-   speed factor and trial noise.
+   right foot analytically. While the box is held, both arms' angles are
+   corrected (minimum-norm Gauss-Newton) so that the grips are exactly
+   ``box_width_m`` apart. Frames whose centre of mass comes within 1 cm of
+   the edge of the base of support are leaned back with the ankles
+   (smoothly; the end postures are kept). Durations follow a Fitts-like
+   law in the hand's travel, ``0.35 + 0.22 log2(1 + d / 0.08 m)`` s, times
+   a personal speed factor (log-sd 0.15) and trial noise (log-sd 0.07): the
+   paper's about 1 s a phase, with floor phases a little longer than mid
+   shelves (see docs/results.md for why they are not made faster).
 4. **Observation.** White marker noise, gaps (NaN runs, mostly short,
    some too long to fill) and a few outlier motions (a wide, slow detour).
+
+Variation
+---------
+Four layers, each scaled by one constant of this module, calibrated (issue
+19) so that on the default data set (20 x 30, seed 0) fitting and evaluating
+on the same data gives the paper's model/oracle ratios (grip 1.10, C7/T1
+1.18) and oracle C7/T1 error (6.7 cm), and repeats of a lift differ by
+2.5-5 cm in their C7/T1 path (CMU subject 115: about 5 cm); figures and
+commands in docs/results.md:
+
+- per person (``_STYLE``): offsets of the comfortable knees, hips, spine,
+  arms and head (sd ``_STYLE_SD``), comfort weights, the mid-motion
+  excursion, the rest hand position, and the speed factor;
+- per person and shelf, shared by the repeats (``_INTERACT``,
+  ``_INTERACT_BUMP``): a person's own way with a particular shelf;
+- per repeat (``_REPEAT``): end-posture perturbation (little at the ankles,
+  the root of the foot-anchored chain), excursion, lags, duration;
+- the strategy preference, which only the shelf height and box modulate.
+
+The shapes of the standard deviations (which joint varies more) are this
+module's judgement; their overall sizes are the calibrated part.
 
 World frame: Z up, X to the subject's right, Y forward, origin on the floor
 at the left ball of foot, which stays at the origin in every frame.
@@ -78,11 +124,17 @@ __all__ = [
     "PHASES",
     "RIGID_PAIRS",
     "SEGMENT_COLUMNS",
+    "SEGMENT_INERTIA",
+    "STRATEGIES",
     "body_parameters",
+    "centre_of_mass",
     "clearances",
     "forward_kinematics",
     "make_box_lifts",
     "nominal_targets",
+    "strategy_of",
+    "support_margin",
+    "support_polygon",
     "write_box_lifts",
 ]
 
@@ -400,19 +452,21 @@ def centre_of_mass(
     return np.asarray(com / (np.sum(mass, axis=-1)[..., None] + box))
 
 
-def support_polygon(positions: FloatArray) -> FloatArray:
+def support_polygon(positions: FloatArray, lift_m: float = 0.01) -> FloatArray:
     """Corners of the two feet on the floor, the base of support's vertices.
 
     Each foot is a rectangle on the floor from the heel (half the
     ankle-to-ball distance behind the ankle) to the toe tip (0.55 of it
     beyond the ball: foot length 0.152 H with the ankle-ball distance
     0.076 H, Drillis & Contini), 0.72 ankle-ball lengths wide (foot breadth
-    0.055 H). A foot whose ball of foot is more than 1 cm above the floor
-    (stepping) gives no support: its corners repeat the other foot's.
+    0.055 H). A foot whose ball of foot is more than ``lift_m`` above the
+    floor (stepping) gives no support: its corners repeat the other foot's.
 
     Parameters
     ----------
     positions : ndarray, shape (..., 23, 3)
+    lift_m : float, default 0.01
+        Height of the ball of foot above which a foot is lifted, metres.
 
     Returns
     -------
@@ -437,7 +491,7 @@ def support_polygon(positions: FloatArray) -> FloatArray:
     # its corners are replaced by the other foot's
     for me, other in ((slice(0, 4), slice(4, 8)), (slice(4, 8), slice(0, 4))):
         side = "L" if me.start == 0 else "R"
-        up = X[..., _I[side + "BALL"], 2] > 0.01
+        up = X[..., _I[side + "BALL"], 2] > lift_m
         V[..., me, :] = np.where(up[..., None, None], V[..., other, :], V[..., me, :])
     return V
 
@@ -454,7 +508,7 @@ def _balance_point(X: FloatArray) -> FloatArray:
 _PAIRS = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)])
 
 
-def support_margin(positions: FloatArray, com: FloatArray) -> FloatArray:
+def support_margin(positions: FloatArray, com: FloatArray, lift_m: float = 0.01) -> FloatArray:
     """Signed distance of the centre of mass's floor projection to the edge of
     the base of support (the convex hull of :func:`support_polygon`): positive
     inside, negative outside, metres.
@@ -470,12 +524,14 @@ def support_margin(positions: FloatArray, com: FloatArray) -> FloatArray:
     ----------
     positions : ndarray, shape (..., 23, 3)
     com : ndarray, shape (..., 3)
+    lift_m : float, default 0.01
+        See :func:`support_polygon`.
 
     Returns
     -------
     ndarray, shape (...)
     """
-    V = support_polygon(positions)  # (..., 8, 2)
+    V = support_polygon(positions, lift_m)  # (..., 8, 2)
     e = V[..., _PAIRS[:, 1], :] - V[..., _PAIRS[:, 0], :]  # (..., 28, 2)
     n = np.stack([-e[..., 1], e[..., 0]], axis=-1)
     ln = np.linalg.norm(n, axis=-1, keepdims=True)
@@ -1015,7 +1071,10 @@ def make_box_lifts(
     rate : float, default 20.0
         Frame rate, Hz.
     box_width_m : float, default 0.30
-        Distance between the grips while the box is held, metres.
+        Distance between the grips while the box is held, metres; a wider
+        box makes knee-bending strategies less likely (:func:`strategy_of`).
+    box_mass_kg : float, default 2.0
+        Mass of the box, counted in the centre of mass while it is held, kg.
     progress : bool, default True
         Show progress bars.
     return_truth : bool, default False
@@ -1032,7 +1091,9 @@ def make_box_lifts(
         ``strategy``) with noise-free motions, whose metadata holds the
         generating ``joint_angles`` (n_frames, 27); its subject table adds
         the true segment lengths (:data:`SEGMENT_COLUMNS`),
-        ``knee_threshold_m`` and ``speed_factor``.
+        ``knee_preference`` (the strategy preference, see
+        :func:`strategy_of`) and ``speed_factor``; ``strategy`` is one of
+        :data:`STRATEGIES`.
     """
     for name, val in (("n_subjects", n_subjects), ("n_targets", n_targets),
                       ("n_repeats", n_repeats)):
