@@ -287,6 +287,11 @@ def test_fused_expit_matches_reference() -> None:
 @pytest.mark.parametrize("n_basis", [5, 9, 12])
 def test_fused_any_number_of_basis_functions(lifts: MotionDataset, n_basis: int) -> None:
     # the kernel sums basis functions eight at a time over zero-padded tables
+    # (motions with too few observed frames for 12 basis functions left out:
+    # the synthetic lifts since issue 19 have some short phases with a gap)
+    enough = np.array([np.isfinite(m.positions).all(axis=(1, 2)).sum() > n_basis
+                       for m in lifts])
+    lifts = lifts.subset(enough)
     model = MotionModel("box-lift-23", formula="stature_m + target_z",
                         n_basis=n_basis).fit(lifts, progress=False)
     inputs = model.inputs_from_dataset(lifts).sample(frac=1.0, random_state=4)

@@ -1002,9 +1002,17 @@ def _rebalance(q: FloatArray, P: FloatArray, male: NDArray[np.bool_], box: Float
     first and last frames (solved, balanced postures) are kept. Returns the
     corrected angles.
     """
-    q = q.copy()
+    q_all = q.copy()
     js = [_A["shank_lean"], _A["ankle_roll"]]
-    inner = (k_in > 0) & (k_in < nf - 1)
+    X = _fk(q_all, P)[0]
+    marg = support_margin(X, centre_of_mass(X, male, box_mass_ratio=box))
+    # only the motions with a frame to correct are worked on
+    motion = np.cumsum(k_in == 0) - 1
+    work = np.isin(motion, motion[marg < _MARGIN_MIN])
+    if not np.any(work):
+        return q_all
+    q, P, male, box = q_all[work], P[work], male[work], box[work]
+    inner = ((k_in > 0) & (k_in < nf - 1))[work]
     for _ in range(15):
         X = _fk(q, P)[0]
         com = centre_of_mass(X, male, box_mass_ratio=box)
@@ -1033,7 +1041,8 @@ def _rebalance(q: FloatArray, P: FloatArray, male: NDArray[np.bool_], box: Float
         sm[ii[quiet]] = 0.5 * (d[ii[quiet] - 1] + d[ii[quiet] + 1])  # spread to neighbours
         for c_, j in enumerate(js):
             q[:, j] = np.clip(q[:, j] + np.where(inner, sm[:, c_], 0.0), _LO[j], _HI[j])
-    return q
+    q_all[work] = q
+    return q_all
 
 
 def make_box_lifts(
