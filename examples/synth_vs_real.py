@@ -270,7 +270,7 @@ def stick_figure(panels: list[tuple[str, FloatArray, float]], path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(panels), figsize=(2.0 * len(panels), 3.3), sharey=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.3 * len(panels), 4.4), sharey=True)
     chain = [("LBALL", "LANKLE"), ("LANKLE", "LKNEE"), ("LKNEE", "LHIP"), ("LHIP", "L5S1"),
              ("L5S1", "C7T1"), ("C7T1", "TRAGION"), ("TRAGION", "NASION"),
              ("C7T1", "LSHOULDER"), ("LSHOULDER", "LELBOW"), ("LELBOW", "LWRIST"),
@@ -297,7 +297,7 @@ def stick_figure(panels: list[tuple[str, FloatArray, float]], path: Path) -> Non
                  "blue), half-way down, grasp (red), half-way up, end (grey); dotted: C7/T1 path",
                  fontsize=8)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
