@@ -11,6 +11,7 @@ each on stderr.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import warnings
@@ -100,6 +101,19 @@ def _guard_output(out: str | Path, *, files: Sequence[str | Path] = (),
     if writable and not o.is_dir():
         check_output(o)
     return o
+
+
+def _figure_output(out: str | Path, **inputs: Any) -> Path:
+    """A figure path whose extension matplotlib can write, checked before any loading."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    kinds = FigureCanvasAgg.get_supported_filetypes()
+    ext = Path(out).suffix.lower().lstrip(".")
+    if ext not in kinds:
+        found = f"'.{ext}'" if ext else "no extension"
+        raise SpecError(f"figure {out}: expected an image extension "
+                        f"({', '.join('.' + k for k in sorted(kinds))}), found {found}")
+    return _guard_output(out, **inputs)
 
 
 def _key_values(items: Sequence[str] | None, option: str) -> dict[str, Any]:
@@ -336,12 +350,15 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     check_memory(n * 3.0 * args.rate * 23 * 3 * 8 * 6, f"generating {n} motions at "
                  f"{args.rate:g} Hz", "ask for fewer subjects, targets or repeats, or a lower "
                  "--rate")
+    from .datasets.folder import check_dataset_target
+
+    check_dataset_target(args.out_dir, overwrite=args.force)
     _say(args, f"Generating {n} synthetic box-lift motions")
     out = write_box_lifts(
         args.out_dir, format=args.motion_format, n_subjects=args.subjects,
         n_targets=args.targets, n_repeats=args.repeats, seed=args.seed, noise_m=args.noise_m,
         gap_fraction=args.gap_fraction, outlier_fraction=args.outlier_fraction, rate=args.rate,
-        box_width_m=args.box_width_m, progress=_progress(args))
+        box_width_m=args.box_width_m, progress=_progress(args), overwrite=args.force)
     print(f"wrote {n} motions ({args.subjects} subjects x {args.targets} targets x "
           f"{args.repeats} repeat(s) x 4 phases) to {out}")
     return 0
@@ -450,6 +467,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if len(paths) not in (1, 2):
         raise SpecError(f"expected DATA (cross-validation) or MODEL DATA (a fitted model), "
                         f"got {len(paths)} paths")
+    if args.jobs is not None and (args.jobs == 0 or args.jobs < -1):
+        raise SpecError(f"--jobs expects a positive number of processes or -1 (all cores), "
+                        f"got {args.jobs}")
+    rep = Path(args.report) if args.report else None
+    if rep is not None:  # checked before the long run
+        if rep.exists() and not rep.is_dir():
+            raise WriteError(f"--report {rep} is a file; expected a folder (new or existing) "
+                             "for report.md and its figures")
+        if not rep.parent.is_dir():
+            raise WriteError(f"cannot write the report into {rep}: the folder {rep.parent} "
+                             "does not exist")
+        _guard_output(rep / "report.md", files=paths, datasets=paths, writable=False)
     with warnings.catch_warnings():
         from .errors import OutOfRangeWarning
 
@@ -477,12 +506,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(res.to_json())
     else:
         _print_result(res)
-    if args.report:
-        rep = Path(args.report)
-        if not rep.parent.is_dir():
-            raise WriteError(f"cannot write the report into {rep}: the folder {rep.parent} "
-                             "does not exist")
-        _guard_output(rep / "report.md", files=paths, datasets=paths, writable=False)
+    if rep is not None:
         rep.mkdir(exist_ok=True)
         out = write_report({label: res}, rep / "report.md",
                            title=f"motionreg evaluation ({res.protocol})",
@@ -496,24 +520,41 @@ _HEIGHT_RANGE_M = (0.3, 3.0)
 _BVH_UNITS = (("cm", 0.01), ("mm", 0.001), ("in", 0.0254), ("0.05644", 0.05644), ("m", 1.0))
 
 
-def _bvh_height_check(m: Any, path: str) -> None:
-    """Refuse a BVH read in metres whose figure is not person-sized; suggest a unit."""
+def _bvh_height_check(m: Any, path: str, *, unit_given: bool, refuse: bool = True
+                      ) -> str | None:
+    """Check that a BVH figure is person-sized (BVH does not state its unit).
+
+    Read in metres (no ``--length-unit``) and not 0.3-3 m tall: refused with the
+    units that would make a person of it, nearest to 1.7 m first (``refuse=False``:
+    the message is returned instead). With a ``--length-unit`` that still gives
+    no person: a warning (the user chose it). Returns the message, or None.
+    """
     import numpy as np
 
     from .errors import FileFormatError
 
     z = m.positions[..., 2 if m.metadata.get("z_up", True) else 1]
-    height = float(np.nanmedian(np.nanmax(z, axis=1) - np.nanmin(z, axis=1)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-gap frames
+        height = float(np.nanmedian(np.nanmax(z, axis=1) - np.nanmin(z, axis=1)))
     lo, hi = _HEIGHT_RANGE_M
     if lo <= height <= hi or not np.isfinite(height):
-        return
-    fits = [f"--length-unit {name} ({height * f:.2f} m)" for name, f in _BVH_UNITS
-            if lo <= height * f <= hi]
-    hint = ("; try " + " or ".join(fits)) if fits else ""
-    raise FileFormatError(
-        f"read in metres (BVH does not state its unit), the figure is {height:.3g} m tall, "
-        f"not a person ({lo:g}-{hi:g} m){hint} (CMU conversions: 0.05644, 1/0.45 inch); "
-        f"give --length-unit to convert anyway", path=path, field="length unit")
+        return None
+    if unit_given:
+        msg = (f"{path}: with the --length-unit given the figure is {height:.3g} m tall, "
+               f"not a person ({lo:g}-{hi:g} m); is the unit right?")
+        warnings.warn(msg, UserWarning, stacklevel=2)
+        return msg
+    fits = sorted((abs(math.log(height * f / 1.7)), name, height * f)
+                  for name, f in _BVH_UNITS if 0.9 <= height * f <= 2.3)
+    hint = ("; try " + " or ".join(f"--length-unit {name} ({h:.2f} m)"
+                                   for _, name, h in fits)) if fits else ""
+    msg = (f"read in metres (BVH does not state its unit), the figure is {height:.3g} m "
+           f"tall, not a person ({lo:g}-{hi:g} m){hint} (CMU conversions: 0.05644, 1/0.45 "
+           f"inch); give --length-unit to read it anyway")
+    if refuse:
+        raise FileFormatError(msg, path=path, field="length unit")
+    return msg
 
 
 def _dropped(m: Any) -> list[str]:
@@ -547,8 +588,8 @@ def _cmd_convert(args: argparse.Namespace) -> int:
                                                    f"{m.n_frames} frames")
         m = Motion(m.positions[skip:], m.markers, times=m.times[skip:],
                    metadata={**m.metadata, "skip_frames": skip}, name=m.name)
-    if in_format == "bvh" and not args.length_unit:
-        _bvh_height_check(m, args.input)
+    if in_format == "bvh":
+        _bvh_height_check(m, args.input, unit_given=bool(args.length_unit))
     lost = _dropped(m)
     if lost:
         print(f"motionreg convert: warning: {args.input}: not converted: {', '.join(lost)} "
@@ -621,6 +662,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
         m = read_motion(args.file, args.from_format, **opts)
+        if fmt == "bvh":
+            problem = _bvh_height_check(m, args.file, unit_given=bool(args.length_unit),
+                                        refuse=False)
+            if problem and not args.length_unit:
+                warnings.warn(problem, UserWarning, stacklevel=1)
     info = _info(m, args.file, fmt)
     info["warnings"] = [str(w.message) for w in rec]
     if args.json:
@@ -665,9 +711,15 @@ def _cmd_view(args: argparse.Namespace) -> int:
     from .io import read_motion
     from .viz.viewer import write_viewer
 
+    if Path(args.output).suffix.lower() not in (".html", ".htm"):
+        raise SpecError(f"-o {args.output}: the viewer is an HTML page; expected a name "
+                        f"ending in .html, found {Path(args.output).suffix or 'no extension'!r}")
     _guard_output(args.output, files=args.files)
     motions = [read_motion(f, **_read_options(args, f, None, strict=False))
                for f in track(args.files, "Reading motions", enabled=_progress(args))]
+    for f, m in zip(args.files, motions, strict=True):
+        if m.metadata.get("format") == "bvh":
+            _bvh_height_check(m, f, unit_given=bool(args.length_unit))
     if args.links == "auto":
         links = _auto_links(motions[0])
     elif args.links == "none":
@@ -689,7 +741,7 @@ def _cmd_plot_curves(args: argparse.Namespace) -> int:
     from .body import load_body
     from .viz.curves import plot_path_curves
 
-    _guard_output(args.output, datasets=[args.data])
+    _figure_output(args.output, datasets=[args.data])
     ds, body_name = _load_data(args, args.data)
     body = load_body(body_name)
     marker = args.marker or body.primary
@@ -705,6 +757,8 @@ def _cmd_plot_curves(args: argparse.Namespace) -> int:
 def _cmd_plot_beta(args: argparse.Namespace) -> int:
     from .viz.curves import plot_beta
 
+    if args.output:
+        _figure_output(args.output, files=[args.model])
     model = _load_model(args.model)
     if args.list or not args.param:
         for gk in sorted(model.submodels_):
@@ -716,7 +770,6 @@ def _cmd_plot_beta(args: argparse.Namespace) -> int:
         return 0
     if not args.output:
         _usage_missing("plot beta", "-o/--output")
-    _guard_output(args.output, files=[args.model])
     plot_beta(model, args.param, curve=args.curve, group=args.group, region=args.region,
               alpha=args.alpha, path=args.output)
     print(f"wrote {args.output}")
@@ -726,7 +779,7 @@ def _cmd_plot_beta(args: argparse.Namespace) -> int:
 def _cmd_plot_mean(args: argparse.Namespace) -> int:
     from .viz.curves import plot_mean_band
 
-    _guard_output(args.output, files=[args.model, *([args.rows] if args.rows else [])])
+    _figure_output(args.output, files=[args.model, *([args.rows] if args.rows else [])])
     model = _load_model(args.model)
     rows = _input_rows(args)
     _check_inputs_known(model, rows, args)
@@ -840,6 +893,9 @@ def _parser() -> _Parser:
     p = command("synth", "Generate the synthetic box-lift data set as a dataset folder.",
                 "motionreg synth lifts --subjects 20 --targets 30 --seed 0")
     p.add_argument("out_dir", metavar="OUT_DIR", help="dataset folder to write")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing dataset folder that motionreg did not write "
+                        "(one an earlier synth wrote is replaced anyway)")
     p.add_argument("--subjects", type=int, default=20, help="subjects (default 20)")
     p.add_argument("--targets", type=int, default=30, help="shelf targets (default 30)")
     p.add_argument("--repeats", type=int, default=1, help="repeats of each lift (default 1)")
@@ -868,7 +924,8 @@ def _parser() -> _Parser:
 
     p = command("predict", "Predict motions from a fitted model and write motion files.",
                 "motionreg predict lifts.model --set stature_m=1.55 --set phase=to_shelf "
-                "--anchor 0 0 0 --start 0.25 0.3 0.9 --target 0.2 0.5 1.4 -o lift.trc")
+                "--set box_width_m=0.3 --anchor 0 0 0 --start 0.25 0.3 0.9 "
+                "--target 0.2 0.5 1.4 -o lift.trc")
     p.add_argument("model", metavar="MODEL", help="model file (motionreg fit)")
     _point_options(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT",
@@ -956,7 +1013,12 @@ def _parser() -> _Parser:
         q: _Parser = psub.add_parser(name, help=help, description=help,
                                      epilog=f"example:\n  {example}", formatter_class=_FMT)
         q.add_argument("-o", "--output", required=name != "beta", metavar="PNG",
-                       help="figure file (png, pdf, svg)")
+                       help="figure file (png, pdf, svg)"
+                            + (" (required unless --list)" if name == "beta" else ""))
+        q.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show tracebacks on errors")
+        q.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress messages or bars")
         return q
 
     q = plot_command("curves", "Path curves of many motions (Faraway 2003, Figure 1).",
@@ -976,8 +1038,10 @@ def _parser() -> _Parser:
     q.set_defaults(handler=_cmd_plot_curves)
 
     q = plot_command("beta", "A coefficient function beta(t) with its confidence band.",
-                     "motionreg plot beta lifts.model --param stature_m --curve RGRIP.r "
-                     "--group to_shelf -o beta.png")
+                     "motionreg plot beta paper.model --param stature_m --curve RGRIP.r "
+                     "--group to_shelf -o beta.png\n  (paper.model: motionreg fit lifts -o "
+                     "paper.model --shrinkage 0 --hand-curves polar; a default model's hand "
+                     "curves may be RGRIP.x1, RGRIP.x2: see --list)")
     q.add_argument("model", metavar="MODEL", help="model file")
     q.add_argument("--param", action="append", metavar="NAME",
                    help="design term, e.g. stature_m, Intercept (repeat for panels)")

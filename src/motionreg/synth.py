@@ -1409,7 +1409,8 @@ def body_parameters(subjects: pd.DataFrame) -> FloatArray:
 
 
 def write_box_lifts(
-    out_dir: str | os.PathLike[str], *, format: str = "csv", **options: Any
+    out_dir: str | os.PathLike[str], *, format: str = "csv", overwrite: bool = False,
+    **options: Any
 ) -> Path:
     """Generate the box-lift set with :func:`make_box_lifts` and save it.
 
@@ -1419,6 +1420,8 @@ def write_box_lifts(
         Dataset folder to write (see :func:`motionreg.save_dataset`).
     format : str, default "csv"
         Motion file format.
+    overwrite : bool, default False
+        Replace an existing dataset folder that motionreg did not write.
     **options
         Passed to :func:`make_box_lifts` (``return_truth`` is not allowed).
 
@@ -1428,9 +1431,12 @@ def write_box_lifts(
         The folder written.
     """
     from .datasets import save_dataset
+    from .datasets.folder import check_dataset_target
 
+    check_dataset_target(out_dir, overwrite=overwrite)  # before the generation
     if options.get("return_truth"):
         raise SpecError("write_box_lifts writes the observed set; return_truth is not allowed")
     options.pop("return_truth", None)
     ds = cast(MotionDataset, make_box_lifts(**options))
-    return save_dataset(ds, out_dir, format=format, progress=options.get("progress", True))
+    return save_dataset(ds, out_dir, format=format, progress=options.get("progress", True),
+                        overwrite=overwrite)

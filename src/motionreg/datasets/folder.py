@@ -38,6 +38,10 @@ from ..motion import Motion, MotionDataset
 __all__ = ["load_dataset", "save_dataset"]
 
 _LAYOUT = {"subjects.csv", "trials.csv", "motions"}
+#: The stamp save_dataset leaves in each folder it writes: a folder holding it may be
+#: replaced by a later save_dataset (a re-run of ``motionreg synth``); any other
+#: dataset folder only with ``overwrite=True``.
+STAMP = ".motionreg-dataset"
 
 
 def _umask() -> int:
@@ -168,12 +172,46 @@ def load_dataset(
     return MotionDataset(motions, trials, subjects)
 
 
+def check_dataset_target(path: str | os.PathLike[str], *, overwrite: bool = False) -> Path:
+    """Check that :func:`save_dataset` may write the folder ``path`` (before long work).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    WriteError
+        As :func:`save_dataset`.
+    """
+    root = Path(path)
+    parent = root.parent
+    if not parent.is_dir():
+        raise WriteError(f"cannot write the dataset {root}: the folder {parent} does not exist")
+    if root.exists():
+        if not root.is_dir():
+            raise WriteError(f"cannot write the dataset {root}: it is a file")
+        names = [p.name for p in root.iterdir()]
+        extra = sorted(n for n in names if n not in _LAYOUT and n != STAMP)
+        if extra:
+            raise WriteError(f"{root} holds files that are not part of a dataset folder "
+                             f"({extra[:5]}); refusing to replace it; choose a new or empty "
+                             "folder")
+        if names and STAMP not in names and not overwrite:
+            raise WriteError(f"{root} holds a dataset that motionreg did not write; refusing "
+                             "to replace it; choose a new or empty folder, or pass "
+                             "overwrite=True (motionreg synth --force)")
+    return root
+
+
 def save_dataset(
     dataset: MotionDataset,
     path: str | os.PathLike[str],
     *,
     format: str = "csv",
     progress: bool = True,
+    overwrite: bool = False,
     **write_options: Any,
 ) -> Path:
     """Write ``dataset`` as a dataset folder readable by :func:`load_dataset`.
@@ -183,12 +221,16 @@ def save_dataset(
     swapped in only when every file is written, so an interrupted run leaves
     the old folder as it was and a finished one leaves no stale file of an
     earlier run. An existing ``path`` must hold nothing but a dataset folder's
-    files (``subjects.csv``, ``trials.csv``, ``motions/``). Returns the folder.
+    files (``subjects.csv``, ``trials.csv``, ``motions/``), and is replaced only
+    if an earlier ``save_dataset`` wrote it (its :data:`STAMP` file) or with
+    ``overwrite=True``: a dataset of real recordings is never replaced by
+    accident. Returns the folder.
 
     Raises
     ------
     WriteError
-        The parent folder is missing, or ``path`` holds other files.
+        The parent folder is missing, ``path`` holds other files, or a dataset
+        folder that motionreg did not write (without ``overwrite``).
     DatasetError
         Two trials whose names map to the same file.
     """
@@ -197,18 +239,8 @@ def save_dataset(
             f"cannot write motions as {format!r}; writable formats: "
             f"{sorted(n for n, f in FORMATS.items() if f.writable)}"
         )
-    root = Path(path)
+    root = check_dataset_target(path, overwrite=overwrite)
     parent = root.parent
-    if not parent.is_dir():
-        raise WriteError(f"cannot write the dataset {root}: the folder {parent} does not exist")
-    if root.exists():
-        if not root.is_dir():
-            raise WriteError(f"cannot write the dataset {root}: it is a file")
-        extra = sorted(p.name for p in root.iterdir() if p.name not in _LAYOUT)
-        if extra:
-            raise WriteError(f"{root} holds files that are not part of a dataset folder "
-                             f"({extra[:5]}); refusing to replace it; choose a new or empty "
-                             "folder")
     ext = FORMATS[format].extensions[0]
     files: list[str] = []
     seen: dict[str, str] = {}
@@ -226,6 +258,8 @@ def save_dataset(
         (build / "motions").mkdir()
         for i in track(range(len(dataset)), "Writing motions", enabled=progress):
             write_motion(dataset.motions[i], build / files[i], format=format, **write_options)
+        (build / STAMP).write_text("written by motionreg.save_dataset; a later save_dataset "
+                                   "may replace this folder\n", encoding="utf-8")
         trials = dataset.trials.copy()
         trials["file"] = files
         if format in ("vicon", "csv"):

@@ -125,6 +125,12 @@ def format_for(path: str | os.PathLike[str], format: str | None = None, *, readi
             raise FileFormatError(
                 f"unknown motion format {format!r}; expected one of {sorted(FORMATS)}", path=p
             )
+        owners = [f.name for f in FORMATS.values() if p.suffix.lower() in f.extensions]
+        if not reading and owners and format not in owners:
+            raise FileFormatError(
+                f"asked to write {format!r} into a name ending in {p.suffix!r}, the extension "
+                f"of {owners[0]!r} files: a reader would take it for one; name it "
+                f"*{FORMATS[format].extensions[0]}", path=p)
         return format
     ext = p.suffix.lower()
     if ext == ".csv":
@@ -135,7 +141,8 @@ def format_for(path: str | os.PathLike[str], format: str | None = None, *, readi
     known = sorted({e for f in FORMATS.values() for e in f.extensions})
     raise FileFormatError(
         f"cannot tell the motion format from extension {ext or '(none)'!r}; "
-        f"expected one of {known} or an explicit format=",
+        f"expected one of {known} or an explicit format (format=; on the command line "
+        f"--from, --to or --format)",
         path=p,
     )
 
