@@ -388,3 +388,28 @@ def test_description_over_127_bytes_kept_from_ezc3d(tmp_path: Path) -> None:
     assert back.metadata["reader"] == "ezc3d"
     assert back.markers == m.markers and back.rate == m.rate == 1000.0
     assert np.array_equal(back.positions, m.positions, equal_nan=True)
+
+
+def test_strict_checks_on_the_one_parse(tmp_path: Path) -> None:
+    """Our own file: no deviation, no strict problem (ezc3d reads it). Cut on a frame
+    boundary: the header's data size is a strict problem (the writer's read-back check
+    refuses such a file) and the reader takes the whole frames left with our parser,
+    equal to the first frames of the intact file."""
+    from motionreg.io import _c3d_raw
+
+    own = tmp_path / "own.c3d"
+    m = _random_motion(np.random.default_rng(8))  # 40 frames, 5 points
+    write_motion(m, own)
+    raw = _c3d_raw.parse(own)
+    assert raw.deviations == [] and _c3d_raw.strict_problems(raw) == []
+    src = own.read_bytes()
+    data_start = struct.unpack("<H", src[16:18])[0]
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(src[: (data_start - 1) * 512 + 25 * 5 * 4 * 4])  # 25 whole frames
+    problems = _c3d_raw.strict_problems(_c3d_raw.parse(cut))
+    assert len(problems) == 1 and "truncated" in problems[0]
+    with pytest.warns(UserWarning, match=r"40 frames declared, the file holds 25"):
+        back = read_motion(cut)
+    assert back.metadata["reader"] == "motionreg"
+    full = read_motion(own)
+    assert np.array_equal(back.positions, full.positions[:25], equal_nan=True)

@@ -5,7 +5,10 @@ layouts that ezc3d refuses, crashes on or misreads (MIPS/SGI files, missing
 ``POINT:SCALE`` or ``POINT:RATE``, parameters of undefined groups, parameter
 sections larger than their declared block count, a ``POINT:FRAMES`` smaller
 than the header's frame range, ...), and it tells :mod:`motionreg.io.c3d`
-whether a file is one that ezc3d reads safely.
+whether a file is one that ezc3d reads safely (:attr:`RawC3D.deviations`,
+:attr:`Layout.notes`, :func:`strict_problems`). It is the only parser of the
+header and the parameter section: the reader and the writer's read-back check
+both use it.
 
 Format (C3D.ORG, "The C3D File Format User Guide", 2008)
     Block 1 (512 bytes) is the header: byte 1 the first parameter block,
@@ -220,8 +223,12 @@ def _walk(raw: RawC3D, section: bytes) -> None:
     pending: list[tuple[int, str, Param]] = []
     long_desc: list[str] = []
     pos, n = 4, len(section)
-    furthest = 0
-    while pos + 2 <= n:
+    furthest = 0  # where the furthest entry ends, description length byte included
+    while True:
+        if pos < declared < pos + 2:  # an entry starting on the last byte declared
+            furthest = max(furthest, pos + 2)
+        if pos + 2 > n:
+            break
         name_len = abs(struct.unpack("b", section[pos : pos + 1])[0])
         gid = struct.unpack("b", section[pos + 1 : pos + 2])[0]
         if name_len == 0:
@@ -243,7 +250,7 @@ def _walk(raw: RawC3D, section: bytes) -> None:
         if gid < 0:
             if p + 1 > n:
                 raise fail(path, f"group {name!r} runs past the parameter section", "parameters")
-            content_end = p + 1 + section[p]
+            content_end = reach = p + 1 + section[p]
             if section[p] > 127:
                 long_desc.append(name)
             if -gid in raw.groups:
@@ -270,13 +277,15 @@ def _walk(raw: RawC3D, section: bytes) -> None:
                 raise fail(path, f"parameter {name!r} ({n_bytes} data bytes) runs past the "
                                  f"parameter section ({n} bytes up to the data)", "parameters")
             pending.append((gid, name, Param(dtype, dims, section[p : p + n_bytes])))
-            content_end = p + n_bytes + (1 + section[p + n_bytes] if p + n_bytes < n else 0)
+            has_desc = p + n_bytes < n
+            content_end = p + n_bytes + (1 + section[p + n_bytes] if has_desc else 0)
+            reach = p + n_bytes + 1 + (section[p + n_bytes] if has_desc else 0)
             if p + n_bytes < n and section[p + n_bytes] > 127:
                 long_desc.append(name)
         else:
             raise fail(path, f"parameter entry {name!r} at byte {pos} has group id 0: the "
                              f"parameter section is corrupt", "parameters")
-        furthest = max(furthest, min(content_end, n))
+        furthest = max(furthest, reach)
         if offset == 0:
             break
         nxt = offset_at + offset
@@ -294,6 +303,8 @@ def _walk(raw: RawC3D, section: bytes) -> None:
         raw.deviations.append(f"{len(long_desc)} descriptions longer than 127 bytes "
                               f"(e.g. {long_desc[0]})")
     if furthest > declared:
+        # a strict reader (ezc3d) reads only the blocks declared: an entry, a description
+        # or its length byte beyond them is lost to it, or crashes it
         raw.deviations.append(
             f"the parameters fill {furthest} bytes, more than the {raw.param_blocks} blocks "
             f"declared")
@@ -323,6 +334,101 @@ def _header_events(raw: RawC3D, header: bytes) -> None:
     for i in range(count):
         raw.header_events.append(
             (labels[4 * i : 4 * i + 4].decode("latin-1").strip(), float(times[i])))
+
+
+def strict_problems(raw: RawC3D) -> list[str]:
+    """Why ezc3d may crash, hang or misread a file that :func:`parse` found no deviation in.
+
+    ezc3d (1.7.2) trusts the parameters it relies on: it crashes on some of
+    them missing, hangs on a negative ``ROTATION:RATIO`` and silently reads a
+    file whose data section is truncated. These checks use the header's
+    layout (as ezc3d does), not the one :func:`layout` settles on.
+
+    Returns
+    -------
+    list of str
+        The problems in words, empty when ezc3d can be handed the file.
+    """
+    problems = [f"missing parameter POINT:{name}" for name in ("USED", "SCALE", "RATE")
+                if not raw.has("POINT", name)]
+    used = _int(raw, "POINT", "USED")
+    if used is not None and used != raw.n_points and used >= 0:
+        problems.append(f"the header declares {raw.n_points} points but POINT:USED is {used}")
+    if raw.n_points > 0:
+        n_labels = sum(_n_values(raw.params[("POINT", k)])
+                       for k in ["LABELS", *(f"LABELS{i}" for i in range(2, 100))]
+                       if raw.has("POINT", k))
+        if n_labels < raw.n_points:
+            problems.append(f"expected {raw.n_points} point labels, found {n_labels}")
+    analog_used = _int(raw, "ANALOG", "USED") or 0
+    if raw.analog_per_frame > 0 or analog_used > 0:
+        problems += [f"the file has analog data but no ANALOG:{name}"
+                     for name in ("USED", "SCALE", "OFFSET", "GEN_SCALE", "RATE")
+                     if not raw.has("ANALOG", name)]
+        for name in ("SCALE", "OFFSET"):
+            got = _n_values(raw.params[("ANALOG", name)]) if raw.has("ANALOG", name) else None
+            if got is not None and got < analog_used:
+                problems.append(f"expected {analog_used} values in ANALOG:{name}, found {got}")
+        if analog_used <= 0 or raw.analog_per_frame % analog_used:
+            problems.append(f"the header declares {raw.analog_per_frame} analog samples per "
+                            f"frame, not a multiple of ANALOG:USED = {analog_used}")
+    return problems + _strict_data_problems(raw)
+
+
+def _strict_data_problems(raw: RawC3D) -> list[str]:
+    """Data start, frame range, rotations and file size as ezc3d reads them."""
+    first_data_block = raw.param_start + raw.param_blocks
+    data_start = _int(raw, "POINT", "DATA_START") or raw.data_start
+    if data_start < first_data_block:
+        return [f"the data section starts at block {data_start}, inside the header or "
+                f"parameter blocks (which end at block {first_data_block - 1})"]
+    n_frames = raw.last_frame - raw.first_frame + 1
+    frames_param = _int(raw, "POINT", "FRAMES")
+    if n_frames <= 0 and frames_param is not None:
+        n_frames = frames_param if frames_param > 0 else frames_param + 65536
+    if n_frames < 0:
+        return [f"the header's last frame {raw.last_frame} precedes its first frame "
+                f"{raw.first_frame}"]
+    problems = []
+    if raw.has("ROTATION", "RATIO") or raw.has("ROTATION", "USED"):
+        # ezc3d's rotation extension: it hangs on a negative ratio
+        ratio = _int(raw, "ROTATION", "RATIO") or 0
+        used = _int(raw, "ROTATION", "USED") or 0
+        rot_start = _int(raw, "ROTATION", "DATA_START") or 0
+        if ratio < 0 or used < 0:
+            problems.append(f"expected non-negative ROTATION:RATIO and ROTATION:USED, found "
+                            f"{ratio} and {used}")
+        elif used > 0 and (rot_start < first_data_block or (rot_start - 1) * BLOCK
+                           + used * ratio * n_frames * 16 * 4 > raw.size):
+            problems.append(f"the {used} rotations declared do not fit in the file "
+                            f"(ROTATION:DATA_START = {rot_start}, RATIO = {ratio})")
+    value_size = 4 if raw.header_scale < 0 else 2
+    frame_bytes = (4 * raw.n_points + raw.analog_per_frame) * value_size
+    needed = (data_start - 1) * BLOCK + n_frames * frame_bytes
+    if raw.size < needed:
+        problems.append(f"expected {needed} bytes for {n_frames} frames of {raw.n_points} "
+                        f"points and {raw.analog_per_frame} analog samples, found "
+                        f"{raw.size} bytes (truncated)")
+    return problems
+
+
+def _int(raw: RawC3D, group: str, name: str) -> int | None:
+    """The first value of a numeric parameter as ezc3d takes it (bytes unsigned)."""
+    p = raw.params.get((group, name))
+    if p is None or not p.data or p.dtype == -1:
+        return None
+    if p.dtype == 2:
+        return int(struct.unpack(raw.end + "h", p.data[:2])[0])
+    if p.dtype == 1:
+        return int(p.data[0])
+    return int(floats(p.data[:4], raw.processor)[0])
+
+
+def _n_values(p: Param) -> int:
+    """Number of values of a parameter (of strings: the first dimension is their length)."""
+    if p.dtype == -1:
+        return math.prod(p.dims[1:]) if len(p.dims) > 1 else 1
+    return math.prod(p.dims)
 
 
 @dataclass

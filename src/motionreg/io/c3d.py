@@ -56,20 +56,22 @@ Precision
 Robustness
     ezc3d (1.7.2) can crash the interpreter (segmentation fault) or hang on
     some corrupt files, and it silently reads a file whose data section is
-    truncated. Before handing a file to ezc3d, :func:`read` therefore checks
-    the header, walks the parameter section (every entry must fit inside
-    the blocks declared, with a known data type) and checks that the file
-    holds the data section declared by the header; any violation raises
-    :class:`~motionreg.errors.FileFormatError` naming the file.
+    truncated. :func:`read` therefore parses the header and the parameter
+    section once, with :mod:`motionreg.io._c3d_raw`: a file no path can read
+    raises :class:`~motionreg.errors.FileFormatError` naming the file; a
+    file that departs from the format (``RawC3D.deviations``, the layout's
+    notes) or that lacks what ezc3d relies on
+    (:func:`~motionreg.io._c3d_raw.strict_problems`: the ``POINT`` and
+    ``ANALOG`` parameters it needs, a sane ``ROTATION`` extension, the data
+    size the header declares) is read by our parser only. The writer's
+    read-back check uses the same parser and checks.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import struct
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -82,245 +84,8 @@ from . import _c3d_raw, atomic_path, length_scale, sanitise_positions
 
 __all__ = ["read", "write"]
 
-_BLOCK = 512
 #: Most frames a C3D file written (and read) by motionreg holds: the header's 16-bit count.
-MAX_FRAMES = 65535
-_PROCESSORS = {84: "intel", 85: "dec", 86: "mips"}
-_TYPE_SIZES = {-1: 1, 1: 1, 2: 2, 4: 4}
-
-
-@dataclass
-class _Structure:
-    """What :func:`_check_structure` learnt from the raw bytes."""
-
-    processor: str
-    n_points: int
-    analog_per_frame: int
-    first_frame: int
-    last_frame: int
-    scale: float
-    data_start: int
-    params: dict[tuple[str, str], tuple[int, tuple[int, ...], bytes]] = field(
-        default_factory=dict
-    )
-
-
-def _float(raw: bytes, processor: str) -> float:
-    if processor == "mips":
-        return float(struct.unpack(">f", raw)[0])
-    if processor == "dec":
-        # VAX F-float: swap the 16-bit words to get an IEEE layout, divide by 4.
-        return float(struct.unpack("<f", raw[2:4] + raw[0:2])[0]) / 4.0
-    return float(struct.unpack("<f", raw)[0])
-
-
-def _fail(path: Path, message: str, fld: str | None = None) -> FileFormatError:
-    return FileFormatError(f"corrupt or truncated C3D file: {message}", path=path, field=fld)
-
-
-def _check_structure(path: Path) -> _Structure:
-    """Validate header, parameter section and data size before ezc3d sees the file."""
-    size = os.path.getsize(path)
-    if size < 2 * _BLOCK:
-        raise _fail(path, f"expected at least {2 * _BLOCK} bytes (header and parameter "
-                          f"blocks), found {size} bytes")
-    with open(path, "rb") as fh:
-        header = fh.read(_BLOCK)
-        param_block = header[0]
-        if header[1] != 0x50 or param_block < 2:
-            raise _fail(path, f"expected the C3D key 0x50 in byte 2 and a parameter block "
-                              f">= 2 in byte 1, found {header[1]:#x} and {param_block}",
-                        "header")
-        start = (param_block - 1) * _BLOCK
-        if start + _BLOCK > size:
-            raise _fail(path, f"the header puts the parameters at block {param_block} "
-                              f"but the file has only {size // _BLOCK} blocks", "header")
-        fh.seek(start)
-        first = fh.read(4)
-        n_blocks, proc_code = first[2], first[3]
-        if proc_code not in _PROCESSORS:
-            raise _fail(path, f"expected processor type 84, 85 or 86, found {proc_code}",
-                        "parameters")
-        if n_blocks < 1 or start + n_blocks * _BLOCK > size:
-            raise _fail(path, f"the parameter section declares {n_blocks} blocks, the file "
-                              f"holds {(size - start) // _BLOCK} after block {param_block}",
-                        "parameters")
-        fh.seek(start)
-        section = fh.read(n_blocks * _BLOCK)
-    processor = _PROCESSORS[proc_code]
-    end = "<" if processor != "mips" else ">"
-    (n_points, analog_per_frame, first_frame, last_frame) = struct.unpack(
-        end + "4H", header[2:10]
-    )
-    scale = _float(header[12:16], processor)
-    (data_start,) = struct.unpack(end + "H", header[16:18])
-    st = _Structure(processor, n_points, analog_per_frame, first_frame, last_frame,
-                    scale, data_start)
-    _walk_parameters(path, section, end, st)
-    _check_data_size(path, size, param_block + n_blocks, st)
-    return st
-
-
-def _walk_parameters(path: Path, section: bytes, end: str, st: _Structure) -> None:
-    groups: dict[int, str] = {}
-    pending: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
-    pos = 4
-    n = len(section)
-    while pos < n:
-        if pos + 2 > n:
-            raise _fail(path, f"parameter entry at byte {pos} runs past the parameter section",
-                        "parameters")
-        name_len = abs(struct.unpack("b", section[pos : pos + 1])[0])
-        gid = struct.unpack("b", section[pos + 1 : pos + 2])[0]
-        if name_len == 0:
-            break
-        p = pos + 2
-        if p + name_len + 2 > n:
-            raise _fail(path, f"parameter entry at byte {pos} runs past the parameter section",
-                        "parameters")
-        raw_name = section[p : p + name_len]
-        if any(ch < 0x20 or ch > 0x7E for ch in raw_name):
-            raise _fail(path, f"parameter entry at byte {pos} has a name with non-printable "
-                              f"characters ({raw_name[:20]!r})", "parameters")
-        name = raw_name.decode("ascii").strip().upper()
-        p += name_len
-        offset_at = p
-        (offset,) = struct.unpack(end + "h", section[p : p + 2])
-        p += 2
-        if gid < 0:
-            groups[-gid] = name
-            if p + 1 > n or p + 1 + section[p] > n:
-                raise _fail(path, f"group {name!r} description runs past the parameter "
-                                  f"section", "parameters")
-            content_end = p + 1 + section[p]
-        elif gid > 0:
-            if p + 2 > n:
-                raise _fail(path, f"parameter {name!r} runs past the parameter section",
-                            "parameters")
-            dtype = struct.unpack("b", section[p : p + 1])[0]
-            n_dims = section[p + 1]
-            p += 2
-            if dtype not in _TYPE_SIZES:
-                raise _fail(path, f"parameter {name!r} has data type {dtype}, expected "
-                                  f"-1, 1, 2 or 4", "parameters")
-            if p + n_dims > n:
-                raise _fail(path, f"parameter {name!r} dimensions run past the parameter "
-                                  f"section", "parameters")
-            dims = tuple(section[p : p + n_dims])
-            p += n_dims
-            n_bytes = _TYPE_SIZES[dtype] * math.prod(dims)
-            if p + n_bytes + 1 > n or p + n_bytes + 1 + section[p + n_bytes] > n:
-                raise _fail(path, f"parameter {name!r} ({n_bytes} data bytes) runs past the "
-                                  f"parameter section", "parameters")
-            pending.append((gid, name, dtype, dims, section[p : p + n_bytes]))
-            content_end = p + n_bytes + 1 + section[p + n_bytes]
-        else:
-            raise _fail(path, f"parameter entry {name!r} at byte {pos} has group id 0",
-                        "parameters")
-        if offset == 0:
-            break
-        if offset < 0 or offset_at + offset < content_end:
-            raise _fail(path, f"parameter entry {name!r} ends at byte {content_end} but "
-                              f"the next entry is announced at byte {offset_at + offset}",
-                        "parameters")
-        pos = offset_at + offset
-    for gid, name, dtype, dims, data in pending:
-        if gid not in groups:
-            raise _fail(path, f"parameter {name!r} belongs to group {gid}, which is not "
-                              f"defined", "parameters")
-        st.params[(groups[gid], name)] = (dtype, dims, data)
-    _check_required(path, end, st)
-
-
-def _n_values(st: _Structure, group: str, name: str) -> int:
-    dtype, dims, _ = st.params[(group, name)]
-    if dtype == -1:  # strings: the first dimension is the string length
-        return math.prod(dims[1:]) if len(dims) > 1 else 1
-    return math.prod(dims)
-
-
-def _check_required(path: Path, end: str, st: _Structure) -> None:
-    """Parameters ezc3d relies on (it crashes on some of them missing)."""
-    for name in ("USED", "SCALE", "RATE"):
-        if ("POINT", name) not in st.params:
-            raise _fail(path, f"missing parameter POINT:{name}", f"POINT:{name}")
-    used = _param_int(st, "POINT", "USED", end)
-    if used is not None and used != st.n_points and used >= 0:
-        raise _fail(path, f"the header declares {st.n_points} points but POINT:USED is "
-                          f"{used}", "POINT:USED")
-    if st.n_points > 0:
-        n_labels = sum(
-            _n_values(st, "POINT", k)
-            for k in ["LABELS", *(f"LABELS{i}" for i in range(2, 100))]
-            if ("POINT", k) in st.params
-        )
-        if n_labels < st.n_points:
-            raise _fail(path, f"expected {st.n_points} point labels, found {n_labels}",
-                        "POINT:LABELS")
-    analog_used = _param_int(st, "ANALOG", "USED", end) or 0
-    if st.analog_per_frame > 0 or analog_used > 0:
-        for name in ("USED", "SCALE", "OFFSET", "GEN_SCALE", "RATE"):
-            if ("ANALOG", name) not in st.params:
-                raise _fail(path, f"the file has analog data but no ANALOG:{name}",
-                            f"ANALOG:{name}")
-        for name in ("SCALE", "OFFSET"):
-            if _n_values(st, "ANALOG", name) < analog_used:
-                raise _fail(path, f"expected {analog_used} values in ANALOG:{name}, found "
-                                  f"{_n_values(st, 'ANALOG', name)}", f"ANALOG:{name}")
-        if analog_used <= 0 or st.analog_per_frame % analog_used:
-            raise _fail(path, f"the header declares {st.analog_per_frame} analog samples "
-                              f"per frame, not a multiple of ANALOG:USED = {analog_used}",
-                        "ANALOG:USED")
-
-
-def _param_int(st: _Structure, group: str, name: str, end: str) -> int | None:
-    entry = st.params.get((group, name))
-    if entry is None or not entry[2]:
-        return None
-    dtype, _, data = entry
-    if dtype == 2:
-        return int(struct.unpack(end + "h", data[:2])[0])
-    if dtype == 1:
-        return int(data[0])
-    if dtype == 4:
-        return int(_float(data[:4], st.processor))
-    return None
-
-
-def _check_data_size(path: Path, size: int, first_data_block: int, st: _Structure) -> None:
-    end = "<" if st.processor != "mips" else ">"
-    data_start = _param_int(st, "POINT", "DATA_START", end) or st.data_start
-    if data_start < first_data_block:
-        raise _fail(path, f"the data section starts at block {data_start}, inside the "
-                          f"header or parameter blocks (which end at block "
-                          f"{first_data_block - 1})", "POINT:DATA_START")
-    n_frames = st.last_frame - st.first_frame + 1
-    frames_param = _param_int(st, "POINT", "FRAMES", end)
-    if n_frames <= 0 and frames_param is not None:
-        n_frames = frames_param if frames_param > 0 else frames_param + 65536
-    if n_frames < 0:
-        raise _fail(path, f"the header's last frame {st.last_frame} precedes its first "
-                          f"frame {st.first_frame}", "header")
-    if ("ROTATION", "RATIO") in st.params or ("ROTATION", "USED") in st.params:
-        # ezc3d's rotation extension: it hangs on a negative ratio
-        ratio = _param_int(st, "ROTATION", "RATIO", end) or 0
-        used = _param_int(st, "ROTATION", "USED", end) or 0
-        rot_start = _param_int(st, "ROTATION", "DATA_START", end) or 0
-        if ratio < 0 or used < 0:
-            raise _fail(path, f"expected non-negative ROTATION:RATIO and ROTATION:USED, "
-                              f"found {ratio} and {used}", "ROTATION")
-        if used > 0 and (rot_start < first_data_block
-                         or (rot_start - 1) * _BLOCK + used * ratio * n_frames * 16 * 4 > size):
-            raise _fail(path, f"the {used} rotations declared do not fit in the file "
-                              f"(ROTATION:DATA_START = {rot_start}, RATIO = {ratio})",
-                        "ROTATION")
-    value_size = 4 if st.scale < 0 else 2
-    frame_bytes = (4 * st.n_points + st.analog_per_frame) * value_size
-    needed = (data_start - 1) * _BLOCK + n_frames * frame_bytes
-    if size < needed:
-        raise _fail(path, f"expected {needed} bytes for {n_frames} frames of {st.n_points} "
-                          f"points and {st.analog_per_frame} analog samples, found "
-                          f"{size} bytes (truncated)", "data")
+MAX_FRAMES = _c3d_raw.MAX_FRAMES
 
 
 def _unique_labels(labels: list[str], n_points: int, path: Path) -> list[str]:
@@ -451,10 +216,7 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     if raw.processor == "mips":
         reasons.append("MIPS (SGI) number format, which ezc3d does not read")
     if not reasons:
-        try:
-            _check_structure(path)  # what ezc3d needs not to crash or hang
-        except FileFormatError as exc:
-            reasons.append(exc.message.removeprefix("corrupt or truncated C3D file: "))
+        reasons += _c3d_raw.strict_problems(raw)  # what ezc3d needs not to crash or hang
     got = None if reasons else _read_ezc3d(path, lay)
     if isinstance(got, str):
         reasons.append(got)
@@ -584,13 +346,18 @@ def _ezc3d_version() -> str:
 def _verify(written: Path, target: Path, xyz: Any, gaps: Any, markers: Any) -> None:
     """Read back what ezc3d wrote (it reports no write failure: a full disk leaves a
     truncated file) and compare it with what was meant, before the file replaces
-    ``target``. Raises WriteError."""
+    ``target``: the file must parse without deviation nor strict problem
+    (:mod:`motionreg.io._c3d_raw`), and ezc3d must read back the points and labels
+    written. Raises WriteError."""
     import ezc3d
 
     from ..errors import WriteError
 
     try:
-        st = _check_structure(written)
+        raw = _c3d_raw.parse(written)
+        problems = [*raw.deviations, *_c3d_raw.strict_problems(raw)]
+        if problems:
+            raise FileFormatError("; ".join(problems), path=written)
         back = ezc3d.c3d(os.fspath(written))
         pts = np.asarray(back["data"]["points"], dtype=np.float64)[:3]
         labels = [str(v).strip() for v in back["parameters"]["POINT"]["LABELS"]["value"]]
@@ -600,7 +367,7 @@ def _verify(written: Path, target: Path, xyz: Any, gaps: Any, markers: Any) -> N
                          ) from None
     want = np.where(gaps[None], 0.0, xyz).astype(np.float32).astype(np.float64)
     got = np.where(gaps[None], 0.0, pts) if pts.shape == want.shape else None
-    if (st.n_points != len(markers) or got is None or labels[:len(markers)] != list(markers)
+    if (raw.n_points != len(markers) or got is None or labels[:len(markers)] != list(markers)
             or not np.array_equal(np.nan_to_num(got), np.nan_to_num(want))):
         raise WriteError(f"cannot write {target}: the C3D file read back differs from the "
                          f"motion (points {pts.shape} vs {want.shape}); disk full?; the "
