@@ -51,7 +51,7 @@ def test_not_utf8_is_an_error_naming_the_byte(tmp_path: Path) -> None:
     """A Latin-1 marker name is refused (it was read as U+FFFD), naming byte and line."""
     p = tmp_path / "latin1.trc"
     p.write_bytes(("\n".join(_lines(names="Épaule\t\t\tB")) + "\n").encode("latin-1"))
-    with pytest.raises(FileFormatError, match="UTF-8.*0xc9") as e:
+    with pytest.raises(FileFormatError, match=r"UTF-8.*0xc9") as e:
         read_motion(p)
     assert e.value.path == str(p) and e.value.line == 4
 
