@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -601,3 +602,23 @@ def test_vanishing_normal_counts_as_zero(backend: str) -> None:
         np.testing.assert_allclose(link_lengths(X), L, rtol=1e-12)
         zero = ch.decode_full(np.zeros(3), P, D, L, backend=backend).positions  # type: ignore[arg-type]
         np.testing.assert_array_equal(X, zero)
+
+
+def test_first_compilation_is_announced(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A user never waits silently for numba: with nothing in the cache, one line says so."""
+    from motionreg import stretchpivot as sp
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not sp._kernels_cached()
+    (tmp_path / "x" / "_kernels.predict_rows-1.py311.nbi").parent.mkdir()
+    (tmp_path / "x" / "_kernels.predict_rows-1.py311.nbi").write_bytes(b"")
+    assert sp._kernels_cached()
+    monkeypatch.setattr(sp, "_kernels_module", None)
+    monkeypatch.setattr(sp, "_kernels_cached", lambda: False)
+    assert sp._load_kernels() is not None
+    assert "compiling the decoders with numba" in capsys.readouterr().err
+    monkeypatch.setattr(sp, "_kernels_module", None)
+    monkeypatch.setattr(sp, "_kernels_cached", lambda: True)
+    assert sp._load_kernels() is not None
+    assert capsys.readouterr().err == ""

@@ -400,7 +400,15 @@ def _output_paths(out: str, n: int, fmt: str | None, names: list[str]) -> list[P
         raise WriteError(f"cannot write into {p}: the folder {p.parent} does not exist")
     p.mkdir(exist_ok=True)
     suffix = "." + (fmt or "trc")
-    return [p / f"{name}{suffix}" for name in names]
+    paths = [p / f"{name}{suffix}" for name in names]
+    mine = {q.name for q in paths}
+    stale = sorted(q.name for q in p.glob("predicted_*") if q.name not in mine)
+    if stale:  # earlier outputs that this run does not replace: say so, delete nothing
+        warnings.warn(f"{p} also holds {len(stale)} file(s) of an earlier prediction that "
+                      f"this run does not write ({', '.join(stale[:3])}"
+                      f"{', ...' if len(stale) > 3 else ''}); they are not its results",
+                      UserWarning, stacklevel=2)
+    return paths
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:

@@ -110,10 +110,37 @@ _kernels_module: ModuleType | None = None
 _kernels_error: str | None = None
 
 
+def _kernels_cached() -> bool:
+    """Whether numba's cache holds compiled code of :mod:`motionreg._kernels` (index
+    files ``_kernels.*.nbi`` beside the module, or under ``NUMBA_CACHE_DIR``)."""
+    import importlib.util
+    import os
+    from pathlib import Path
+
+    spec = importlib.util.find_spec("motionreg._kernels")
+    if spec is None or spec.origin is None:
+        return False
+    custom = os.environ.get("NUMBA_CACHE_DIR")
+    if custom:
+        return any(Path(custom).rglob("_kernels.*.nbi"))
+    return any((Path(spec.origin).parent / "__pycache__").glob("_kernels.*.nbi"))
+
+
 def _load_kernels() -> ModuleType | None:
-    """Import :mod:`motionreg._kernels` (and so numba) once, at the first use."""
+    """Import :mod:`motionreg._kernels` (and so numba) once, at the first use.
+
+    When numba's cache holds none of its code yet (the first use after
+    installation), says so on one line on stderr: compiling then takes about a
+    minute, once, and no user should wait for it silently.
+    """
     global _kernels_module, _kernels_error
     if _kernels_module is None and _kernels_error is None:
+        if not _kernels_cached():
+            import sys
+
+            print("motionreg: compiling the decoders with numba (first use after "
+                  "installation: about a minute, once; the code is then cached)",
+                  file=sys.stderr, flush=True)
         try:
             from . import _kernels
         except ImportError as exc:  # numba missing or incompatible with this numpy

@@ -141,3 +141,23 @@ def test_synth_never_replaces_a_dataset_it_did_not_write(tmp_path: Path) -> None
     # written by synth, the folder may be replaced by the next synth without --force
     code, err = run("-q", "synth", str(out), "--subjects", "1", "--targets", "2")
     assert code == 0, err
+
+
+def test_earlier_predictions_in_the_output_folder_are_pointed_out(lift_model: Path,
+                                                                  tmp_path: Path) -> None:
+    """Three rows then one row into the same folder: the two earlier files stayed beside
+    the new one, looking like results of the second run."""
+    out = tmp_path / "rows_out"
+    header = ("stature_m,phase,box_width_m,anchor_x,anchor_y,anchor_z,start_x,start_y,"
+              "start_z,target_x,target_y,target_z\n")
+    row = "1.6,to_shelf,0.3,0,0,0,0.25,0.3,0.9,0.2,0.5,1.4\n"
+    rows3, rows1 = tmp_path / "r3.csv", tmp_path / "r1.csv"
+    rows3.write_text(header + row * 3)
+    rows1.write_text(header + row)
+    code, err = run("predict", str(lift_model), "--rows", str(rows3), "-o", str(out))
+    assert code == 0, err
+    assert "earlier prediction" not in err
+    code, err = run("predict", str(lift_model), "--rows", str(rows1), "-o", str(out))
+    assert code == 0, err
+    assert "2 file(s) of an earlier prediction" in err
+    assert len(list(out.iterdir())) == 3  # nothing deleted
