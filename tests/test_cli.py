@@ -155,7 +155,8 @@ def test_synth_writes_a_loadable_reproducible_dataset(lifts: Path, tmp_path: Pat
         ok(run("synth", str(out), "--subjects", "2", "--targets", "1", "--seed", "7", "-q"))
     assert (a / "trials.csv").read_text() == (b / "trials.csv").read_text()
     fa = sorted(p for p in a.rglob("*") if p.is_file())
-    assert len(fa) == 2 + 8 and [f.read_bytes() for f in fa] == [
+    # the two tables, 8 motions and the stamp that lets a later synth replace the folder
+    assert len(fa) == 2 + 8 + 1 and [f.read_bytes() for f in fa] == [
         (b / f.relative_to(a)).read_bytes() for f in fa]
 
 

@@ -107,13 +107,14 @@ def _figure_output(out: str | Path, **inputs: Any) -> Path:
     """A figure path whose extension matplotlib can write, checked before any loading."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    path = _guard_output(out, **inputs)
     kinds = FigureCanvasAgg.get_supported_filetypes()
     ext = Path(out).suffix.lower().lstrip(".")
     if ext not in kinds:
         found = f"'.{ext}'" if ext else "no extension"
         raise SpecError(f"figure {out}: expected an image extension "
                         f"({', '.join('.' + k for k in sorted(kinds))}), found {found}")
-    return _guard_output(out, **inputs)
+    return path
 
 
 def _key_values(items: Sequence[str] | None, option: str) -> dict[str, Any]:
@@ -719,10 +720,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
     from .io import read_motion
     from .viz.viewer import write_viewer
 
+    _guard_output(args.output, files=args.files)
     if Path(args.output).suffix.lower() not in (".html", ".htm"):
         raise SpecError(f"-o {args.output}: the viewer is an HTML page; expected a name "
                         f"ending in .html, found {Path(args.output).suffix or 'no extension'!r}")
-    _guard_output(args.output, files=args.files)
     motions = [read_motion(f, **_read_options(args, f, None, strict=False))
                for f in track(args.files, "Reading motions", enabled=_progress(args))]
     for f, m in zip(args.files, motions, strict=True):

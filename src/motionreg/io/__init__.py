@@ -126,7 +126,7 @@ def format_for(path: str | os.PathLike[str], format: str | None = None, *, readi
                 f"unknown motion format {format!r}; expected one of {sorted(FORMATS)}", path=p
             )
         owners = [f.name for f in FORMATS.values() if p.suffix.lower() in f.extensions]
-        if not reading and owners and format not in owners:
+        if not reading and owners and format not in owners and FORMATS[format].writable:
             raise FileFormatError(
                 f"asked to write {format!r} into a name ending in {p.suffix!r}, the extension "
                 f"of {owners[0]!r} files: a reader would take it for one; name it "
