@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -165,3 +166,43 @@ def test_non_finite_rows_name_the_factor_and_row(formula: str) -> None:
     rows = {"x": np.array([0.1, np.nan, 0.3]), "z": np.array([1.0, 2.0, 3.0])}
     with pytest.raises(PredictorError, match=r"'x' is not finite in row 1"):
         d.transform_rows(rows, n_rows=3)
+
+
+@pytest.mark.parametrize(("formula", "why"), [
+    (3, "expected a string"),
+    ("a + " * 600 + "a", "at most 2000 characters"),
+    ("a ~ b", "character '~'"),
+    ("a = 1", "character '='"),
+    ("   ", "empty formula"),
+    ("a + (b", "not a well-formed formula"),
+    ("not a", "operator Not"),
+    ("_hidden + a", "name"),
+    ("a + 1e999", "constant"),
+    ("np.log(*a)", "keyword or starred"),
+    ("C(1)", "C() of something else"),
+    ("C(a, b)", "C() with 2 arguments"),
+    ("os.system(a)", "call"),
+    ("np.load(a)", "call"),
+    ("np.log()", "call"),
+    ("a.b + c", "Attribute"),
+    ("a, b", "Tuple"),
+    ("a if b else c", "IfExp"),
+    ("-" * 80 + "a", "too long or too deeply nested"),
+    ("+".join(["a"] * 650), "too long or too deeply nested"),
+])
+def test_formula_grammar_refuses(formula: object, why: str) -> None:
+    """The grammar checked before formulaic sees a formula (formulaic evaluates Python)."""
+    from motionreg.design import check_formula
+
+    with pytest.raises(PredictorError, match=re.escape(why)):
+        check_formula(formula)
+
+
+@pytest.mark.parametrize("formula", [
+    "stature_m", "stature_m + C(sex) + age:stature_m", "np.log(stature_m) ** 2 - 1.5",
+    "I(stature_m / 2) + center(age) + scale(age)", "np.arctan2(a, b) % 3",
+])
+def test_formula_grammar_accepts(formula: str) -> None:
+    from motionreg.design import check_formula
+
+    assert check_formula(formula) == formula
