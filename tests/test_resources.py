@@ -36,9 +36,21 @@ def test_without_meminfo_the_page_count_is_used(monkeypatch: pytest.MonkeyPatch)
     pages = {"SC_AVPHYS_PAGES": 1000, "SC_PAGE_SIZE": 4096}
     monkeypatch.setattr(os, "sysconf", lambda name: pages[name])
     assert _resources.available_memory() == 4096 * 1000
-    with pytest.raises(ResourceError, match=r"needs about 3\.8 MiB .* than the 3\.9 MiB"):
-        _resources.check_memory(4e6, "a test request", "ask for less")
-    _resources.check_memory(3e6, "a test request", "ask for less")  # under 90%: fine
+    with pytest.raises(ResourceError, match=r"needs about 100\.0 MiB .* than the 3\.9 MiB"):
+        _resources.check_memory(100 * 2**20, "a test request", "ask for less")
+    pages["SC_AVPHYS_PAGES"] = 30_000  # 117 MiB available
+    _resources.check_memory(100 * 2**20, "a test request", "ask for less")  # under 90%
+
+
+def test_small_requests_are_not_checked(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Reading /proc/meminfo costs about 50 us, a sixth of a one-lift prediction."""
+    def fail() -> int:
+        raise AssertionError("read for a small request")
+
+    monkeypatch.setattr(_resources, "available_memory", fail)
+    _resources.check_memory(_resources.SMALL_REQUEST - 1, "a small request", "-")
+    with pytest.raises(AssertionError):
+        _resources.check_memory(_resources.SMALL_REQUEST, "a large request", "-")
 
 
 def test_without_any_estimate_nothing_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -6,7 +6,11 @@ import os
 
 from .errors import ResourceError
 
-__all__ = ["available_memory", "check_memory"]
+__all__ = ["SMALL_REQUEST", "available_memory", "check_memory"]
+
+#: Requests below this many bytes are not checked (a MemoryError there is still
+#: turned into one line by the command).
+SMALL_REQUEST = 64 * 2**20
 
 
 def available_memory() -> int | None:
@@ -43,7 +47,11 @@ def check_memory(n_bytes: float, what: str, advice: str) -> None:
         The request, e.g. ``"predicting 700000 rows of 50 frames"``.
     advice : str
         What to do instead.
+
+    Requests under :data:`SMALL_REQUEST` bytes pass unchecked.
     """
+    if n_bytes < SMALL_REQUEST:
+        return  # reading /proc/meminfo costs ~50 us: not on every small prediction
     avail = available_memory()
     if avail is not None and n_bytes > 0.9 * avail:
         raise ResourceError(f"{what} needs about {_size(n_bytes)} of memory, more than the "
