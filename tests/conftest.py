@@ -40,15 +40,13 @@ def _global_state() -> dict[str, object]:
     import logging
     import warnings
 
-    from motionreg import model, stretchpivot
+    from motionreg import backend
 
     return {
         "motionreg.preprocess log level": logging.getLogger("motionreg.preprocess").level,
         "motionreg log level": logging.getLogger("motionreg").level,
         "warnings.showwarning": warnings.showwarning,
-        "stretchpivot.DECODE_BACKEND": stretchpivot.DECODE_BACKEND,
-        "model._USE_PROGRAM": model._USE_PROGRAM,
-        "model._USE_FUSED": model._USE_FUSED,
+        "motionreg.backend.current()": backend.current(),
     }
 
 

@@ -42,7 +42,8 @@ from .errors import (
     PredictorError,
     SpecError,
 )
-from .model import SHRINKAGE_CV, MotionModel, _cv_alphas
+from .model import MotionModel
+from .model.selection import SHRINKAGE_CV, cv_alphas
 from .motion import MotionDataset
 from .regression import FunctionalRegression, fit_huber
 
@@ -128,41 +129,46 @@ class NearestNeighbourModel(MotionModel):
     """
 
     def fit(self, dataset: MotionDataset, *, progress: bool = True) -> NearestNeighbourModel:
+        """Fit the model's regressions (lengths, durations) and remember every motion."""
         if self.local is not None:
             raise SpecError("NearestNeighbourModel does not support local models; use "
                             "local=None")
-        self._memory: dict[str, tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+        training = self.encode_training(dataset, progress=progress)
+        self.fit_training(training, progress=progress)
+        # per group: standardised design rows, their centre and spread, and each
+        # motion's own coefficients and scalars
+        self.memory_: dict[str, tuple[FloatArray, FloatArray, FloatArray, FloatArray,
                                       FloatArray]] = {}
-        super().fit(dataset, progress=progress)
+        for gk, gd in training.groups.items():
+            sm = self.submodels_[gk][0]
+            curves = [np.stack([c[n] for n in sm.curve_names]) for c in gd.curves]
+            scal = np.array([[v.get(n, np.nan) for n in sm.scalar_names] for v in gd.scalars])
+            x = sm.reg.design_.transform(gd.table)
+            ycoef = sm.reg.curve_coefficients(curves, list(gd.t), len(gd.table))[0]
+            mu = x.mean(axis=0)
+            sd = x.std(axis=0)
+            keep = sd > 1e-12 * (1.0 + np.abs(mu))
+            sd = np.where(keep, sd, 1.0)
+            self.memory_[gk] = ((x - mu) / sd * keep, mu, sd * 1.0, keep.astype(float),
+                                np.hstack([ycoef, scal]))
         return self
 
-    def _fit_one(self, tab: pd.DataFrame, names: list[str], drop: list[bool],
-                 scalars: list[str], curves: list[FloatArray], ts: list[FloatArray],
-                 scal: FloatArray, weights: FloatArray | None, where: str) -> Any:
-        sm = super()._fit_one(tab, names, drop, scalars, curves, ts, scal, weights, where)
-        x = sm.reg.design_.transform(tab)
-        ycoef = sm.reg._coefficients(curves, ts, len(tab))[0]
-        mu = x.mean(axis=0)
-        sd = x.std(axis=0)
-        keep = sd > 1e-12 * (1.0 + np.abs(mu))
-        sd = np.where(keep, sd, 1.0)
-        self._memory[where] = ((x - mu) / sd * keep, mu, sd * 1.0, keep.astype(float), np.hstack(
-            [ycoef, scal]))
-        return sm
-
-    def _group_coefficients(self, gk: str, cols: Mapping[str, NDArray[Any]]
-                            ) -> tuple[FloatArray, FloatArray]:
-        where = f"group {gk or '(all)'}"
-        if where not in getattr(self, "_memory", {}):
+    def retrieve(self, group: str, inputs: Mapping[str, NDArray[Any]]
+                 ) -> tuple[FloatArray, FloatArray]:
+        """The nearest training motion's coefficients and scalars for every row
+        (a :class:`~motionreg.model.CoefficientSource`); the neighbours' indices go
+        to ``last_neighbours_``."""
+        if group not in getattr(self, "memory_", {}):
             raise NotFittedError("this NearestNeighbourModel has no stored motions for "
-                                 f"{where}; fit it (loaded models cannot retrieve)")
-        z, mu, sd, keep, store = self._memory[where]
-        sm = self.submodels_[gk][0]
+                                 f"group {group or '(all)'}; fit it (loaded models cannot "
+                                 "retrieve)")
+        z, mu, sd, keep, store = self.memory_[group]
+        sm = self.submodels_[group][0]
         design = sm.reg.design_
-        missing = [v for v in design.variables if v not in cols]
+        missing = [v for v in design.variables if v not in inputs]
         if missing:
             raise PredictorError(f"prediction inputs lack predictor column(s) {missing}")
-        x = design.transform_rows({v: cols[v] for v in design.variables})
+        x = design.transform_rows({v: inputs[v] for v in design.variables})
         zq = (x - mu) / sd * keep
         d2 = ((zq[:, None, :] - z[None, :, :]) ** 2).sum(-1)
         nn = np.argmin(d2, axis=1)
@@ -174,7 +180,14 @@ class NearestNeighbourModel(MotionModel):
         scal = np.where(np.isfinite(scal), scal, reg_scal)
         return np.asarray(coefs, dtype=np.float64), np.asarray(scal, dtype=np.float64)
 
+    def predict_positions(self, table: pd.DataFrame, **kwargs: Any
+                          ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
+        """As :meth:`MotionModel.predict_positions`, the coefficients by :meth:`retrieve`."""
+        kwargs.setdefault("coefficients", self.retrieve)
+        return super().predict_positions(table, **kwargs)
+
     def save(self, path: str | os.PathLike[str]) -> Any:
+        """Not supported: the model keeps its training motions."""
         raise SpecError("NearestNeighbourModel keeps its training motions and cannot be saved")
 
 
@@ -296,9 +309,9 @@ class _CurveModel:
             if self.shrinkage in SHRINKAGE_CV and np.unique(subj_rows).size >= 3:
                 # the same inner leave-one-subject-out choice as MotionModel's
                 probe = FunctionalRegression(self.formula_, n_basis=self.n_basis)
-                y, _, slices = probe._coefficients(c_rows, t_rows, len(rows))
+                y, _, slices = probe.curve_coefficients(c_rows, t_rows, len(rows))
                 x = Design.from_formula(self.formula_, sub).transform(sub)
-                alpha = _cv_alphas(x, y, subj_rows, slices, str(self.shrinkage))
+                alpha = cv_alphas(x, y, subj_rows, slices, str(self.shrinkage))
             elif self.shrinkage not in SHRINKAGE_CV:
                 alpha = float(self.shrinkage)
             reg = FunctionalRegression(self.formula_, n_basis=self.n_basis,

@@ -364,7 +364,7 @@ def run_demo(
         Step messages and progress bars on stderr.
     backend : {"numpy", "numba", "auto"}, default "numpy"
         Decoder backend for the demo's predictions (see
-        :data:`motionreg.stretchpivot.DECODE_BACKEND`). The demo predicts a
+        :mod:`motionreg.backend`). The demo predicts a
         few hundred motions, which numpy does in well under a second, while
         the compiled kernels cost a one-time compilation of about 40 s after
         a fresh install; so the demo uses numpy unless told otherwise.
@@ -373,16 +373,12 @@ def run_demo(
     -------
     DemoResult
     """
-    from . import stretchpivot
+    from .backend import use_backend
 
-    previous = stretchpivot.DECODE_BACKEND
-    stretchpivot.DECODE_BACKEND = backend  # type: ignore[assignment]
-    try:
+    with use_backend(backend):  # type: ignore[arg-type]
         return _run_demo(out_dir, stature_m=stature_m, age=age, sex=sex, shelf=shelf,
                          n_subjects=n_subjects, n_targets=n_targets, seed=seed, rate=rate,
                          progress=progress)
-    finally:
-        stretchpivot.DECODE_BACKEND = previous
 
 
 def _run_demo(

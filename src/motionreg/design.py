@@ -448,6 +448,23 @@ class Design:
         return len(self.column_names)
 
     @property
+    def numeric_variables(self) -> list[str]:
+        """Input columns read as numbers: the variables of the non-categorical terms.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> t = pd.DataFrame({"stature_m": [1.6, 1.8], "sex": ["f", "m"]})
+        >>> Design.from_formula("stature_m + C(sex)", t).numeric_variables
+        ['stature_m']
+        """
+        out: list[str] = []
+        for cf in self._compiled.values():
+            if cf.levels is None:
+                out += [n for n in cf.names if n not in out]
+        return out
+
+    @property
     def categorical_levels(self) -> dict[str, list[Any]]:
         """Known levels of each categorical factor."""
         return {

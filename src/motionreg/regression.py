@@ -454,15 +454,16 @@ def fit_huber(
                       penalty=penalty).coef
 
 
-def _huber_cov(
+def _huber_cov_root(
     resid: FloatArray, scale: FloatArray, t: float, n: float, p: int, sw: FloatArray
 ) -> FloatArray:
-    """q x q matrix S with Cov(vec B) = S kron (X'WX)^-1 for the Huber fit.
+    """A root ``A`` (n x q) of the Huber fit's ``S = A' A``, Cov(vec B) = S kron (X'WX)^-1.
 
     Multivariate extension of statsmodels' H1 covariance (Huber 1973):
     S_jk = k_j k_k s_j s_k sum_i psi(z_ij) psi(z_ik) / (n - p) / (m_j m_k) with
     z = resid / s, m_j = mean psi'(z_ij), k_j = 1 + p / n var(psi') / m_j^2. Its
-    diagonal equals statsmodels' ``RLMResults.bse ** 2 / diag((X'X)^-1)``.
+    diagonal equals statsmodels' ``RLMResults.bse ** 2 / diag((X'X)^-1)``. The
+    root has one row per motion, so it is what model files store (rank <= n).
     """
     safe = np.where(scale > 0, scale, 1.0)
     z = resid / safe
@@ -474,8 +475,7 @@ def _huber_cov(
     m = np.where(m > 0, m, 1.0)
     k = 1.0 + p / n * var_d / m**2
     f = k * safe / m
-    s = (psi * sw[:, None]).T @ psi / (wsum - p)
-    return np.asarray(s * f[:, None] * f[None, :], dtype=np.float64)
+    return np.asarray(np.sqrt(sw / (wsum - p))[:, None] * psi * f[None, :], dtype=np.float64)
 
 
 # ---------------------------------------------------------------- estimator
@@ -527,10 +527,13 @@ class FunctionalRegression:
     residual_cov_ : ndarray, shape (total, total)
         Covariance of the coefficient residual vectors, E'WE / (sum w - p),
         with W the sample weights; use it to simulate realistic variability.
+        Computed from ``residual_root_`` (n, total), ``residual_cov_ =
+        residual_root_' residual_root_``, which is what model files store.
     coef_cov_factor_ : ndarray, shape (total, total)
         S with Cov(vec B) = S kron (X'WX)^-1 (Johnson and Wichern). Least
         squares: S = residual_cov_. Huber: the multivariate H1 sandwich of
-        :func:`_huber_cov` (its diagonal equals statsmodels' RLM H1 bse).
+        :func:`_huber_cov_root` (its diagonal equals statsmodels' RLM H1 bse);
+        ``S = coef_cov_root_' coef_cov_root_``.
     xtx_inv_ : ndarray, shape (p, p)
         (X'WX)^-1.
     scale_ : ndarray, shape (total,)
@@ -566,7 +569,7 @@ class FunctionalRegression:
         self.huber_t = huber_t
 
     # ------------------------------------------------------------ fitting
-    def _coefficients(
+    def curve_coefficients(
         self, curves: Any, t: Any, n: int
     ) -> tuple[FloatArray, list[BSplineBasis], list[slice]]:
         """Basis coefficients (n, total) of the response curves."""
@@ -674,7 +677,7 @@ class FunctionalRegression:
             {v: table[v].to_numpy() for v in design.variables}, n_rows=len(table)
         )
         n, p = x.shape
-        ycoef, bases, slices = self._coefficients(curves, t, n)
+        ycoef, bases, slices = self.curve_coefficients(curves, t, n)
         sw = None if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
         sw_ = np.ones(n) if sw is None else sw
         alphas = np.broadcast_to(np.asarray(self.alpha, dtype=np.float64), (len(bases),))
@@ -706,20 +709,20 @@ class FunctionalRegression:
             self.weights_ = np.ones_like(ycoef)
             self.converged_ = True
         df = float(sw_.sum() - p)
-        rcov = (resid * sw_[:, None]).T @ resid / df
+        self.residual_root_ = np.sqrt(sw_ / df)[:, None] * resid
         xtx = (x * sw_[:, None]).T @ x + np.diag(self.penalty_)
         self.xtx_inv_ = np.linalg.inv(xtx)
         if self.robust == "huber":
-            self.coef_cov_factor_ = _huber_cov(resid, self.scale_, self.huber_t, float(sw_.sum()),
-                                               p, sw_)
+            self.coef_cov_root_ = _huber_cov_root(resid, self.scale_, self.huber_t,
+                                                  float(sw_.sum()), p, sw_)
         else:
-            self.scale_ = np.sqrt(np.diag(rcov))
-            self.coef_cov_factor_ = rcov
+            self.scale_ = np.sqrt((self.residual_root_**2).sum(axis=0))
+            self.coef_cov_root_ = self.residual_root_
+        self._full_cov: dict[str, FloatArray] = {}
         self.design_ = design
         self.bases_ = bases
         self.coef_ = coef
         self.coef_slices_ = slices
-        self.residual_cov_ = rcov
         self.df_resid_ = df
         self.n_features_in_ = p
         self._cache: dict[bytes, FloatArray] = {}
@@ -818,11 +821,40 @@ class FunctionalRegression:
             axis=1,
         )
 
-    def _curve_var(self, t: ArrayLike, cov: FloatArray) -> FloatArray:
-        """psi_k(t)' S_kk psi_k(t) for each response function, shape (K, n_t)."""
+    def _cov(self, which: str) -> FloatArray:
+        cache = self.__dict__.setdefault("_full_cov", {})
+        if which not in cache:
+            root = self.residual_root_ if which == "residual" else self.coef_cov_root_
+            cache[which] = np.asarray(root.T @ root, dtype=np.float64)
+        out: FloatArray = cache[which]
+        return out
+
+    @property
+    def residual_cov_(self) -> FloatArray:
+        """Covariance of the coefficient residual vectors (total, total); see the class."""
+        self._check_fitted()
+        return self._cov("residual")
+
+    @property
+    def coef_cov_factor_(self) -> FloatArray:
+        """S of Cov(vec B) = S kron (X'WX)^-1, (total, total); see the class."""
+        self._check_fitted()
+        return self._cov("coef")
+
+    def _curve_var(self, t: ArrayLike, which: str) -> FloatArray:
+        """psi_k(t)' S_kk psi_k(t) for each response function, shape (K, n_t).
+
+        ``which``: ``"residual"`` (S = residual_cov_) or ``"coef"`` (coef_cov_factor_);
+        only the diagonal blocks S_kk are formed (from the roots, or the full
+        matrix of an old model file).
+        """
         psis = self._psi(t)
+        full = self.__dict__.get("_full_cov", {}).get(which)
+        root = None if full is not None else (
+            self.residual_root_ if which == "residual" else self.coef_cov_root_)
         out = [
-            np.einsum("ti,ij,tj->t", psi, cov[s, s], psi)
+            np.einsum("ti,ij,tj->t", psi,
+                      full[s, s] if full is not None else root[:, s].T @ root[:, s], psi)
             for s, psi in zip(self.coef_slices_, psis, strict=True)
         ]
         res: FloatArray = np.maximum(np.stack(out), 0.0)
@@ -835,7 +867,7 @@ class FunctionalRegression:
         Cov(vec B) = S kron (X'X)^-1.
         """
         self._check_fitted()
-        v = self._curve_var(t, self.coef_cov_factor_)
+        v = self._curve_var(t, "coef")
         return np.sqrt(np.diag(self.xtx_inv_)[:, None, None] * v[None])
 
     def _crit(self, alpha: float) -> float:
@@ -867,7 +899,7 @@ class FunctionalRegression:
         c = self._crit(alpha)
         x0, h = self._x0_quad(table)
         mean = self.predict_from_design(x0, t)
-        se = np.sqrt(h[:, None, None] * self._curve_var(t, self.coef_cov_factor_)[None])
+        se = np.sqrt(h[:, None, None] * self._curve_var(t, "coef")[None])
         return mean - c * se, mean + c * se
 
     def prediction_band(
@@ -883,8 +915,8 @@ class FunctionalRegression:
         c = self._crit(alpha)
         x0, h = self._x0_quad(table)
         mean = self.predict_from_design(x0, t)
-        var = h[:, None, None] * self._curve_var(t, self.coef_cov_factor_)[None] + (
-            self._curve_var(t, self.residual_cov_)[None]
+        var = h[:, None, None] * self._curve_var(t, "coef")[None] + (
+            self._curve_var(t, "residual")[None]
         )
         se = np.sqrt(var)
         return mean - c * se, mean + c * se
@@ -916,8 +948,8 @@ class FunctionalRegression:
         }
         arrays = {
             "coef": self.coef_,
-            "residual_cov": self.residual_cov_,
-            "coef_cov_factor": self.coef_cov_factor_,
+            "residual_root": self.residual_root_,
+            "coef_cov_root": self.coef_cov_root_,
             "xtx_inv": self.xtx_inv_,
             "scale": self.scale_,
         }
@@ -951,8 +983,14 @@ class FunctionalRegression:
             model.df_resid_ = float(state["df_resid"])
             model.converged_ = bool(state["converged"])
             model.coef_ = np.asarray(arrays["coef"], dtype=np.float64)
-            model.residual_cov_ = np.asarray(arrays["residual_cov"], dtype=np.float64)
-            model.coef_cov_factor_ = np.asarray(arrays["coef_cov_factor"], dtype=np.float64)
+            model._full_cov = {}
+            if "residual_root" in arrays:
+                model.residual_root_ = np.asarray(arrays["residual_root"], dtype=np.float64)
+                model.coef_cov_root_ = np.asarray(arrays["coef_cov_root"], dtype=np.float64)
+            else:  # model files before version 3 hold the full matrices
+                model._full_cov = {
+                    "residual": np.asarray(arrays["residual_cov"], dtype=np.float64),
+                    "coef": np.asarray(arrays["coef_cov_factor"], dtype=np.float64)}
             model.xtx_inv_ = np.asarray(arrays["xtx_inv"], dtype=np.float64)
             model.scale_ = np.asarray(arrays["scale"], dtype=np.float64)
         except KeyError as exc:

@@ -66,16 +66,16 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from types import ModuleType
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import codes, kernels
+from .backend import Backend, resolve
 from .errors import OutOfRangeWarning, ShapeError, SpecError, UnreachableTargetError
 
 __all__ = [
-    "DECODE_BACKEND",
     "Chain",
     "DecodeResult",
     "EncodeResult",
@@ -88,7 +88,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 NodeKind = Literal["stretch_pivot", "stretch", "pivot"]
-Backend = Literal["auto", "numpy", "numba"]
 
 #: Relative tolerance on the root span before a target counts as unreachable.
 REACH_RTOL = 1e-12
@@ -96,85 +95,20 @@ REACH_RTOL = 1e-12
 FOLD_RTOL = 1e-11
 _TINY = 1e-300
 #: Normals shorter than this count as zero: their squared norm would underflow.
-_NORMAL_MIN = 1e-150
+NORMAL_MIN = 1e-150
 
-#: Default backend of :meth:`Chain.decode_full` when its ``backend`` is None:
-#: ``"auto"`` (compiled numba kernel when numba is importable, else numpy),
-#: ``"numpy"`` (the vectorised reference implementation) or ``"numba"``.
-DECODE_BACKEND: Backend = "auto"
-#: Longest chain the compiled kernel decodes (numpy's pairwise summation of the
-#: link lengths changes form above 128 terms); longer chains use numpy.
-_KERNEL_MAX_LINKS = 128
-
-_kernels_module: ModuleType | None = None
-_kernels_error: str | None = None
-
-
-def _kernels_cached() -> bool:
-    """Whether numba's cache holds compiled code of :mod:`motionreg._kernels` (index
-    files ``_kernels.*.nbi`` beside the module, or under ``NUMBA_CACHE_DIR``)."""
-    import importlib.util
-    import os
-    from pathlib import Path
-
-    spec = importlib.util.find_spec("motionreg._kernels")
-    if spec is None or spec.origin is None:
-        return False
-    custom = os.environ.get("NUMBA_CACHE_DIR")
-    if custom:
-        return any(Path(custom).rglob("_kernels.*.nbi"))
-    return any((Path(spec.origin).parent / "__pycache__").glob("_kernels.*.nbi"))
-
-
-def _load_kernels() -> ModuleType | None:
-    """Import :mod:`motionreg._kernels` (and so numba) once, at the first use.
-
-    When numba's cache holds none of its code yet (the first use after
-    installation), says so on one line on stderr: compiling then takes about a
-    minute, once, and no user should wait for it silently.
-    """
-    global _kernels_module, _kernels_error
-    if _kernels_module is None and _kernels_error is None:
-        if not _kernels_cached():
-            import sys
-
-            print("motionreg: compiling the decoders with numba (first use after "
-                  "installation: about a minute, once; the code is then cached)",
-                  file=sys.stderr, flush=True)
-        try:
-            from . import _kernels
-        except ImportError as exc:  # numba missing or incompatible with this numpy
-            _kernels_error = f"{type(exc).__name__}: {exc}"
-        else:
-            _kernels_module = _kernels
-    return _kernels_module
 
 
 def numba_available() -> bool:
-    """Whether the compiled (numba) decode backend can be used (imports numba)."""
-    return _load_kernels() is not None
+    """Whether the compiled (numba) decode backend can be used (imports numba).
 
-
-def _resolve_backend(backend: Backend | None, n_links: int) -> ModuleType | None:
-    """The kernels module to decode with, or None for the numpy implementation."""
-    be = DECODE_BACKEND if backend is None else backend
-    if be not in ("auto", "numpy", "numba"):
-        raise SpecError(f"backend must be 'auto', 'numpy' or 'numba', got {be!r}")
-    if be == "numpy":
-        return None
-    kern = _load_kernels()
-    if be == "numba" and kern is None:
-        raise SpecError(f"backend 'numba' requested but numba cannot be used ({_kernels_error})")
-    if n_links > _KERNEL_MAX_LINKS:
-        return None
-    return kern
-
-
-def _flat(x: FloatArray, lead: tuple[int, ...], n: int, trailing: tuple[int, ...]) -> FloatArray:
-    """``x`` broadcast to ``(*lead, *trailing)`` as a C-contiguous writable ``(n, *trailing)``."""
-    if x.shape[: x.ndim - len(trailing)] != lead:
-        x = np.broadcast_to(x, (*lead, *trailing))
-    return np.require(x.reshape(n, *trailing), np.float64, ("C", "W"))
+    Examples
+    --------
+    >>> from motionreg.stretchpivot import numba_available
+    >>> isinstance(numba_available(), bool)
+    True
+    """
+    return kernels.load() is not None
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -526,9 +460,11 @@ class Chain:
 
         build(0, len(markers) - 1, 0)
         self._nodes: tuple[_Node, ...] = tuple(nodes)
-        # the node tree as an int table for the compiled kernel (columns: _kernels.NODE_*)
-        kind_code = {"pivot": 0, "stretch": 1, "stretch_pivot": 2}
-        self._node_table: NDArray[np.int64] = np.array(
+        # the node tree as an int table for the compiled kernel (columns: codes.NODE_*)
+        kind_code = {"pivot": codes.KIND_PIVOT, "stretch": codes.KIND_STRETCH,
+                     "stretch_pivot": codes.KIND_STRETCH_PIVOT}
+        #: The node tree as an int64 table (n_nodes, codes.N_NODE), pre-order.
+        self.node_table: NDArray[np.int64] = np.array(
             [
                 [
                     kind_code[nd.kind],
@@ -542,7 +478,8 @@ class Chain:
                 for nd in nodes
             ],
             dtype=np.int64,
-        ).reshape(-1, 7)
+        ).reshape(-1, codes.N_NODE)
+        self.node_table.setflags(write=False)
         names: list[str] = []
         mask: list[bool] = []
         for nd in self._nodes:
@@ -791,9 +728,10 @@ class Chain:
         backend : {"auto", "numpy", "numba"}, optional
             Implementation: the compiled numba kernel (``"numba"``; numba is
             imported at the first use), the vectorised numpy reference
-            (``"numpy"``), or numba when importable (``"auto"``). Default: the
-            module setting ``DECODE_BACKEND`` (``"auto"``). Both give the same
-            results to rounding level.
+            (``"numpy"``), or ``"auto"`` (:func:`motionreg.backend.resolve`:
+            compiled when already compiled or the request is large). Default:
+            the backend of the current context (:func:`motionreg.backend.use_backend`).
+            Both give the same results to rounding level.
 
         Returns
         -------
@@ -826,14 +764,14 @@ class Chain:
         """As :meth:`decode`, returning a :class:`DecodeResult` with the clamp mask (no warning)."""
         if on_unreachable not in ("raise", "clamp"):
             raise SpecError(f"on_unreachable must be 'raise' or 'clamp', got {on_unreachable!r}")
-        kern = _resolve_backend(backend, self.n_links)
         Q = self._check_points(params, "params", (self.n_params,))
         P0 = self._check_points(proximal, "proximal", (3,))
         D0 = self._check_points(distal, "distal", (3,))
         a = self._check_lengths(lengths)
         lead = np.broadcast_shapes(Q.shape[:-1], P0.shape[:-1], D0.shape[:-1], a.shape[:-1])
-        if kern is not None:
-            return self._decode_kernel(kern, Q, P0, D0, a, lead, on_unreachable)
+        if resolve(backend, module="chain", function="decode_chain",
+                   frames=int(np.prod(lead, dtype=np.int64))) is not None:
+            return self._decode_kernel(Q, P0, D0, a, lead, on_unreachable)
         Q = np.broadcast_to(Q, (*lead, self.n_params))
         geo = self._geometry(a)
         X = np.empty((*lead, self.n_markers, 3))
@@ -885,7 +823,6 @@ class Chain:
 
     def _decode_kernel(
         self,
-        kern: ModuleType,
         Q: FloatArray,
         P0: FloatArray,
         D0: FloatArray,
@@ -895,9 +832,9 @@ class Chain:
     ) -> DecodeResult:
         """:meth:`decode_full` by the compiled kernel (validated inputs, broadcast ``lead``)."""
         n = int(np.prod(lead, dtype=np.int64))
-        Qf = _flat(Q, lead, n, (self.n_params,))
-        Pf = _flat(P0, lead, n, (3,))
-        Df = _flat(D0, lead, n, (3,))
+        Qf = kernels.as_rows(Q, lead, n, (self.n_params,))
+        Pf = kernels.as_rows(P0, lead, n, (3,))
+        Df = kernels.as_rows(D0, lead, n, (3,))
         # lengths stay un-broadcast: one row per distinct leading index, a row map per frame
         lead_a = a.shape[:-1]
         A = np.require(a.reshape(-1, self.n_links), np.float64, ("C", "W"))
@@ -906,8 +843,9 @@ class Chain:
         else:
             rows = np.arange(A.shape[0], dtype=np.int64).reshape(lead_a)
             row = np.require(np.broadcast_to(rows, lead).reshape(n), np.int64, ("C", "W"))
-        X, bad = kern.decode_chain(
-            Qf, Pf, Df, A, row, self._node_table, self.n_markers, REACH_RTOL, FOLD_RTOL
+        X, bad = kernels.run(
+            "chain", "decode_chain", Qf, Pf, Df, A, row, self.node_table, self.n_markers,
+            REACH_RTOL, FOLD_RTOL
         )
         n_bad = int(np.count_nonzero(bad))
         if n_bad and on_unreachable == "raise":
@@ -969,9 +907,9 @@ def _place(
     nn = _norm(n)
     n_perp = n - _dot(n, e)[..., None] * e
     npn = _norm(n_perp)
-    # False for zero, parallel, non-finite or vanishing normals (below _NORMAL_MIN the
+    # False for zero, parallel, non-finite or vanishing normals (below NORMAL_MIN the
     # squared norm underflows and the normalised vector is not of unit length)
-    good = (npn > 1e-12 * nn) & (npn > _NORMAL_MIN)
+    good = (npn > 1e-12 * nn) & (npn > NORMAL_MIN)
     if not good.all():
         n_perp = np.where(good[..., None], n_perp, _perp_fallback(e))
         npn = np.where(good, npn, 1.0)
@@ -981,7 +919,7 @@ def _place(
     if bad.any():
         # folded sub-chain (|D - P| ~ 0): the medial may be anywhere on the sphere of
         # radius l_p = l_d; the "normal" is then read as the direction from P to M
-        nd_ok = np.isfinite(nn) & (nn > _NORMAL_MIN)
+        nd_ok = np.isfinite(nn) & (nn > NORMAL_MIN)
         unit_perp = n_perp / npn[..., None]
         dirn = np.where(nd_ok[..., None], n / np.where(nd_ok, nn, 1.0)[..., None], unit_perp)
         M = np.where(bad[..., None], P + l_p[..., None] * dirn, M)

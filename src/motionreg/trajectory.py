@@ -61,7 +61,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import stretchpivot as _sp
+from . import kernels
+from .backend import Backend, resolve
 from .errors import ShapeError, SpecError
 
 __all__ = ["decode", "encode", "reach_frame"]
@@ -70,7 +71,8 @@ FloatArray = NDArray[np.float64]
 
 #: Angles (deg) from the vertical between which the reference blends.
 VERTICAL_BLEND_DEG = (10.0, 30.0)
-_MIN_REACH = 1e-12
+#: Start-target distances below this (m) count as no move: the axis is then ``forward``.
+MIN_REACH = 1e-12
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -87,7 +89,15 @@ def _unit3(x: ArrayLike, name: str) -> FloatArray:
     return v / n
 
 
-def _up_forward(up: ArrayLike, forward: ArrayLike) -> tuple[FloatArray, FloatArray]:
+def up_forward(up: ArrayLike, forward: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Unit ``up`` and the unit horizontal part of ``forward`` (perpendicular to ``up``).
+
+    Examples
+    --------
+    >>> u, f = up_forward([0, 0, 2], [0, 1, 1])
+    >>> u.tolist(), f.tolist()
+    ([0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    """
     u0 = _unit3(up, "up")
     f = _unit3(forward, "forward")
     f0 = f - float(f @ u0) * u0
@@ -99,7 +109,14 @@ def _up_forward(up: ArrayLike, forward: ArrayLike) -> tuple[FloatArray, FloatArr
     return u0, f0 / nf
 
 
-def _time_grid(t: ArrayLike | None, n: int) -> FloatArray:
+def time_grid(t: ArrayLike | None, n: int) -> FloatArray:
+    """Sample times rescaled to ``[0, 1]`` (uniform when ``t`` is None), shape (n,).
+
+    Examples
+    --------
+    >>> time_grid([2.0, 3.0, 6.0], 3).tolist()
+    [0.0, 0.25, 1.0]
+    """
     if t is None:
         return np.linspace(0.0, 1.0, n)
     tt = np.asarray(t, dtype=np.float64)
@@ -138,14 +155,14 @@ def reach_frame(
         Orthonormal reference directions perpendicular to ``e``
         (``phi = 0`` along ``a1``; ``a2 = e x a1``), see the module docstring.
     """
-    u0, f0 = _up_forward(up, forward)
+    u0, f0 = up_forward(up, forward)
     S = np.asarray(start, dtype=np.float64)
     E = np.asarray(end, dtype=np.float64)
     if S.shape[-1:] != (3,) or E.shape[-1:] != (3,):
         raise ShapeError(f"Expected start and end with shape (..., 3), got {S.shape}, {E.shape}")
     v = E - S
     length = np.sqrt(_dot(v, v))
-    ok = length >= _MIN_REACH
+    ok = length >= MIN_REACH
     e = np.where(ok[..., None], v / np.where(ok, length, 1.0)[..., None], f0)
     cu = np.clip(_dot(e, np.broadcast_to(u0, e.shape)), -1.0, 1.0)
     # paper's reference: projection of up
@@ -227,11 +244,11 @@ def encode(
     if H.ndim < 2 or H.shape[-1] != 3 or H.shape[-2] < 2:
         raise ShapeError(f"Expected path with shape (..., n_frames >= 2, 3), got {H.shape}")
     n = H.shape[-2]
-    tau = _time_grid(t, n)
+    tau = time_grid(t, n)
     S, E = H[..., 0, :], H[..., -1, :]
     e, L, a1, a2 = reach_frame(S, E, up=up, forward=forward)
     rel = H - S[..., None, :]
-    ok = L >= _MIN_REACH
+    ok = L >= MIN_REACH
     along = _dot(rel, e[..., None, :])
     p = np.where(ok[..., None], along / np.where(ok, L, 1.0)[..., None], tau)
     radial = rel - along[..., None] * e[..., None, :]
@@ -258,7 +275,7 @@ def decode(
     t: ArrayLike | None = None,
     up: ArrayLike = (0.0, 0.0, 1.0),
     forward: ArrayLike = (0.0, 1.0, 0.0),
-    backend: _sp.Backend | None = None,
+    backend: Backend | None = None,
 ) -> FloatArray:
     """Paths from curves ``(v, r, cos phi, sin phi)``.
 
@@ -275,10 +292,10 @@ def decode(
         As in :func:`encode`.
     backend : {"auto", "numpy", "numba"}, optional
         Compiled numba kernel or the numpy reference, as in
-        :meth:`motionreg.stretchpivot.Chain.decode` (default: the setting
-        ``motionreg.stretchpivot.DECODE_BACKEND``). The two agree to about
-        1e-15 of the reach (``arctan2``, ``cos``, ``sin`` and ``arccos`` come
-        from different libraries).
+        :meth:`motionreg.stretchpivot.Chain.decode` (default: the backend of
+        the current context, :func:`motionreg.backend.use_backend`). The two
+        agree to about 1e-15 of the reach (the kernel normalises ``(cos, sin)``
+        where the reference takes ``arctan2`` then ``cos`` and ``sin``).
 
     Returns
     -------
@@ -289,28 +306,28 @@ def decode(
     if C.ndim < 2 or C.shape[-2] != 4 or C.shape[-1] < 2:
         raise ShapeError(f"Expected curves with shape (..., 4, n_t >= 2), got {C.shape}")
     n = C.shape[-1]
-    tau = _time_grid(t, n)
+    tau = time_grid(t, n)
     S = np.asarray(start, dtype=np.float64)
     E = np.asarray(end, dtype=np.float64)
     lead = np.broadcast_shapes(C.shape[:-2], S.shape[:-1], E.shape[:-1])
-    kern = _sp._resolve_backend(backend, 0)
-    if kern is not None:
+    m = int(np.prod(lead, dtype=np.int64))
+    if resolve(backend, module="path", function="decode_paths", frames=m * n) is not None:
         if S.shape[-1:] != (3,) or E.shape[-1:] != (3,):
             raise ShapeError(
                 f"Expected start and end with shape (..., 3), got {S.shape}, {E.shape}"
             )
-        u0, f0 = _up_forward(up, forward)
-        m = int(np.prod(lead, dtype=np.int64))
-        Hk = kern.decode_paths(
-            _sp._flat(C, lead, m, (4, n)),
-            _sp._flat(S, lead, m, (3,)),
-            _sp._flat(E, lead, m, (3,)),
+        u0, f0 = up_forward(up, forward)
+        Hk = kernels.run(
+            "path", "decode_paths",
+            kernels.as_rows(C, lead, m, (4, n)),
+            kernels.as_rows(S, lead, m, (3,)),
+            kernels.as_rows(E, lead, m, (3,)),
             np.require(tau, np.float64, ("C", "W")),
             u0,
             f0,
             float(VERTICAL_BLEND_DEG[0]),
             float(VERTICAL_BLEND_DEG[1]),
-            _MIN_REACH,
+            MIN_REACH,
         )
         return np.asarray(Hk.reshape(*lead, n, 3), dtype=np.float64)
     C = np.broadcast_to(C, (*lead, 4, n))

@@ -1,4 +1,9 @@
-"""Reading and checking saved model files (the container and the header schema).
+"""The model file format: writing, reading and checking saved models.
+
+Format ``motionreg-model`` version 3 (``docs/model-format.md``); versions 1
+and 2 are still read. :func:`save_model` writes what prediction needs (and the
+exact low-rank roots of the covariances, not the full matrices that made
+version 2 files large); :func:`load_model` rebuilds a model from it.
 
 A model file (``docs/model-format.md``) is a zip of ``.npy`` members: the JSON
 header ``__header__`` and float arrays. Everything in it is untrusted input.
@@ -12,8 +17,12 @@ formulas, levels). Only then does :meth:`motionreg.model.MotionModel.load`
 build objects from it. Every failure is a :class:`~motionreg.errors.ModelFileError`
 naming the file and the field.
 
-These functions know the container and the header's shape, not the model:
-the model package may be reorganised around them.
+Examples
+--------
+>>> from motionreg.model.fileformat import FORMAT_VERSION, READABLE_VERSIONS, check_name
+>>> FORMAT_VERSION, READABLE_VERSIONS
+(3, (1, 2, 3))
+>>> check_name("RGRIP.x1", "curve")  # a valid name passes silently
 """
 
 from __future__ import annotations
@@ -31,17 +40,32 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ModelFileError, PredictorError
+from ..errors import ModelFileError, PredictorError
 
 __all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
     "MAX_HEADER_BYTES",
     "MAX_INFLATE_RATIO",
     "MEMBER_NAME",
     "NAME",
     "check_header",
     "check_name",
+    "READABLE_VERSIONS",
+    "check_loaded",
+    "digest",
+    "load_model",
     "read_model_file",
+    "save_model",
 ]
+
+#: Name and version written into every saved model file.
+FORMAT_NAME = "motionreg-model"
+#: 3: the covariances as their roots (one row per training motion); the selection records.
+FORMAT_VERSION = 3
+#: Versions this release reads (1: before "plane" hand curves; its models are "polar";
+#: 1 and 2: full covariance matrices).
+READABLE_VERSIONS = (1, 2, 3)
 
 #: Largest JSON header accepted (bytes).
 MAX_HEADER_BYTES = 64 * 2**20
@@ -476,7 +500,12 @@ _HEADER = _obj(
      "ranges": _map(_name, _list(_num(), length=2)),
      "n_motions": _int(0), "n_clipped": _int(0), "checksums": _map(_member, _hex64)},
     {"hand_curves": _map(_text(1000), _one_of("plane", "polar")),
-     "shrinkage_chosen": _map(_text(1000), _map(_text(1000), _num()))},
+     "shrinkage_chosen": _map(_text(1000), _map(_text(1000), _num())),
+     "selection": _obj({}, {
+         "hand_curves": _map(_text(1000), _obj(
+             {"chosen": _one_of("plane", "polar"), "scores": _map(_name, _num())},
+             {"reason": _text(400)})),
+         "shrinkage": _map(_text(1000), _obj({"method": _text(40)}))})},
 )
 
 
@@ -502,8 +531,6 @@ def check_header(header: Any, path: str | os.PathLike[str] | None = None,
         The first violation, naming the field, what was expected and what was found.
     """
     if versions is None:
-        from .model import READABLE_VERSIONS
-
         versions = READABLE_VERSIONS
     if type(header) is not dict:
         raise ModelFileError(f"expected the header to be a JSON object, found "
@@ -522,3 +549,238 @@ def check_header(header: Any, path: str | os.PathLike[str] | None = None,
         _HEADER(header, "")
     except _Fail as exc:
         raise ModelFileError(exc.message, path=path, field=exc.where) from None
+
+
+# ---------------------------------------------------------------- saving and loading
+def digest(a: NDArray[Any]) -> str:
+    """SHA-256 of an array's dtype, shape and bytes (the checksum of every member).
+
+    Examples
+    --------
+    >>> len(digest(np.zeros(3)))
+    64
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update(str(a.dtype).encode())
+    h.update(str(a.shape).encode())
+    h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def save_model(model: Any, path: Path) -> Path:
+    """Write a fitted :class:`~motionreg.model.MotionModel` to ``path`` (atomically).
+
+    Parameters
+    ----------
+    model : MotionModel
+        Fitted.
+    path : Path
+
+    Returns
+    -------
+    Path
+    """
+    from ..io import atomic_path
+
+    arrays: dict[str, NDArray[Any]] = {"length_coef": np.asarray(model.length_coef_)}
+    groups: dict[str, Any] = {}
+    for gk, subs in model.submodels_.items():
+        entries = []
+        for k, sm in enumerate(subs):
+            state, arrs = sm.reg.get_state()
+            prefix = f"g{len(groups)}_{k}_"
+            for name, arr in arrs.items():
+                arrays[prefix + name] = np.asarray(arr)
+            arrays[prefix + "scalar_coef"] = sm.scalar_coef
+            entries.append({"prefix": prefix, "reg": state, "curve_names": sm.curve_names,
+                            "scalar_names": sm.scalar_names, "n_motions": sm.n_motions,
+                            "arrays": sorted(arrs)})
+        if gk in model.centres_:
+            arrays[f"g{len(groups)}_centres"] = model.centres_[gk]
+        groups[gk] = {"index": len(groups), "submodels": entries,
+                      "bandwidth": model.bandwidth_.get(gk)}
+    sel = getattr(model, "selection_", {"hand_curves": {}, "shrinkage": {}})
+    header = {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "body": model.body_.to_dict(),
+        "options": {"formula": model.formula_, "n_basis": model.n_basis,
+                    "robust": model.robust, "unit": model.unit,
+                    "local": None if model.local is None else model.local.to_dict(),
+                    "length_formula": model.length_formula, "eps": model.eps,
+                    "max_gap": model.max_gap, "shrinkage": model.shrinkage,
+                    "hand_curves": model.hand_curves},
+        "length_design": model.length_design_.to_dict(),
+        "link_keys": model.link_keys_,
+        "groups": groups,
+        "group_keys": [list(g) for g in model.groups_],
+        "ranges": model.ranges_,
+        "n_motions": model.n_motions_,
+        "n_clipped": model.n_clipped_,
+        "hand_curves": model.hand_curves_,
+        "shrinkage_chosen": model.shrinkage_,
+        "selection": {
+            "hand_curves": {gk: {"chosen": h.chosen, "scores": h.scores, "reason": h.reason}
+                            for gk, h in sel["hand_curves"].items()},
+            "shrinkage": {w: {"method": s.method} for w, s in sel["shrinkage"].items()}},
+        "checksums": {k: digest(v) for k, v in arrays.items()},
+    }
+    buf = _io.BytesIO()
+    members: dict[str, Any] = {
+        "__header__": np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays}
+    np.savez_compressed(buf, **members)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buf.getvalue())
+    return path
+
+
+def load_model(path: Path, cls: type[Any]) -> Any:
+    """Read a model file written by :func:`save_model` (or by a release writing
+    version 1 or 2) into a fitted instance of ``cls``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ModelFileError
+        Not a motionreg model, an unknown version, a truncated file, an array
+        whose checksum does not match (tampered), or inconsistent contents.
+    """
+    import dataclasses
+
+    from ..body import body_from_dict, builtin_bodies, load_body
+    from ..design import Design
+    from ..errors import MotionRegError
+    from ..regression import FunctionalRegression
+    from .local import SubModel, local_from_dict
+    from .selection import HandCurveSelection, ShrinkageSelection
+
+    if not path.exists():
+        raise FileNotFoundError(f"no such model file: {path}")
+    header, files = read_model_file(path)
+    sums = header["checksums"]
+    if set(sums) != set(files):
+        raise ModelFileError(f"arrays {sorted(set(sums) ^ set(files))[:5]} missing or "
+                             "unexpected; the file was altered", path=path)
+    for k, v in files.items():
+        if digest(v) != sums[k]:
+            raise ModelFileError(f"array {k!r} does not match its checksum; the file was "
+                                 "altered", path=path, field=k)
+    try:
+        opts = header["options"]
+        body = body_from_dict(header["body"], source=str(path))
+        if not body.predictors and body.name in builtin_bodies():
+            ref = load_body(body.name)  # files written before bodies declared bounds
+            if ref.markers == body.markers:
+                body = dataclasses.replace(body, predictors=ref.predictors)
+        model = cls(body, formula=opts["formula"], n_basis=int(opts["n_basis"]),
+                    robust=opts["robust"], unit=opts["unit"],
+                    local=local_from_dict(opts["local"]),
+                    length_formula=opts["length_formula"], eps=float(opts["eps"]),
+                    max_gap=opts.get("max_gap"), shrinkage=opts.get("shrinkage", 0.0),
+                    hand_curves=opts.get("hand_curves", "polar"))
+        from ..stretchpivot import Chain
+
+        model.body_ = body
+        model.formula_ = opts["formula"]
+        model.chains_ = {c.name: Chain(list(c.markers), list(c.pivots)) for c in body.chains}
+        model.dropped_ = []
+        model.length_design_ = Design.from_dict(header["length_design"])
+        model.length_coef_ = files["length_coef"]
+        model.link_keys_ = list(header["link_keys"])
+        model.groups_ = [tuple(g) for g in header["group_keys"]]
+        model.ranges_ = {k: (float(v[0]), float(v[1])) for k, v in header["ranges"].items()}
+        model.n_motions_ = int(header["n_motions"])
+        model.n_clipped_ = int(header["n_clipped"])
+        model.hand_curves_ = {str(k): str(v) for k, v in header.get("hand_curves", {}).items()}
+        model.shrinkage_ = {str(k): {str(r): float(a) for r, a in v.items()}
+                            for k, v in header.get("shrinkage_chosen", {}).items()}
+        saved_sel = header.get("selection", {})
+        model.selection_ = {
+            "hand_curves": {gk: HandCurveSelection(
+                f"group {gk or '(all)'}", str(h["chosen"]),
+                {str(m): float(v) for m, v in h["scores"].items()}, str(h.get("reason", "")))
+                for gk, h in saved_sel.get("hand_curves", {}).items()},
+            "shrinkage": {w: ShrinkageSelection(w, str(s["method"]), model.shrinkage_.get(w, {}))
+                          for w, s in saved_sel.get("shrinkage", {}).items()}}
+        model.submodels_, model.centres_, model.bandwidth_ = {}, {}, {}
+        for gk, g in header["groups"].items():
+            subs = []
+            for e in g["submodels"]:
+                arrs = {name: files[e["prefix"] + name] for name in e["arrays"]}
+                reg = FunctionalRegression.from_state(e["reg"], arrs)
+                subs.append(SubModel(list(e["curve_names"]), list(e["scalar_names"]), reg,
+                                     files[e["prefix"] + "scalar_coef"], int(e["n_motions"])))
+            model.submodels_[gk] = subs
+            if f"g{g['index']}_centres" in files:
+                model.centres_[gk] = files[f"g{g['index']}_centres"]
+                model.bandwidth_[gk] = float(g["bandwidth"])
+        check_loaded(model)
+        model._compile()
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, ArithmeticError,
+            MotionRegError) as exc:
+        raise ModelFileError(f"inconsistent model file ({type(exc).__name__}: {exc})",
+                             path=path) from None
+    return model
+
+
+def check_loaded(model: Any) -> None:
+    """Shapes and values of a loaded model agree with its header (the compiled kernels
+    index these arrays without bounds checks). Raises ValueError on the first mismatch."""
+    from .encoding import link_key
+    from .estimator import all_links
+    from .local import KernelLocal
+
+    def need(ok: bool, what: str) -> None:
+        if not ok:
+            raise ValueError(what)
+
+    links = [link_key(lk) for lk in all_links(model.body_)]
+    need(sorted(model.link_keys_) == sorted(links) and len(set(model.link_keys_)) == len(links),
+         f"link_keys {model.link_keys_[:4]}... are not the links of body {model.body_.name!r}")
+    need(model.length_coef_.shape == (model.length_design_.n_columns, len(model.link_keys_)),
+         f"length_coef has shape {model.length_coef_.shape}, expected "
+         f"({model.length_design_.n_columns}, {len(model.link_keys_)})")
+    need(len(model.groups_) == len(model.submodels_) and all(
+        "|".join(g) in model.submodels_ and len(g) == len(model.body_.group_by)
+        for g in model.groups_), "group_keys and groups disagree")
+    arrays: list[NDArray[Any]] = [model.length_coef_]
+    for gk, subs in model.submodels_.items():
+        need(len(subs) > 0, f"group {gk!r} has no submodel")
+        for sm in subs:
+            reg = sm.reg
+            p = reg.design_.n_columns
+            widths = [sl.stop - sl.start for sl in reg.coef_slices_]
+            starts = [sl.start for sl in reg.coef_slices_]
+            total = sum(widths)
+            need(starts == list(np.cumsum([0, *widths[:-1]])) and
+                 widths == [b.n_functions for b in reg.bases_],
+                 f"group {gk!r}: coef_slices do not match the bases")
+            need(len(sm.curve_names) == len(reg.bases_),
+                 f"group {gk!r}: {len(sm.curve_names)} curve names for {len(reg.bases_)} bases")
+            shapes = [("coef", reg.coef_, (p, total)), ("xtx_inv", reg.xtx_inv_, (p, p)),
+                      ("scalar_coef", sm.scalar_coef, (p, len(sm.scalar_names)))]
+            if hasattr(reg, "residual_root_"):
+                n_rows = reg.residual_root_.shape[0]
+                shapes += [("residual_root", reg.residual_root_, (n_rows, total)),
+                           ("coef_cov_root", reg.coef_cov_root_, (n_rows, total))]
+            else:
+                shapes += [("residual_cov", reg.residual_cov_, (total, total)),
+                           ("coef_cov_factor", reg.coef_cov_factor_, (total, total))]
+            for name, arr, shape in shapes:
+                need(arr.shape == shape, f"group {gk!r}: {name} has shape {arr.shape}, "
+                                         f"expected {shape}")
+            need(reg.scale_.shape in ((total,), (len(reg.bases_),), ()),
+                 f"group {gk!r}: scale has shape {reg.scale_.shape}")
+            arrays += [reg.coef_, sm.scalar_coef]
+        if gk in model.centres_:
+            c = model.centres_[gk]
+            ncol = len(model.local.columns) if isinstance(model.local, KernelLocal) else -1
+            need(c.ndim == 2 and c.shape == (len(subs), ncol),
+                 f"group {gk!r}: centres have shape {c.shape}, expected ({len(subs)}, {ncol})")
+            arrays.append(c)
+    for a in arrays:
+        need(a.dtype == np.float64 and bool(np.all(np.isfinite(a))),
+             "a coefficient array holds non-finite values")

@@ -1,0 +1,319 @@
+"""Encoding a dataset into curves: what every motion becomes before the regressions.
+
+Following the body specification (:mod:`motionreg.body`), every motion of a
+dataset is turned into named curves on its normalised time (the primary hand's
+``v, r, cos, sin`` and its "plane" components ``x1, x2``; each chain's stretch
+values as ``logit(q)`` and pivot normals; Cartesian offsets, attachment
+directions, open-chain link directions) and scalars (log duration, secondary
+path ends, attachment lengths), batched by frame count (no loop over frames).
+:func:`response_names` lists, for one group's plan, which of them are regressed.
+
+Examples
+--------
+>>> from motionreg.model.encoding import link_key, DERIVED
+>>> link_key(("SJC", "EJC"))
+'EJC-SJC'
+>>> DERIVED[:3]
+('start_x', 'start_y', 'start_z')
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from .. import trajectory
+from .._progress import track
+from ..body import BodySpec, ChainSpec, Step
+from ..errors import DatasetError, InsufficientDataError
+from ..motion import MotionDataset
+from ..stretchpivot import Chain, logit
+
+__all__ = ["DERIVED", "HAND_CURVES", "TRAJ_CURVES", "XYZ", "EncodedDataset", "GroupData",
+           "TrainingSet", "encode_dataset",
+           "link_key", "link_lengths", "marker_index", "response_names", "unit_rows",
+           "with_derived"]
+
+FloatArray = NDArray[np.float64]
+
+#: Predictors the model derives from the endpoints (overriding columns of the same name).
+DERIVED = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "reach_distance")
+#: The hand-path curves the decoder reads (axial velocity, radius, cos and sin of the angle).
+TRAJ_CURVES = ("v", "r", "cos", "sin")
+#: Regressed hand-path curves of each ``hand_curves`` choice, with their drop-ends flags.
+HAND_CURVES = {"polar": (("v", "r", "cos", "sin"), (True, True, False, False)),
+               "plane": (("v", "x1", "x2"), (True, True, True))}
+XYZ = ("x", "y", "z")
+
+
+def link_key(link: tuple[str, str]) -> str:
+    """The name of a link, its two markers sorted and joined by ``-``."""
+    a, b = sorted(link)
+    return f"{a}-{b}"
+
+
+def unit_rows(v: FloatArray) -> FloatArray:
+    """``v`` divided by its norm along the last axis (NaN where the norm is 0)."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.asarray(v / n, dtype=np.float64)
+
+
+def response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, Chain],
+                    hand_curves: str = "polar") -> tuple[list[str], list[bool], list[str]]:
+    """Curve responses (with drop_ends flags) and scalar responses of one plan."""
+    hand_names, hand_drop = HAND_CURVES[hand_curves]
+    curves: list[str] = []
+    drop: list[bool] = []
+    scalars: list[str] = ["log_duration"]
+    for s in steps:
+        if s.kind == "anchor":
+            if body.anchor_motion == "cartesian":
+                curves += [f"{body.anchor}.d{a}" for a in XYZ]
+                drop += [False] * 3
+        elif s.kind in ("primary", "trajectory"):
+            m = body.primary if s.kind == "primary" else s.spec.marker
+            curves += [f"{m}.{c}" for c in hand_names]
+            drop += list(hand_drop)
+            if s.kind == "trajectory":
+                scalars += [f"{m}.{end}_d{a}" for end in ("start", "end") for a in XYZ]
+        elif s.kind == "cartesian":
+            curves += [f"{s.spec.marker}.{a}" for a in XYZ]
+            drop += [False] * 3
+        elif s.kind == "attachment":
+            curves += [f"{s.spec.marker}.u{a}" for a in XYZ]
+            drop += [False] * 3
+            if s.spec.length_column is None:
+                scalars.append(f"{s.spec.marker}.length")
+        elif s.kind == "chain":
+            ch = chains[s.spec.name]
+            curves += [f"{s.spec.name}:{p}" for p in ch.param_names]
+            drop += [False] * ch.n_params
+        elif s.kind == "open":
+            for b in s.spec.markers[1:]:
+                curves += [f"{b}.d{a}" for a in XYZ]
+                drop += [False] * 3
+    return curves, drop, scalars
+
+
+def marker_index(body: BodySpec, dataset: MotionDataset) -> list[list[int]]:
+    out = []
+    for i, m in enumerate(dataset.motions):
+        missing = [b for b in body.markers if b not in m]
+        if missing:
+            raise DatasetError(f"motion {i} ({m.name}) lacks marker(s) {missing} of body "
+                               f"{body.name!r}; it has {list(m.markers)}")
+        out.append(m.indices(body.markers))
+    return out
+
+
+def link_lengths(dataset: MotionDataset, idx: Sequence[Sequence[int]],
+                  links: Sequence[tuple[str, str]]) -> FloatArray:
+    """Median length of every link in every motion, (n_motions, n_links); batched by frame count."""
+    out = np.full((len(dataset), len(links)), np.nan)
+    by_len: dict[int, list[int]] = {}
+    for i, m in enumerate(dataset.motions):
+        by_len.setdefault(m.n_frames, []).append(i)
+    for rows in by_len.values():
+        a_idx = np.array([[dataset.motions[i].index(a) for a, _ in links] for i in rows])
+        b_idx = np.array([[dataset.motions[i].index(b) for _, b in links] for i in rows])
+        p = np.stack([dataset.motions[i].positions for i in rows])  # (r, nf, M, 3)
+        r = np.arange(len(rows))[:, None]
+        pa = p[r, :, a_idx]  # (r, L, nf, 3)
+        pb = p[r, :, b_idx]
+        d = np.linalg.norm(pa - pb, axis=-1)  # (r, L, nf)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN links stay NaN
+            out[rows] = np.nanmedian(d, axis=-1)
+    return out
+
+
+@dataclass
+class GroupData:
+    """The encoded training motions of one group (see :class:`TrainingSet`).
+
+    Attributes
+    ----------
+    key : tuple of str
+        The group's values of the body's ``group_by`` columns.
+    table : DataFrame
+        One row per motion: subject and trial columns and the derived predictors.
+    curves : list of dict
+        Per motion, every encoded curve by name (both hand-curve forms).
+    scalars : list of dict
+        Per motion, every scalar response by name.
+    t : list of ndarray
+        Per motion, its normalised times (0 to 1).
+    paths : list of ndarray
+        Per motion, the observed primary end effector path (n_i, 3), m.
+    """
+
+    key: tuple[str, ...]
+    table: pd.DataFrame
+    curves: list[dict[str, FloatArray]]
+    scalars: list[dict[str, float]]
+    t: list[FloatArray]
+    paths: list[FloatArray]
+
+
+@dataclass
+class TrainingSet:
+    """A dataset encoded for fitting: what :meth:`MotionModel.fit_training` regresses.
+
+    Attributes
+    ----------
+    body : BodySpec
+    chains : dict of str to Chain
+    links : list of tuple of str
+        Every link of the body (attachment links included).
+    subjects : DataFrame
+        One row per subject (the subject-level predictors).
+    nominal : ndarray, shape (n_subjects, n_links)
+        Each subject's nominal link lengths (median over its motions and frames), m.
+    groups : dict of str to GroupData
+        By group key (``"|".join`` of the group values), sorted.
+    dropped : list of (trial, reason)
+        Motions left out because of long gaps.
+    n_clipped : int
+        Stretch values clipped when encoding.
+    n_motions : int
+    """
+
+    body: BodySpec
+    chains: dict[str, Chain]
+    links: list[tuple[str, str]]
+    subjects: pd.DataFrame
+    nominal: FloatArray
+    groups: dict[str, GroupData]
+    dropped: list[tuple[str, str]]
+    n_clipped: int
+    n_motions: int
+
+
+@dataclass
+class EncodedDataset:
+    curves: list[dict[str, FloatArray]]
+    scalars: list[dict[str, float]]
+    t: list[FloatArray]
+    anchor0: FloatArray
+    start: FloatArray
+    end: FloatArray
+    n_clipped: int
+
+
+def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionDataset,
+                    idx: Sequence[Sequence[int]], links: Sequence[tuple[str, str]],
+                    nominal: FloatArray, eps: float, *, progress: bool,
+                    hand_curves: str = "polar") -> EncodedDataset:
+    """Encode every motion into named curves, batched by frame count (no loop over frames)."""
+    n = len(dataset)
+    table = dataset.table()
+    group_cols = list(body.group_by)
+    link_col = {link_key(lk): j for j, lk in enumerate(links)}
+    curves: list[dict[str, FloatArray]] = [{} for _ in range(n)]
+    scalars: list[dict[str, float]] = [{} for _ in range(n)]
+    ts: list[FloatArray] = [np.empty(0)] * n
+    anchor0 = np.empty((n, 3))
+    start = np.empty((n, 3))
+    end = np.empty((n, 3))
+    n_clipped = 0
+    # batch key: (n_frames, group) -- the plan depends on the group
+    batches: dict[tuple[Any, ...], list[int]] = {}
+    for i, m in enumerate(dataset.motions):
+        g = tuple(str(table[c].iloc[i]) for c in group_cols)
+        batches.setdefault((m.n_frames, g), []).append(i)
+    midx = {mk: j for j, mk in enumerate(body.markers)}
+    for (nf, g), rows in track(list(batches.items()), "Encoding motions", enabled=progress):
+        if nf < 4:
+            raise InsufficientDataError(f"motion {dataset.motions[rows[0]].name} has {nf} "
+                                        "frames; at least 4 are needed")
+        plan = body.plan(dict(zip(group_cols, g, strict=True)))
+        p = np.stack([dataset.motions[i].positions[:, idx[i]] for i in rows])  # (b, nf, M, 3)
+        tt = np.stack([dataset.motions[i].times for i in rows])
+        tt = (tt - tt[:, :1]) / (tt[:, -1:] - tt[:, :1])
+        lens = nominal[rows]  # (b, n_links)
+        a0 = p[:, 0, midx[body.anchor]]
+        pr = p[:, :, midx[body.primary]]
+        anchor0[rows], start[rows], end[rows] = a0, pr[:, 0], pr[:, -1]
+        dur = np.array([dataset.motions[i].duration for i in rows])
+        out: dict[str, FloatArray] = {}
+        sc: dict[str, FloatArray] = {"log_duration": np.log(dur)}
+        for s in plan:
+            if s.kind == "anchor" and body.anchor_motion == "cartesian":
+                d = p[:, :, midx[body.anchor]] - a0[:, None]
+                for j, a in enumerate(XYZ):
+                    out[f"{body.anchor}.d{a}"] = d[..., j]
+            elif s.kind in ("primary", "trajectory"):
+                mk = body.primary if s.kind == "primary" else s.spec.marker
+                path = p[:, :, midx[mk]]
+                c = traj_encode(path, tt, body)
+                if hand_curves != "plane":
+                    for j, k in enumerate(TRAJ_CURVES):
+                        out[f"{mk}.{k}"] = c[:, j]
+                if hand_curves != "polar":
+                    out[f"{mk}.v"] = c[:, 0]
+                    out[f"{mk}.x1"] = c[:, 1] * c[:, 2]
+                    out[f"{mk}.x2"] = c[:, 1] * c[:, 3]
+                if s.kind == "trajectory":
+                    ref = p[:, :, midx[s.spec.relative_to]]
+                    for end_name, fr in (("start", 0), ("end", -1)):
+                        off = path[:, fr] - ref[:, fr]
+                        for j, a in enumerate(XYZ):
+                            sc[f"{mk}.{end_name}_d{a}"] = off[:, j]
+            elif s.kind == "cartesian":
+                rel = p[:, :, midx[s.spec.marker]] - p[:, :, midx[s.spec.relative_to]]
+                for j, a in enumerate(XYZ):
+                    out[f"{s.spec.marker}.{a}"] = rel[..., j]
+            elif s.kind == "attachment":
+                d = p[:, :, midx[s.spec.marker]] - p[:, :, midx[s.spec.to]]
+                u = unit_rows(d)
+                for j, a in enumerate(XYZ):
+                    out[f"{s.spec.marker}.u{a}"] = u[..., j]
+                if s.spec.length_column is None:
+                    sc[f"{s.spec.marker}.length"] = np.nanmedian(np.linalg.norm(d, axis=-1), 1)
+            elif s.kind == "chain":
+                spec: ChainSpec = s.spec
+                ch = chains[spec.name]
+                cl = lens[:, [link_col[link_key(lk)] for lk in spec.links]][:, None, :]
+                res = ch.encode(p[:, :, [midx[mk] for mk in spec.markers]], cl, eps=eps)
+                prm = np.array(res.params, dtype=float)
+                n_clipped += int(res.n_clipped)
+                mask = np.asarray(ch.stretch_mask)
+                prm[..., mask] = logit(prm[..., mask])
+                for j, name in enumerate(ch.param_names):
+                    out[f"{spec.name}:{name}"] = prm[..., j]
+            elif s.kind == "open":
+                for a_m, b_m in s.spec.links:
+                    u = unit_rows(p[:, :, midx[b_m]] - p[:, :, midx[a_m]])
+                    for j, a in enumerate(XYZ):
+                        out[f"{b_m}.d{a}"] = u[..., j]
+        for pos_in_batch, i in enumerate(rows):
+            curves[i] = {name: arr[pos_in_batch] for name, arr in out.items()}
+            scalars[i] = {name: float(v[pos_in_batch]) for name, v in sc.items()}
+            ts[i] = tt[pos_in_batch]
+    return EncodedDataset(curves, scalars, ts, anchor0, start, end, n_clipped)
+
+
+def traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:
+    """Trajectory curves (b, 4, nf); motions in a batch share the frame count."""
+    if np.allclose(tt, tt[:1]):
+        return np.asarray(trajectory.encode(path, t=tt[0], up=body.up, forward=body.forward))
+    return np.stack([trajectory.encode(path[k], t=tt[k], up=body.up, forward=body.forward)
+                     for k in range(path.shape[0])])
+
+
+def with_derived(table: pd.DataFrame, anchor0: FloatArray, start: FloatArray,
+                  end: FloatArray) -> pd.DataFrame:
+    out = table.copy()
+    for j, a in enumerate(XYZ):
+        out[f"start_{a}"] = start[:, j] - anchor0[:, j]
+        out[f"target_{a}"] = end[:, j] - anchor0[:, j]
+    out["reach_distance"] = np.linalg.norm(end - start, axis=1)
+    return out
+
