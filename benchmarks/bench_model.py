@@ -5,8 +5,9 @@ targets x 4 phases); a single prediction of all four phases of a lift (50
 frames each); a batch of 100,000 phases, into a new output array each time
 and into a reused one (``out=``); the batch on all cores. Then the same
 smaller batch by each prediction path in one run, as ratios: the fused row
-kernel (the default), the chunked path (curves in numpy, one compiled decode
-program per chunk) and the step-by-step numpy reference. Medians over
+kernel (the default), the chunked path (curves in numpy from coefficients
+supplied through the ``coefficients=`` interface, one compiled decode program
+per chunk) and the step-by-step numpy reference. Medians over
 repeated runs; the targets are shown beside each figure as ratios (this
 machine is shared and noisy, so compare ratios rather than absolute times).
 
@@ -27,10 +28,9 @@ import warnings
 
 import numpy as np
 
-from motionreg import model as model_module
-from motionreg import stretchpivot as _sp
 from motionreg.errors import OutOfRangeWarning
 from motionreg.model import MotionModel
+from motionreg.model.local import group_coefficients
 from motionreg.synth import PHASES, make_box_lifts
 
 
@@ -69,24 +69,24 @@ def main() -> None:
     four = first[first["subject"] == first["subject"].iloc[0]]
     four = four[four["target"] == four["target"].iloc[0]].drop_duplicates("phase")
     four = four.set_index("phase").loc[list(PHASES)].reset_index()
-    model.predict_positions(four, n_frames=50)  # warm up (compilation, caches)
-    single_times = _times(lambda: model.predict_positions(four, n_frames=50), 200)
+    model.predict_positions(four, n_frames=50, backend="numba")  # warm up (compilation, caches)
+    single_times = _times(lambda: model.predict_positions(four, n_frames=50, backend="numba"), 200)
     single, single_min = float(np.median(single_times)), float(np.min(single_times))
     batch = inputs.sample(args.batch, replace=True, random_state=0).reset_index(drop=True)
-    model.predict_positions(batch.iloc[:1000], n_frames=50)
+    model.predict_positions(batch.iloc[:1000], n_frames=50, backend="numba")
     t0 = time.perf_counter()
-    out = model.predict_positions(batch, n_frames=50)[0]
+    out = model.predict_positions(batch, n_frames=50, backend="numba")[0]
     cold_s = time.perf_counter() - t0
     shape = out.shape
 
     def fresh() -> None:
-        model.predict_positions(batch, n_frames=50)
+        model.predict_positions(batch, n_frames=50, backend="numba")
 
     def reuse() -> None:
-        model.predict_positions(batch, n_frames=50, out=out)
+        model.predict_positions(batch, n_frames=50, out=out, backend="numba")
 
     def threads() -> None:
-        model.predict_positions(batch, n_frames=50, n_jobs=-1, out=out)
+        model.predict_positions(batch, n_frames=50, n_jobs=-1, out=out, backend="numba")
 
     def alloc_fill() -> None:  # the memory floor of a fresh output, without any model
         a = np.empty(shape)
@@ -104,20 +104,19 @@ def main() -> None:
     # the prediction paths on one smaller batch, in the same run
     small = batch.iloc[:args.compare]
     paths = {}
-    for name, program, fused, backend in (("fused row kernel (default)", True, True, "auto"),
-                                          ("chunked: numpy curves + decode_rows", True, False,
-                                           "auto"),
-                                          ("step path, numpy decoders", False, False,
-                                           "numpy")):
-        saved = (model_module._USE_PROGRAM, model_module._USE_FUSED, _sp.DECODE_BACKEND)
-        model_module._USE_PROGRAM, model_module._USE_FUSED = program, fused
-        _sp.DECODE_BACKEND = backend  # type: ignore[assignment]
-        try:
-            model.predict_positions(small.iloc[:200], n_frames=50)
-            paths[name] = _median_time(lambda: model.predict_positions(small, n_frames=50),
-                                       args.repeats)
-        finally:
-            model_module._USE_PROGRAM, model_module._USE_FUSED, _sp.DECODE_BACKEND = saved
+
+    def regression(group, inputs):  # type: ignore[no-untyped-def]
+        # the fitted regression's own coefficients, through the CoefficientSource interface
+        x = model.submodels_[group][0].reg.design_.transform_rows(inputs)
+        return group_coefficients(model.submodels_[group], None, x, inputs, None, 0.0)
+
+    for name, kw in (("fused row kernel (default)", {"backend": "numba"}),
+                     ("chunked: numpy curves + decode_rows",
+                      {"backend": "numba", "coefficients": regression}),
+                     ("step path, numpy decoders", {"backend": "numpy"})):
+        model.predict_positions(small.iloc[:200], n_frames=50, **kw)
+        paths[name] = _median_time(lambda kw=kw: model.predict_positions(small, n_frames=50,
+                                                                         **kw), args.repeats)
 
     rows = [
         ("fit, default synthetic set", f"{len(ds)} motions", f"{fit_s:.2f} s", "< 10 s",

@@ -1,6 +1,6 @@
 """Where the time of one predicted row goes in the fused row kernel (issue 6).
 
-Runs :func:`motionreg._kernels.predict_rows` on the same 64 rows of a
+Runs :func:`motionreg.kernels.program.predict_rows` on the same 64 rows of a
 box-lift model (50 frames, in cache) with parts switched off: the decode
 steps (cumulatively, one operation at a time), the logistic of the stretch
 curves and the curves themselves. Differences of the best of many rounds are
@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from motionreg import _kernels
+from motionreg import codes, kernels
 from motionreg.errors import OutOfRangeWarning
 from motionreg.model import MotionModel
 from motionreg.synth import make_box_lifts
 
-_NAMES = {v: k[3:].lower() for k, v in vars(_kernels).items() if k.startswith("OP_")}
+_NAMES = {v: k for k, v in codes.OP_CODES.items()}
 
 
 def main() -> None:
@@ -39,37 +39,41 @@ def main() -> None:
     model = MotionModel("box-lift-23").fit(ds, progress=False)
     rows = model.inputs_from_dataset(ds).sample(64, replace=True, random_state=0)
     captured: dict[str, list[Any]] = {}
-    real = _kernels.predict_rows
+    k = kernels.load()
+    assert k is not None, "numba is needed"
+    real = k.program.predict_rows
 
     def spy(*a: Any) -> Any:
         captured["args"] = list(a)
         return real(*a)
 
-    _kernels.predict_rows = spy
+    k.program.predict_rows = spy  # the kernel module's own attribute, put back below
     try:
-        model.predict_positions(rows.reset_index(drop=True), n_frames=args.frames)
+        model.predict_positions(rows.reset_index(drop=True), n_frames=args.frames,
+                                backend="numba")
     finally:
-        _kernels.predict_rows = real
-    a = captured["args"]
-    prog, live = a[0], a[1]
-    n = a[2].shape[0]
+        k.program.predict_rows = real
+    a = captured["args"]  # P (program), C (curve tables), X (rows), z, row0, row1, ...
+    P, C = a[0], a[1]
+    prog, live = P.ops, P.group_live
+    n = a[3].shape[0]
     variants: dict[str, list[Any]] = {"whole row": a}
     no_ops = list(a)
-    no_ops[1] = np.zeros_like(live)
+    no_ops[0] = P._replace(group_live=np.zeros_like(live))
     variants["coefficients, curves, logistic, copy-out"] = no_ops
     no_expit = list(no_ops)
-    no_expit[8] = np.full_like(a[8], -1)  # the stretch slots
+    no_expit[1] = C._replace(stretch_tab=np.full_like(C.stretch_tab, -1))
     variants["coefficients, curves, copy-out"] = no_expit
     bare = list(no_expit)
-    bare[5] = np.full_like(a[5], -1)  # the curve table
+    bare[1] = no_expit[1]._replace(curve_tab=np.full_like(C.curve_tab, -1))
     variants["coefficients, copy-out"] = bare
-    for k in range(prog.shape[0]):
+    for j in range(prog.shape[0]):
         upto = np.zeros_like(live)
-        for kk in range(k + 1):
-            upto[:, prog[kk, _kernels.PROG_STEP]] = live[:, prog[kk, _kernels.PROG_STEP]]
+        for kk in range(j + 1):
+            upto[:, prog[kk, codes.PROG_STEP]] = live[:, prog[kk, codes.PROG_STEP]]
         v = list(a)
-        v[1] = upto
-        variants[f"... + op {k} ({_NAMES[int(prog[k, 0])]})"] = v
+        v[0] = P._replace(group_live=upto)
+        variants[f"... + op {j} ({_NAMES[int(prog[j, codes.PROG_OP])]})"] = v
     best = dict.fromkeys(variants, np.inf)
     for _ in range(args.rounds):
         for name, v in variants.items():

@@ -118,8 +118,7 @@ def resolve(backend: str | None, *, module: str, function: str,
         return k
     if not kernels.importable():
         return None
-    k = kernels.loaded()
-    fn_ready = k is not None and bool(getattr(getattr(k, module), function).signatures)
-    if fn_ready or frames >= COMPILE_WORTH or kernels.cached(module, function):
+    if kernels.ready(module, function) or frames >= COMPILE_WORTH or kernels.cached(
+            module, function):
         return kernels.load()
     return None

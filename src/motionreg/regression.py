@@ -849,14 +849,14 @@ class FunctionalRegression:
         matrix of an old model file).
         """
         psis = self._psi(t)
-        full = self.__dict__.get("_full_cov", {}).get(which)
-        root = None if full is not None else (
-            self.residual_root_ if which == "residual" else self.coef_cov_root_)
-        out = [
-            np.einsum("ti,ij,tj->t", psi,
-                      full[s, s] if full is not None else root[:, s].T @ root[:, s], psi)
-            for s, psi in zip(self.coef_slices_, psis, strict=True)
-        ]
+        full: FloatArray | None = self.__dict__.get("_full_cov", {}).get(which)
+        if full is None:
+            root = self.residual_root_ if which == "residual" else self.coef_cov_root_
+            blocks = [root[:, s].T @ root[:, s] for s in self.coef_slices_]
+        else:
+            blocks = [full[s, s] for s in self.coef_slices_]
+        out = [np.einsum("ti,ij,tj->t", psi, blk, psi)
+               for blk, psi in zip(blocks, psis, strict=True)]
         res: FloatArray = np.maximum(np.stack(out), 0.0)
         return res
 

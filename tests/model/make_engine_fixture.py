@@ -118,7 +118,7 @@ def main(out_path: str) -> None:
                            "missing": table.drop(columns=["target_y"])}.items():
             try:
                 model.predict_positions(tab, n_frames=5)
-            except Exception as exc:  # noqa: BLE001 - recording whatever the old code raised
+            except Exception as exc:
                 errors[label] = f"{type(exc).__name__}: {exc}"
         case["errors"] = errors
         cases[name] = case

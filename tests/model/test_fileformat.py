@@ -20,7 +20,7 @@ import pytest
 from helpers.arm_data import make_arm_reaches
 from motionreg.errors import ModelFileError
 from motionreg.model import MotionModel
-from motionreg.modelfile import MAX_INFLATE_RATIO, read_model_file
+from motionreg.model.fileformat import MAX_INFLATE_RATIO, read_model_file
 
 
 @pytest.fixture(scope="module")

@@ -34,7 +34,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Kernels", "as_rows", "cached", "error", "importable", "load", "loaded", "run"]
+__all__ = ["Kernels", "as_rows", "cached", "error", "importable", "load", "loaded", "ready",
+           "run"]
 
 
 class Kernels(NamedTuple):
@@ -48,6 +49,7 @@ class Kernels(NamedTuple):
 _loaded: Kernels | None = None
 _error: str | None = None
 _on_disk: dict[tuple[str, str], bool] = {}
+_ready: set[tuple[str, str]] = set()  # kernels that ran in this process
 _compile_lock = threading.Lock()
 
 
@@ -137,12 +139,27 @@ def run(module: str, function: str, *args: Any) -> Any:
     if k is None:  # pragma: no cover - callers check load() first
         raise RuntimeError(f"numba cannot be used: {_error}")
     fn = getattr(getattr(k, module), function)
-    if fn.signatures or cached(module, function):
+    key = (module, function)
+    if key in _ready:  # the common case: a set lookup (numba's .signatures costs ~16 us)
         return fn(*args)
-    with _compile_lock:  # one thread compiles and says so; the others wait for it
-        if fn.signatures:
-            return fn(*args)
-        return _compile_and_run(module, fn, args)
+    if fn.signatures or cached(module, function):
+        out = fn(*args)
+    else:
+        with _compile_lock:  # one thread compiles and says so; the others wait for it
+            out = fn(*args) if fn.signatures else _compile_and_run(module, fn, args)
+    _ready.add(key)
+    return out
+
+
+def ready(module: str, function: str) -> bool:
+    """Whether the kernel has run in this process (so it is compiled: no wait).
+
+    Examples
+    --------
+    >>> ready("program", "no_such_kernel")
+    False
+    """
+    return (module, function) in _ready
 
 
 def _compile_and_run(module: str, fn: Any, args: tuple[Any, ...]) -> Any:

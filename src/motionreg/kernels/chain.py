@@ -121,7 +121,7 @@ def _perp_fallback(e0: float, e1: float, e2: float) -> tuple[float, float, float
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _place_values(
+def place_values(
     p0: float,
     p1: float,
     p2: float,
@@ -242,7 +242,7 @@ def _place_fast(
     xm: NDArray[np.float64],
     j: int,
 ) -> bool:
-    """The regular case of :func:`_place_values`; False if frame ``j`` needs the full
+    """The regular case of :func:`place_values`; False if frame ``j`` needs the full
     treatment (zero or axis-parallel normal).
 
     ``m_pd`` is finite and positive here (other frames are redone), so plain
@@ -309,7 +309,7 @@ def _node_row(
     One loop per node kind, and the quotients of length-only quantities as
     reciprocals computed once per row, so that the loops are a few vector
     divisions and square roots per frame; results equal :func:`_node_block`'s to
-    rounding. Frames that need a special case are redone by :func:`_place_values`.
+    rounding. Frames that need a special case are redone by :func:`place_values`.
     """
     lo_p = geo[_LO_P]
     m_p = geo[_M_P]
@@ -400,7 +400,7 @@ def _node_row(
             n_slow += 1 if bad else 0
     for j in range(n if n_slow > 0 else 0):
         if slow[j]:
-            # the reference arithmetic of _node_setup and _place_values
+            # the reference arithmetic of _node_setup and place_values
             P0, P1, P2 = xp[0, j], xp[1, j], xp[2, j]
             v0 = xd[0, j] - P0
             v1 = xd[1, j] - P1
@@ -413,7 +413,7 @@ def _node_row(
             l_p, l_d = _node_lengths(m_pd, lo_p, m_p, lo_d, m_d, lo_all, hi_all, cc, lam_p,
                                      lam_d, q0[j], q1[j], kind, var_distal)
             fold = m_pd <= fold_at
-            xm[0, j], xm[1, j], xm[2, j] = _place_values(
+            xm[0, j], xm[1, j], xm[2, j] = place_values(
                 P0, P1, P2, e0, e1, e2, m_pd, l_p, l_d, nx[j], ny[j], nz[j], fold
             )
 

@@ -180,7 +180,7 @@ class MotionModel:
 
     Examples
     --------
-    >>> from motionreg import MotionModel
+    >>> from motionreg.model import MotionModel
     >>> from motionreg.synth import make_box_lifts
     >>> data = make_box_lifts(4, 3, seed=0, progress=False)
     >>> model = MotionModel("box-lift-23", shrinkage=0.0, hand_curves="polar")
@@ -518,6 +518,20 @@ class MotionModel:
                     raise PredictorError(f"row 1: {b.violation(x)}")
                 out[c] = a
                 continue
+            if a.shape[0] <= 16:  # a few rows: Python floats (numpy's calls cost more here)
+                b = self._bounds.get(c)
+                xs = a.tolist()
+                for i, x in enumerate(xs):
+                    if not math.isfinite(x) and not (x != x and c in optional):
+                        raise PredictorError(f"column {c!r}, row {i + 1}: expected a finite "
+                                             f"number, found {a[i]}")
+                if b is not None:
+                    for i, x in enumerate(xs):
+                        why = b.violation(float(x)) if math.isfinite(x) else None
+                        if why is not None:
+                            raise PredictorError(f"row {i + 1}: {why}")
+                out[c] = a
+                continue
             fin = np.isfinite(a) | (np.isnan(a) & (c in optional))
             if not fin.all():
                 i = int(np.flatnonzero(~fin)[0])
@@ -777,9 +791,15 @@ class MotionModel:
         body = self.body_
         keys: Any
         if body.group_by and n < 64:
-            keys = np.asarray(["|".join(str(v) for v in row) for row in
-                               zip(*(cols[c] for c in body.group_by), strict=True)],
-                              dtype=object)
+            # a few rows: plain Python (np.unique of strings costs ~50 us); the same
+            # sorted keys and indices as np.unique(..., return_inverse=True)
+            texts = ["|".join(str(v) for v in row) for row in
+                     zip(*(cols[c] for c in body.group_by), strict=True)]
+            uniq_l = sorted(set(texts))
+            pos_of = {k: j for j, k in enumerate(uniq_l)}
+            keys = None
+            uniq = np.asarray(uniq_l, dtype=object)
+            gidx = np.fromiter((pos_of[k] for k in texts), dtype=np.intp, count=n)
         elif body.group_by:
             # vectorised: codes of each column by hashing (pandas' factorize), combined;
             # the text key ("|".join of str() of the values) only for each distinct row
@@ -874,8 +894,7 @@ class MotionModel:
                 cache.clear()
             cache[n_t] = curve_tables(prog, self.layout_, self.submodels_, self.local, psis)
         tables = cache[n_t]
-        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
-        gmap = np.array([gpos[gk] for gk in groups], dtype=np.int64)
+        gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
         q = tables.coef.shape[1]
         if self.local is None and self.layout_.shared_design:
             z = np.ascontiguousarray(self._design_rows(groups[0], derived))  # every row
@@ -1091,7 +1110,7 @@ class MotionModel:
             Not a motionreg model, an unknown version, a truncated file or an
             array whose checksum does not match (tampered).
         """
-        model = fileformat.load_model(Path(path), cls)
+        model: MotionModel = fileformat.load_model(Path(path), cls)
         return model
 
     def __repr__(self) -> str:

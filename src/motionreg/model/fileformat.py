@@ -49,10 +49,10 @@ __all__ = [
     "MAX_INFLATE_RATIO",
     "MEMBER_NAME",
     "NAME",
-    "check_header",
-    "check_name",
     "READABLE_VERSIONS",
+    "check_header",
     "check_loaded",
+    "check_name",
     "digest",
     "load_model",
     "read_model_file",
@@ -388,7 +388,7 @@ def _obj(required: Mapping[str, Checker], optional: Mapping[str, Checker] | None
 
 
 def _formula(v: Any, where: str) -> None:
-    from .design import check_formula
+    from ..design import check_formula
 
     try:
         check_formula(v, what="formula")

@@ -167,6 +167,8 @@ class Program:
         Input columns of secondary trajectory ends (``RowInputs.given``).
     stretch_slots : ndarray of intp
         Curve slots of all chains' stretch parameters.
+    group_pos : dict of str to int
+        The row of every group in the tables.
     """
 
     tables: ProgramTables
@@ -174,6 +176,7 @@ class Program:
     extra_cols: list[str]
     given_cols: list[tuple[str, ...]]
     stretch_slots: NDArray[np.intp]
+    group_pos: dict[str, int]
 
 
 def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequence[str],
@@ -305,7 +308,8 @@ def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequ
         reach_rtol=REACH_RTOL, fold_rtol=FOLD_RTOL)
     stretch_slots = np.unique(np.array(params, dtype=np.intp)[np.array(stretch, bool)]
                               if params else np.zeros(0, np.intp))
-    return Program(tables, list(group_names), extra_cols, given_cols, stretch_slots)
+    return Program(tables, list(group_names), extra_cols, given_cols, stretch_slots,
+                   {gk: j for j, gk in enumerate(group_names)})
 
 
 def curve_tables(program: Program, layout: Layout, submodels: Mapping[str, list[SubModel]],

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import FileFormatError, SpecError
 from ..io import atomic_path
 from ..motion import Motion
-from .viewer import PALETTE, _check_labels, _check_motions, check_links, check_targets, link_indices
+from .viewer import PALETTE, check_labels, check_motions, check_links, check_targets, link_indices
 
 __all__ = ["animate", "clock_times", "sample_motion"]
 
@@ -166,8 +166,8 @@ def animate(
     FileFormatError
         A suffix other than ``.gif`` / ``.mp4``, or ``.mp4`` without ffmpeg.
     """
-    items = _check_motions(motions)
-    names = _check_labels(labels, items)
+    items = check_motions(motions)
+    names = check_labels(labels, items)
     pairs = check_links(links)
     tgt = check_targets(targets)
     target = Path(path)

@@ -46,7 +46,18 @@ _SCALE = 1e-4
 _SIDE_GAP = 0.3
 
 
-def _check_motions(motions: Motion | Sequence[Motion]) -> list[Motion]:
+def check_motions(motions: Motion | Sequence[Motion]) -> list[Motion]:
+    """One motion or a sequence of them, as a non-empty list of motions with frames.
+
+    Raises SpecError (not a Motion) or ShapeError (empty, no frames), naming which.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = Motion(np.zeros((3, 1, 3)), ["A"], rate=10.0)
+    >>> len(check_motions(m)), len(check_motions([m, m]))
+    (1, 2)
+    """
     if isinstance(motions, Motion):
         return [motions]
     try:
@@ -65,7 +76,16 @@ def _check_motions(motions: Motion | Sequence[Motion]) -> list[Motion]:
     return items
 
 
-def _check_labels(labels: Sequence[str] | None, motions: list[Motion]) -> list[str]:
+def check_labels(labels: Sequence[str] | None, motions: list[Motion]) -> list[str]:
+    """One label per motion (default: the motions' names, else "motion 1", ...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = Motion(np.zeros((3, 1, 3)), ["A"], rate=10.0)
+    >>> check_labels(None, [m, m])
+    ['motion 1', 'motion 2']
+    """
     if labels is None:
         return [m.name or f"motion {i + 1}" for i, m in enumerate(motions)]
     if isinstance(labels, str):
@@ -200,8 +220,8 @@ def viewer_data(
     elev: float = 15.0,
 ) -> dict[str, Any]:
     """The JSON-ready payload embedded by :func:`write_viewer` (see there)."""
-    items = _check_motions(motions)
-    names = _check_labels(labels, items)
+    items = check_motions(motions)
+    names = check_labels(labels, items)
     pairs = check_links(links)
     tgt = check_targets(targets)
     if layout == "overlay":
