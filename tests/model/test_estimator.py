@@ -53,7 +53,7 @@ def test_set_params_sets_and_refuses_unknown_names() -> None:
     m = MotionModel("upper-limb")
     assert m.set_params(n_basis=5, shrinkage=0.3) is m
     assert (m.n_basis, m.shrinkage) == (5, 0.3)
-    with pytest.raises(PredictorError, match="no parameter 'n_knots'.*n_basis"):
+    with pytest.raises(PredictorError, match=r"no parameter 'n_knots'.*n_basis"):
         m.set_params(n_knots=5)
 
 

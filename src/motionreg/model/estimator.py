@@ -20,9 +20,7 @@ alternative's retrieval).
 from __future__ import annotations
 
 import inspect
-import math
 import os
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -31,23 +29,20 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from .. import kernels, trajectory
 from .._progress import track
 from .._resources import check_memory
 from ..backend import Backend, resolve
-from ..basis import BSplineBasis
-from ..body import BodySpec, ChainSpec, load_body
+from ..body import BodySpec, load_body
 from ..design import Design
 from ..errors import (
     DatasetError,
     InsufficientDataError,
     NotFittedError,
-    OutOfRangeWarning,
     PredictorError,
 )
 from ..motion import Motion, MotionDataset
 from ..regression import fit_huber
-from ..stretchpivot import Chain, expit
+from ..stretchpivot import Chain
 from . import fileformat
 from .encoding import (
     HAND_CURVES,
@@ -61,6 +56,7 @@ from .encoding import (
     response_names,
     with_derived,
 )
+from .inputs import check_names, input_table, prepare
 from .layout import Layout, build_layout
 from .local import (
     FitSettings,
@@ -68,11 +64,9 @@ from .local import (
     Partition,
     SubModel,
     fit_group,
-    group_coefficients,
-    local_design,
 )
-from .program import Program, RowInputs, compile_program, curve_tables, given_extra
-from .reference import Columns, check_reach, decode_steps
+from .paths import PredictionCache, predict_chunked, predict_fused
+from .program import Program, compile_program
 from .selection import SHRINKAGE_CV, HandCurveSelection, select_hand_curves
 
 __all__ = ["DEFAULT_FORMULA", "CoefficientSource", "MotionModel", "all_links"]
@@ -449,7 +443,7 @@ class MotionModel:
                                             self.length_design_, self.local)
         self.program_: Program = compile_program(self.body_, self.chains_, self.link_keys_,
                                                  self.layout_, list(self.submodels_))
-        self._cache: dict[str, dict[int, Any]] = {"psi": {}, "maps": {}, "tables": {}}
+        self.prediction_cache_ = PredictionCache(self)
         self._bounds = {b.column: b for b in self.body_.predictors}
 
     # ------------------------------------------------------------- inputs
@@ -486,96 +480,9 @@ class MotionModel:
         self._check_fitted()
         return sorted(self.layout_.input_columns)
 
-    def _check_inputs(self, cols: Mapping[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
-        """Numeric inputs as float arrays, finite and within the body's bounds.
-
-        Raises PredictorError naming the column and the (1-based) row.
-        """
-        out = dict(cols)
-        optional = self.layout_.optional_inputs
-        for c in self.layout_.numeric_inputs:
-            a = cols.get(c)
-            if a is None:
-                continue
-            if a.dtype.kind not in "biuf":
-                num = pd.to_numeric(pd.Series(a, dtype=object), errors="coerce").to_numpy(
-                    dtype=np.float64)
-                bad = np.flatnonzero(np.isnan(num) & ~pd.isna(pd.Series(a, dtype=object))
-                                     .to_numpy())
-                if bad.size:
-                    raise PredictorError(f"column {c!r}, row {int(bad[0]) + 1}: expected a "
-                                         f"number, found {a[bad[0]]!r}")
-                a = num
-            elif a.dtype.kind == "b":
-                a = a.astype(np.float64)
-            if a.shape == (1,):  # one row: plain Python is ~20x quicker than numpy here
-                x = float(a[0])
-                b = self._bounds.get(c)
-                if not math.isfinite(x) and not (x != x and c in optional):
-                    raise PredictorError(f"column {c!r}, row 1: expected a finite number, "
-                                         f"found {x}")
-                if b is not None and math.isfinite(x) and b.violation(x) is not None:
-                    raise PredictorError(f"row 1: {b.violation(x)}")
-                out[c] = a
-                continue
-            if a.shape[0] <= 16:  # a few rows: Python floats (numpy's calls cost more here)
-                b = self._bounds.get(c)
-                xs = a.tolist()
-                for i, x in enumerate(xs):
-                    if not math.isfinite(x) and not (x != x and c in optional):
-                        raise PredictorError(f"column {c!r}, row {i + 1}: expected a finite "
-                                             f"number, found {a[i]}")
-                if b is not None:
-                    for i, x in enumerate(xs):
-                        why = b.violation(float(x)) if math.isfinite(x) else None
-                        if why is not None:
-                            raise PredictorError(f"row {i + 1}: {why}")
-                out[c] = a
-                continue
-            fin = np.isfinite(a) | (np.isnan(a) & (c in optional))
-            if not fin.all():
-                i = int(np.flatnonzero(~fin)[0])
-                raise PredictorError(f"column {c!r}, row {i + 1}: expected a finite number, "
-                                     f"found {a[i]}")
-            b = self._bounds.get(c)
-            if b is not None:
-                with np.errstate(invalid="ignore"):
-                    low = (a < b.min) if b.min is not None else np.zeros(a.shape, bool)
-                    if b.positive:
-                        low |= a <= 0
-                    if b.max is not None:
-                        low |= a > b.max
-                if low.any():
-                    i = int(np.flatnonzero(low)[0])
-                    raise PredictorError(f"row {i + 1}: {b.violation(float(a[i]))}")
-            out[c] = a
-        return out
-
-    def _check_names(self, names: Sequence[str]) -> None:
-        """Unknown input names are errors listing the known ones."""
-        known = self.layout_.input_columns | {"start", "target", "anchor"}
-        unknown = sorted(str(k) for k in names if k not in known)
-        if unknown:
-            raise PredictorError(f"unknown prediction input(s) {unknown}; this model reads "
-                                 f"{sorted(self.layout_.input_columns)}")
-
     def _check_fitted(self) -> None:
         if not hasattr(self, "submodels_"):
             raise NotFittedError("this MotionModel is not fitted yet; call fit first")
-
-    def _warn_out_of_range(self, cols: Mapping[str, NDArray[Any]]) -> None:
-        for v, (lo, hi) in self.ranges_.items():
-            if v not in cols:
-                continue
-            x = np.asarray(cols[v], dtype=float)
-            span = hi - lo
-            tol = 1e-9 + 0.02 * span
-            bad = (x < lo - tol) | (x > hi + tol)
-            if bad.any():
-                warnings.warn(
-                    f"predictor {v!r} = {x[bad][0]:.4g} is outside the training range "
-                    f"[{lo:.4g}, {hi:.4g}] ({int(bad.sum())} row(s)); the prediction "
-                    "extrapolates", OutOfRangeWarning, stacklevel=3)
 
     # ------------------------------------------------------------- predict
     def predict(
@@ -624,10 +531,10 @@ class MotionModel:
         """
         self._check_fitted()
         if values:
-            self._check_names(list(values))
+            check_names(list(values), self.layout_)
         elif isinstance(rows, Mapping):
-            self._check_names(list(rows))
-        table = _input_table(rows, values)
+            check_names(list(rows), self.layout_)
+        table = input_table(rows, values)
         if isinstance(n_frames, int) and len(table):
             # positions, then one Motion (a copy) per row
             check_memory(2.3 * len(table) * n_frames * len(self.body_.markers) * 3 * 8,
@@ -723,366 +630,16 @@ class MotionModel:
                          else " (not C-contiguous and writeable)"))
             raise PredictorError(f"out must be a writeable C-contiguous float64 array of shape "
                                  f"{shape} (rows, frames, markers, xyz), got {found}")
-        cols = self._check_inputs(_columns(table, self.layout_.input_columns))
-        need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
-                "target_x", "target_y", "target_z"]
-        missing = [c for c in need if c not in cols]
-        missing += [c for c in body.group_by if c not in cols]
-        if missing:
-            raise PredictorError(f"prediction inputs lack column(s) {missing}; each row needs "
-                                 f"the group {list(body.group_by)}, the anchor position, and "
-                                 "the hand's start and target (metres)")
-        anchor = np.stack([cols[f"anchor_{a}"] for a in XYZ], -1).astype(float)
-        start = np.stack([cols[f"start_{a}"] for a in XYZ], -1).astype(float)
-        target = np.stack([cols[f"target_{a}"] for a in XYZ], -1).astype(float)
-        derived = dict(cols)
-        for j, a in enumerate(XYZ):
-            derived[f"start_{a}"] = start[:, j] - anchor[:, j]
-            derived[f"target_{a}"] = target[:, j] - anchor[:, j]
-        derived["reach_distance"] = np.linalg.norm(target - start, axis=1)
-        self._warn_out_of_range(derived)
-        names, gidx = self._group_index(cols, n)
-        psis = self._basis_matrices(n_frames)
+        rows = prepare(table, body=body, layout=self.layout_, bounds=self._bounds,
+                       ranges=self.ranges_)
         t = np.linspace(0.0, 1.0, n_frames)
         kern = resolve(backend, module="program",
                        function="predict_rows" if coefficients is None else "decode_rows",
                        frames=n * n_frames)
         if kern is not None and coefficients is None:
-            return self._predict_fused(derived, cols, names, gidx, anchor, start, target, t,
-                                       psis, n_jobs, out)
-        pos = np.empty(shape) if out is None else out
-        duration = np.empty(n)
-        n_clamped = np.zeros(n, dtype=np.int64)
-        step = max(1, chunk_size)
-        dcols = {k: np.asarray(v) for k, v in derived.items()}
-        icols = {k: np.asarray(v) for k, v in cols.items()}
-
-        def run(starts: range) -> None:
-            for c0 in starts:
-                sl = slice(c0, min(n, c0 + step))
-                self._predict_chunk(
-                    {k: v[sl] for k, v in dcols.items()}, {k: v[sl] for k, v in icols.items()},
-                    names, gidx[sl], anchor[sl], start[sl], target[sl], t, psis,
-                    pos[sl], duration[sl], n_clamped[sl], c0, kern is not None, coefficients)
-
-        starts = range(0, n, step)
-        workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
-        if workers <= 1:
-            run(starts)
-        else:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._curve_maps(n_frames, psis)  # fill the caches before the threads share them
-            per = -(-len(starts) // workers)
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(run, starts[k * per:(k + 1) * per])
-                           for k in range(workers)]
-                for f in futures:
-                    f.result()  # re-raises a worker's error (e.g. an unreachable target)
-        return pos, duration, {"n_clamped": n_clamped}
-
-    def _group_index(self, cols: Mapping[str, NDArray[Any]], n: int
-                     ) -> tuple[list[str], NDArray[np.intp]]:
-        """The distinct group keys of the rows (sorted) and each row's index into them.
-
-        Raises PredictorError for a group without a model, or a row lacking an
-        attachment length its group needs.
-        """
-        body = self.body_
-        keys: Any
-        if body.group_by and n < 64:
-            # a few rows: plain Python (np.unique of strings costs ~50 us); the same
-            # sorted keys and indices as np.unique(..., return_inverse=True)
-            texts = ["|".join(str(v) for v in row) for row in
-                     zip(*(cols[c] for c in body.group_by), strict=True)]
-            uniq_l = sorted(set(texts))
-            pos_of = {k: j for j, k in enumerate(uniq_l)}
-            keys = None
-            uniq = np.asarray(uniq_l, dtype=object)
-            gidx = np.fromiter((pos_of[k] for k in texts), dtype=np.intp, count=n)
-        elif body.group_by:
-            # vectorised: codes of each column by hashing (pandas' factorize), combined;
-            # the text key ("|".join of str() of the values) only for each distinct row
-            code = np.zeros(n, dtype=np.int64)
-            labels: list[Any] = []
-            for c in body.group_by:
-                cc, uc = pd.factorize(np.asarray(cols[c], dtype=object), use_na_sentinel=False)
-                code = code * len(uc) + cc
-                labels.append(uc)
-            ucode, inv = np.unique(code, return_inverse=True)
-            texts = []
-            for u in ucode.tolist():
-                vals = []
-                for uc in reversed(labels):
-                    u, d = divmod(u, len(uc))
-                    vals.append(str(uc[d]))
-                texts.append("|".join(reversed(vals)))
-            order = np.argsort(np.asarray(texts, dtype=object))
-            rank = np.empty(len(texts), dtype=np.intp)
-            rank[order] = np.arange(len(texts))
-            keys = None
-            uniq, gidx = np.asarray(texts, dtype=object)[order], rank[inv.reshape(-1)]
-        else:
-            keys = np.full(n, "", dtype=object)
-        if keys is not None:
-            uniq, gidx = np.unique(keys, return_inverse=True)
-        for gi, gk in enumerate(uniq):
-            if gk not in self.submodels_:
-                raise PredictorError(f"no model for group {gk!r} of {list(body.group_by)}; "
-                                     f"fitted groups: {sorted(self.submodels_)}")
-            for st in self.layout_.plans[str(gk)]:
-                col = st.spec.length_column if st.kind == "attachment" else None
-                if col is not None and col in cols:
-                    miss = np.flatnonzero((gidx == gi) & ~np.isfinite(
-                        np.asarray(cols[col], dtype=np.float64)))
-                    if miss.size:
-                        raise PredictorError(
-                            f"column {col!r}, row {int(miss[0]) + 1}: expected a finite "
-                            f"number (group {gk!r} attaches {st.spec.marker} at that "
-                            "distance)")
-        return [str(g) for g in uniq], np.asarray(gidx, dtype=np.intp)
-
-    def _basis_matrices(self, n_frames: int) -> dict[BSplineBasis, FloatArray]:
-        cache = self._cache["psi"]
-        if n_frames not in cache:
-            t = np.linspace(0.0, 1.0, n_frames)
-            mats: dict[BSplineBasis, FloatArray] = {}
-            for subs in self.submodels_.values():
-                for b in subs[0].reg.bases_:
-                    if b not in mats:
-                        mats[b] = np.ascontiguousarray(b.evaluate(t).T)  # (m, n_t)
-            if len(cache) > 16:
-                cache.clear()
-            cache[n_frames] = mats
-        out: dict[BSplineBasis, FloatArray] = cache[n_frames]
-        return out
-
-    def _design_rows(self, gk: str, cols: Mapping[str, NDArray[Any]]) -> FloatArray:
-        """Design matrix (n_rows, p) of group ``gk`` for the rows of ``cols``."""
-        design = self.submodels_[gk][0].reg.design_
-        n_rows = len(next(iter(cols.values())))
-        miss = [v for v in design.variables if v not in cols]
-        if miss:
-            raise PredictorError(f"prediction inputs lack predictor column(s) {miss} used by "
-                                 "the model's formula")
-        return design.transform_rows({v: cols[v] for v in design.variables}, n_rows=n_rows)
-
-    def _lengths(self, derived: Mapping[str, NDArray[Any]], n: int) -> FloatArray:
-        """Predicted segment lengths (n, n_links), m."""
-        xl = self.length_design_.transform_rows({v: derived[v] for v in
-                                                 self.length_design_.variables}, n_rows=n)
-        return np.asarray(xl @ self.length_coef_, dtype=np.float64)
-
-    # ------------------------------------------------- the fused row kernel
-    def _predict_fused(self, derived: Mapping[str, NDArray[Any]],
-                       cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
-                       gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
-                       target: FloatArray, t: FloatArray,
-                       psis: Mapping[BSplineBasis, FloatArray], n_jobs: int,
-                       out: FloatArray | None = None,
-                       ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
-        """All rows by :func:`motionreg.kernels.program.predict_rows`.
-
-        The design rows, scalars and segment lengths are computed for the whole
-        table in numpy; the kernel does the rest one row at a time.
-        """
-        prog = self.program_
-        n, n_t = len(gidx), t.size
-        cache = self._cache["tables"]
-        if n_t not in cache:
-            if len(cache) > 4:
-                cache.clear()
-            cache[n_t] = curve_tables(prog, self.layout_, self.submodels_, self.local, psis)
-        tables = cache[n_t]
-        gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
-        q = tables.coef.shape[1]
-        if self.local is None and self.layout_.shared_design:
-            z = np.ascontiguousarray(self._design_rows(groups[0], derived))  # every row
-        else:
-            z = np.zeros((n, q))
-            for g, gk in enumerate(groups):
-                rows = np.flatnonzero(gidx == g) if len(groups) > 1 else slice(None)
-                sub = {k: v[rows] for k, v in derived.items()} if len(groups) > 1 else derived
-                zg = local_design(self.submodels_[gk], self.local, self._design_rows(gk, sub),
-                                  sub, self.centres_.get(gk), self.bandwidth_.get(gk, 0.0))[0]
-                z[rows, :zg.shape[1]] = zg
-        lengths = np.ascontiguousarray(self._lengths(derived, n))
-        used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
-        extra, given = given_extra(prog, self.layout_, cols, n, used)
-        rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]), lengths=lengths,
-                            anchor=np.ascontiguousarray(anchor),
-                            start=np.ascontiguousarray(start),
-                            target=np.ascontiguousarray(target), given=given, extra=extra,
-                            tau=trajectory.time_grid(t, n_t))
-        pos = np.empty((n, n_t, len(self.body_.markers), 3)) if out is None else out
-        odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
-        duration = np.empty(n)
-        n_clamped = np.zeros(n, dtype=np.int64)
-        args = (prog.tables, tables, rows_in, z)
-        workers = max(1, min(n // 64, (os.cpu_count() or 1) if n_jobs == -1 else n_jobs))
-        if workers <= 1:
-            bad = [kernels.run("program", "predict_rows", *args, 0, n, pos, odd0, duration,
-                               n_clamped)]
-        else:
-            from concurrent.futures import ThreadPoolExecutor
-
-            edges = np.linspace(0, n, workers + 1).astype(int)
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                def part(w: int) -> tuple[int, int]:
-                    res: tuple[int, int] = kernels.run(
-                        "program", "predict_rows", *args, int(edges[w]), int(edges[w + 1]),
-                        pos, odd0, duration, n_clamped)
-                    return res
-
-                futures = [pool.submit(part, w) for w in range(workers)]
-                bad = [f.result() for f in futures]
-        hit = [b for b in bad if b[0] >= 0]
-        if hit:
-            i, k = min(hit)
-            self._raise_unreachable(int(i), int(k), lengths, pos, 0)
-        return pos, duration, {"n_clamped": n_clamped}
-
-    # ------------------------------------------------- the chunked paths
-    def _predict_chunk(self, derived: Mapping[str, NDArray[Any]],
-                       cols: Mapping[str, NDArray[Any]], groups: Sequence[str],
-                       gidx: NDArray[np.intp], anchor: FloatArray, start: FloatArray,
-                       target: FloatArray, t: FloatArray,
-                       psis: Mapping[BSplineBasis, FloatArray], pos: FloatArray,
-                       duration: FloatArray, n_clamped: NDArray[np.int64], row0: int,
-                       compiled: bool, coefficients: CoefficientSource | None) -> None:
-        """One chunk: every curve in numpy, then the compiled program or the reference."""
-        n = len(gidx)
-        n_t = t.size
-        lay = self.layout_
-        cidx, sidx = lay.curve_index, lay.scalar_index
-        c_all = np.empty((n, len(cidx), n_t))
-        s_all = np.empty((n, len(sidx)))
-        rows_of: dict[str, NDArray[np.intp]] = {}
-        # the linear regression without local fits: one product per group with the
-        # coefficients times the basis (cached per frame count)
-        maps = self._curve_maps(n_t, psis) if (coefficients is None and self.local is None) \
-            else None
-        x_shared: FloatArray | None = None
-        for g in np.unique(gidx):
-            gk = groups[int(g)]
-            rows = np.flatnonzero(gidx == g)
-            rows_of[gk] = rows
-            whole = rows.size == n
-            sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
-            if maps is not None:
-                if lay.shared_design and x_shared is None:
-                    x_shared = self._design_rows(gk, derived)
-                x = (x_shared if whole else x_shared[rows]) if x_shared is not None else \
-                    self._design_rows(gk, sub_cols)
-                block = (x @ maps[gk]).reshape(rows.size, len(cidx), n_t)
-                if whole:
-                    c_all[:] = block
-                else:
-                    c_all[rows] = block
-                scal = x @ self.submodels_[gk][0].scalar_coef
-            else:
-                if coefficients is not None:
-                    coefs, scal = coefficients(gk, sub_cols)
-                else:
-                    coefs, scal = group_coefficients(
-                        self.submodels_[gk], self.local, self._design_rows(gk, sub_cols),
-                        sub_cols, self.centres_.get(gk), self.bandwidth_.get(gk, 0.0))
-                for (basis, sel_cols, slots) in lay.curve_blocks[gk]:
-                    block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
-                    if whole:
-                        c_all[:, slots] = block
-                    else:
-                        c_all[rows[:, None], slots[None, :]] = block
-            for x1, x2, r, c, s_ in lay.plane_slots.get(gk, ()):
-                # phi = atan2(x2, x1), r = hypot: the decoder's radial offset is x1 a1 + x2 a2
-                rs: Any = slice(None) if whole else rows
-                c_all[rs, c] = c_all[rs, x1]
-                c_all[rs, s_] = c_all[rs, x2]
-                c_all[rs, r] = np.hypot(c_all[rs, x1], c_all[rs, x2])
-            slots_s = lay.scalar_slots[gk]
-            if whole:
-                s_all[:, slots_s] = scal
-            else:
-                s_all[rows[:, None], slots_s[None, :]] = scal
-        lengths = self._lengths(derived, n)
-        duration[:] = np.exp(s_all[:, sidx["log_duration"]])
-        if compiled:
-            self._decode_compiled(groups, gidx, c_all, s_all, lengths, cols, anchor, start,
-                                  target, t, pos, n_clamped, row0)
-            return
-        length_of = {k: lengths[:, j] for j, k in enumerate(self.link_keys_)}
-        decode_steps(self.body_, self.chains_, lay, rows_of, Columns(c_all, cidx),
-                     Columns(s_all, sidx), length_of, cols, anchor, start, target, t, pos,
-                     n_clamped, row0)
-
-    def _curve_maps(self, n_t: int, psis: Mapping[BSplineBasis, FloatArray]
-                    ) -> dict[str, FloatArray]:
-        """Per group, coefficients times basis: (p, n_curve_slots * n_t), cached per n_t.
-
-        ``design_rows @ map`` gives every curve of the group on the time grid,
-        in the layout's curve slots (other groups' slots zero).
-        """
-        cache = self._cache["maps"]
-        if n_t not in cache:
-            n_slots = len(self.layout_.curve_index)
-            maps: dict[str, FloatArray] = {}
-            for gk, subs in self.submodels_.items():
-                coef = subs[0].reg.coef_
-                m3 = np.zeros((coef.shape[0], n_slots, n_t))
-                for (basis, sel_cols, slots) in self.layout_.curve_blocks[gk]:
-                    m3[:, slots] = coef[:, sel_cols] @ psis[basis]  # (p, K_b, n_t)
-                maps[gk] = np.ascontiguousarray(m3.reshape(coef.shape[0], -1))
-            if len(cache) > 4:
-                cache.clear()
-            cache[n_t] = maps
-        out: dict[str, FloatArray] = cache[n_t]
-        return out
-
-    def _decode_compiled(self, groups: Sequence[str], gidx: NDArray[np.intp],
-                         c_all: FloatArray, s_all: FloatArray, lengths: FloatArray,
-                         cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
-                         start: FloatArray, target: FloatArray, t: FloatArray,
-                         pos: FloatArray, n_clamped: NDArray[np.int64], row0: int) -> None:
-        """Decode a chunk from its curves by :func:`motionreg.kernels.program.decode_rows`."""
-        prog = self.program_
-        n = len(gidx)
-        gpos = {gk: j for j, gk in enumerate(prog.group_names)}
-        gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.int64)
-        used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
-        extra, given = given_extra(prog, self.layout_, cols, n, used)
-        if prog.stretch_slots.size:
-            c_all[:, prog.stretch_slots] = expit(c_all[:, prog.stretch_slots])
-        rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]),
-                            lengths=np.ascontiguousarray(lengths, dtype=np.float64),
-                            anchor=np.ascontiguousarray(anchor),
-                            start=np.ascontiguousarray(start),
-                            target=np.ascontiguousarray(target), given=given, extra=extra,
-                            tau=trajectory.time_grid(t, t.size))
-        out = pos if pos.flags.c_contiguous else np.empty_like(pos)
-        counts = np.zeros(n, dtype=np.int64)
-        bad_row, bad_op = kernels.run("program", "decode_rows", prog.tables, rows_in,
-                                      np.ascontiguousarray(c_all), np.ascontiguousarray(s_all),
-                                      out, counts)
-        if out is not pos:
-            pos[...] = out
-        n_clamped += counts
-        if bad_row >= 0:
-            self._raise_unreachable(int(bad_row), int(bad_op), lengths, pos, row0)
-
-    def _raise_unreachable(self, i: int, k: int, lengths: FloatArray, pos: FloatArray,
-                           row0: int) -> None:
-        """The reference's error for row ``i``, whose start or target a non-clamp chain
-        (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain."""
-        from ..codes import PROG_STEP
-
-        spec: ChainSpec = self.layout_.order[int(self.program_.tables.ops[k, PROG_STEP])].spec
-        midx = self.layout_.midx
-        lens = np.array([lengths[i, self.link_keys_.index(link_key(lk))]
-                         for lk in spec.links])[None, None, :]
-        check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
-                    pos[i:i + 1, :, midx[spec.markers[-1]]], lens, rows=np.array([row0 + i]))
-        raise AssertionError("the compiled program found a row out of reach that "
-                             "check_reach accepts")  # pragma: no cover
+            return predict_fused(self, rows, t, n_jobs, out)
+        return predict_chunked(self, rows, t, chunk_size=chunk_size, n_jobs=n_jobs, out=out,
+                               compiled=kern is not None, coefficients=coefficients)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -1127,43 +684,3 @@ def all_links(body: BodySpec) -> list[tuple[str, str]]:
         if frozenset((a.marker, a.to)) not in {frozenset(lk) for lk in links}:
             links.append((a.marker, a.to))
     return links
-
-
-def _input_table(rows: Any, values: Mapping[str, Any]) -> pd.DataFrame:
-    if rows is None:
-        rows = dict(values)
-    elif values:
-        raise PredictorError("give either a table of rows or keyword arguments, not both")
-    if isinstance(rows, pd.DataFrame):
-        table = rows.reset_index(drop=True).copy()
-    elif isinstance(rows, Mapping):
-        flat: dict[str, Any] = {}
-        for k, v in rows.items():
-            if k in ("start", "target", "anchor") and np.ndim(v) == 1 and len(v) == 3:
-                for a, x in zip(XYZ, v, strict=True):
-                    flat[f"{k}_{a}"] = float(x)
-            else:
-                flat[k] = v
-        table = pd.DataFrame([flat])
-    else:
-        table = pd.DataFrame(list(rows))
-    return table
-
-
-def _columns(table: pd.DataFrame, wanted: set[str]) -> dict[str, NDArray[Any]]:
-    """The ``wanted`` columns of ``table`` as arrays (the fast path of small predictions).
-
-    Columns come straight from pandas' column storage (about 10x quicker
-    than ``table[c].to_numpy()`` for a one-row table); extension arrays
-    (e.g. strings) are converted with ``np.asarray``, as ``to_numpy`` does.
-    """
-    out: dict[str, NDArray[Any]] = {}
-    get = getattr(table, "_get_column_array", None)  # pandas' own accessor; fallback below
-    if get is None or not table.columns.is_unique:
-        return {c: table[c].to_numpy() for c in table.columns if c in wanted}
-    for i, c in enumerate(table.columns):
-        if c in wanted:
-            arr = get(i)
-            out[c] = arr if isinstance(arr, np.ndarray) else np.asarray(arr)
-    return out
-

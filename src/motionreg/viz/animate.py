@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import FileFormatError, SpecError
 from ..io import atomic_path
 from ..motion import Motion
-from .viewer import PALETTE, check_labels, check_motions, check_links, check_targets, link_indices
+from .viewer import PALETTE, check_labels, check_links, check_motions, check_targets, link_indices
 
 __all__ = ["animate", "clock_times", "sample_motion"]
 

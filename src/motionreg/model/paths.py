@@ -1,0 +1,347 @@
+"""The prediction paths: a checked table of rows to positions, fused or in chunks.
+
+- :func:`predict_fused`: with the compiled backend and the regression's own
+  coefficients, one kernel call (per thread) does coefficients, curves and
+  decoding row by row (:func:`motionreg.kernels.program.predict_rows`);
+- :func:`predict_chunked`: chunks of rows get every curve in numpy (from the
+  regression, the local fits, or a :class:`~.estimator.CoefficientSource`),
+  then are decoded by the compiled program (:func:`decode_compiled`) or by the
+  numpy reference (:func:`motionreg.model.reference.decode_steps`).
+
+All give the same positions to rounding. :class:`PredictionCache` keeps what
+depends only on the number of frames (basis matrices, coefficient-times-basis
+maps, the fused kernel's tables).
+
+Examples
+--------
+>>> from motionreg.model.paths import PredictionCache
+>>> PredictionCache.__init__.__doc__.split(".")[0]
+'An empty cache for one fitted model'
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import kernels, trajectory
+from ..basis import BSplineBasis
+from ..body import ChainSpec
+from ..codes import PROG_STEP
+from ..errors import PredictorError
+from ..stretchpivot import expit
+from .encoding import link_key
+from .inputs import Rows
+from .local import group_coefficients, local_design
+from .program import CurveTables, RowInputs, curve_tables, given_extra
+from .reference import Columns, check_reach, decode_steps
+
+if TYPE_CHECKING:
+    from .estimator import CoefficientSource, MotionModel
+
+__all__ = ["Prediction", "PredictionCache", "decode_compiled", "design_rows", "predict_chunk",
+           "predict_chunked", "predict_fused", "predicted_lengths", "raise_unreachable"]
+
+FloatArray = NDArray[np.float64]
+#: positions (n, n_t, n_markers, 3) m, durations (n,) s, and ``{"n_clamped": (n,)}``
+Prediction = tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]
+
+
+class PredictionCache:
+    """What prediction reuses per number of frames, for one fitted model (bounded).
+
+    Parameters
+    ----------
+    model : MotionModel
+        Fitted; the cache reads its sub-models, layout, program and local model.
+    """
+
+    def __init__(self, model: MotionModel) -> None:
+        """An empty cache for one fitted model."""
+        self._model = model
+        self._psi: dict[int, dict[BSplineBasis, FloatArray]] = {}
+        self._maps: dict[int, dict[str, FloatArray]] = {}
+        self._tables: dict[int, CurveTables] = {}
+
+    def basis(self, n_t: int) -> dict[BSplineBasis, FloatArray]:
+        """Every basis of the model evaluated on ``n_t`` equally spaced times, (m_b, n_t)."""
+        if n_t not in self._psi:
+            t = np.linspace(0.0, 1.0, n_t)
+            mats: dict[BSplineBasis, FloatArray] = {}
+            for subs in self._model.submodels_.values():
+                for b in subs[0].reg.bases_:
+                    if b not in mats:
+                        mats[b] = np.ascontiguousarray(b.evaluate(t).T)  # (m, n_t)
+            if len(self._psi) > 16:
+                self._psi.clear()
+            self._psi[n_t] = mats
+        return self._psi[n_t]
+
+    def curve_maps(self, n_t: int) -> dict[str, FloatArray]:
+        """Per group, coefficients times basis: (p, n_curve_slots * n_t).
+
+        ``design_rows @ map`` gives every curve of the group on the time grid,
+        in the layout's curve slots (other groups' slots zero).
+        """
+        if n_t not in self._maps:
+            m = self._model
+            psis = self.basis(n_t)
+            n_slots = len(m.layout_.curve_index)
+            maps: dict[str, FloatArray] = {}
+            for gk, subs in m.submodels_.items():
+                coef = subs[0].reg.coef_
+                m3 = np.zeros((coef.shape[0], n_slots, n_t))
+                for (basis, sel_cols, slots) in m.layout_.curve_blocks[gk]:
+                    m3[:, slots] = coef[:, sel_cols] @ psis[basis]  # (p, K_b, n_t)
+                maps[gk] = np.ascontiguousarray(m3.reshape(coef.shape[0], -1))
+            if len(self._maps) > 4:
+                self._maps.clear()
+            self._maps[n_t] = maps
+        return self._maps[n_t]
+
+    def curve_tables(self, n_t: int) -> CurveTables:
+        """The fused kernel's coefficient, curve and basis tables for ``n_t`` frames."""
+        if n_t not in self._tables:
+            m = self._model
+            if len(self._tables) > 4:
+                self._tables.clear()
+            self._tables[n_t] = curve_tables(m.program_, m.layout_, m.submodels_, m.local,
+                                             self.basis(n_t))
+        return self._tables[n_t]
+
+
+def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size: int,
+                    n_jobs: int, out: FloatArray | None, compiled: bool,
+                    coefficients: CoefficientSource | None) -> Prediction:
+    """Every row by :func:`predict_chunk`, ``chunk_size`` rows at a time, on ``n_jobs`` threads."""
+    n = inp.n
+    n_t = t.size
+    pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
+    duration = np.empty(n)
+    n_clamped = np.zeros(n, dtype=np.int64)
+    step = max(1, chunk_size)
+
+    def run(starts: range) -> None:
+        for c0 in starts:
+            sl = slice(c0, min(n, c0 + step))
+            predict_chunk(model, inp, sl, t, pos[sl], duration[sl], n_clamped[sl], compiled,
+                          coefficients)
+
+    starts = range(0, n, step)
+    workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
+    if workers <= 1:
+        run(starts)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        model.prediction_cache_.curve_maps(n_t)  # fill the caches before threads share them
+        per = -(-len(starts) // workers)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run, starts[k * per:(k + 1) * per]) for k in range(workers)]
+            for f in futures:
+                f.result()  # re-raises a worker's error (e.g. an unreachable target)
+    return pos, duration, {"n_clamped": n_clamped}
+
+
+def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
+                  out: FloatArray | None = None) -> Prediction:
+    """All rows by :func:`motionreg.kernels.program.predict_rows`.
+
+    The design rows, scalars and segment lengths are computed for the whole
+    table in numpy; the kernel does the rest one row at a time.
+    """
+    prog = model.program_
+    n, n_t = inp.n, t.size
+    tables = model.prediction_cache_.curve_tables(n_t)
+    groups, gidx, derived = inp.groups, inp.gidx, inp.derived
+    gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
+    q = tables.coef.shape[1]
+    if model.local is None and model.layout_.shared_design:
+        z = np.ascontiguousarray(design_rows(model, groups[0], derived))  # every row
+    else:
+        z = np.zeros((n, q))
+        for g, gk in enumerate(groups):
+            sel: Any = np.flatnonzero(gidx == g) if len(groups) > 1 else slice(None)
+            sub = {k: v[sel] for k, v in derived.items()} if len(groups) > 1 else derived
+            zg = local_design(model.submodels_[gk], model.local, design_rows(model, gk, sub),
+                              sub, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))[0]
+            z[sel, :zg.shape[1]] = zg
+    lengths = np.ascontiguousarray(predicted_lengths(model, derived, n))
+    used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
+    extra, given = given_extra(prog, model.layout_, inp.cols, n, used)
+    rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]), lengths=lengths,
+                        anchor=np.ascontiguousarray(inp.anchor),
+                        start=np.ascontiguousarray(inp.start),
+                        target=np.ascontiguousarray(inp.target), given=given, extra=extra,
+                        tau=trajectory.time_grid(t, n_t))
+    pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
+    odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
+    duration = np.empty(n)
+    n_clamped = np.zeros(n, dtype=np.int64)
+    args = (prog.tables, tables, rows_in, z)
+    workers = max(1, min(n // 64, (os.cpu_count() or 1) if n_jobs == -1 else n_jobs))
+    if workers <= 1:
+        bad = [kernels.run("program", "predict_rows", *args, 0, n, pos, odd0, duration,
+                           n_clamped)]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        edges = np.linspace(0, n, workers + 1).astype(int)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            def part(w: int) -> tuple[int, int]:
+                res: tuple[int, int] = kernels.run(
+                    "program", "predict_rows", *args, int(edges[w]), int(edges[w + 1]),
+                    pos, odd0, duration, n_clamped)
+                return res
+
+            futures = [pool.submit(part, w) for w in range(workers)]
+            bad = [f.result() for f in futures]
+    hit = [b for b in bad if b[0] >= 0]
+    if hit:
+        i, k = min(hit)
+        raise_unreachable(model, int(i), int(k), lengths, pos, 0)
+    return pos, duration, {"n_clamped": n_clamped}
+
+
+def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: FloatArray,
+                  duration: FloatArray, n_clamped: NDArray[np.int64], compiled: bool,
+                  coefficients: CoefficientSource | None) -> None:
+    """One chunk: every curve in numpy, then the compiled program or the reference."""
+    derived = {k: v[sl] for k, v in inp.derived.items()}
+    cols = {k: v[sl] for k, v in inp.cols.items()}
+    groups, gidx = inp.groups, inp.gidx[sl]
+    anchor, start, target = inp.anchor[sl], inp.start[sl], inp.target[sl]
+    row0 = sl.start or 0
+    n = len(gidx)
+    n_t = t.size
+    psis = model.prediction_cache_.basis(n_t)
+    lay = model.layout_
+    cidx, sidx = lay.curve_index, lay.scalar_index
+    c_all = np.empty((n, len(cidx), n_t))
+    s_all = np.empty((n, len(sidx)))
+    rows_of: dict[str, NDArray[np.intp]] = {}
+    # the linear regression without local fits: one product per group with the
+    # coefficients times the basis (cached per frame count)
+    linear = coefficients is None and model.local is None
+    maps = model.prediction_cache_.curve_maps(n_t) if linear else None
+    x_shared: FloatArray | None = None
+    for g in np.unique(gidx):
+        gk = groups[int(g)]
+        rows = np.flatnonzero(gidx == g)
+        rows_of[gk] = rows
+        whole = rows.size == n
+        sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
+        if maps is not None:
+            if lay.shared_design and x_shared is None:
+                x_shared = design_rows(model, gk, derived)
+            x = (x_shared if whole else x_shared[rows]) if x_shared is not None else \
+                design_rows(model, gk, sub_cols)
+            block = (x @ maps[gk]).reshape(rows.size, len(cidx), n_t)
+            if whole:
+                c_all[:] = block
+            else:
+                c_all[rows] = block
+            scal = x @ model.submodels_[gk][0].scalar_coef
+        else:
+            if coefficients is not None:
+                coefs, scal = coefficients(gk, sub_cols)
+            else:
+                coefs, scal = group_coefficients(
+                    model.submodels_[gk], model.local, design_rows(model, gk, sub_cols),
+                    sub_cols, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))
+            for (basis, sel_cols, slots) in lay.curve_blocks[gk]:
+                block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
+                if whole:
+                    c_all[:, slots] = block
+                else:
+                    c_all[rows[:, None], slots[None, :]] = block
+        for x1, x2, r, c, s_ in lay.plane_slots.get(gk, ()):
+            # phi = atan2(x2, x1), r = hypot: the decoder's radial offset is x1 a1 + x2 a2
+            rs: Any = slice(None) if whole else rows
+            c_all[rs, c] = c_all[rs, x1]
+            c_all[rs, s_] = c_all[rs, x2]
+            c_all[rs, r] = np.hypot(c_all[rs, x1], c_all[rs, x2])
+        slots_s = lay.scalar_slots[gk]
+        if whole:
+            s_all[:, slots_s] = scal
+        else:
+            s_all[rows[:, None], slots_s[None, :]] = scal
+    lengths = predicted_lengths(model, derived, n)
+    duration[:] = np.exp(s_all[:, sidx["log_duration"]])
+    if compiled:
+        decode_compiled(model, groups, gidx, c_all, s_all, lengths, cols, anchor, start,
+                              target, t, pos, n_clamped, row0)
+        return
+    length_of = {k: lengths[:, j] for j, k in enumerate(model.link_keys_)}
+    decode_steps(model.body_, model.chains_, lay, rows_of, Columns(c_all, cidx),
+                 Columns(s_all, sidx), length_of, cols, anchor, start, target, t, pos,
+                 n_clamped, row0)
+
+
+def decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
+                     c_all: FloatArray, s_all: FloatArray, lengths: FloatArray,
+                     cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
+                     start: FloatArray, target: FloatArray, t: FloatArray,
+                     pos: FloatArray, n_clamped: NDArray[np.int64], row0: int) -> None:
+    """Decode a chunk from its curves by :func:`motionreg.kernels.program.decode_rows`."""
+    prog = model.program_
+    n = len(gidx)
+    gpos = {gk: j for j, gk in enumerate(prog.group_names)}
+    gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.int64)
+    used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
+    extra, given = given_extra(prog, model.layout_, cols, n, used)
+    if prog.stretch_slots.size:
+        c_all[:, prog.stretch_slots] = expit(c_all[:, prog.stretch_slots])
+    rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]),
+                        lengths=np.ascontiguousarray(lengths, dtype=np.float64),
+                        anchor=np.ascontiguousarray(anchor),
+                        start=np.ascontiguousarray(start),
+                        target=np.ascontiguousarray(target), given=given, extra=extra,
+                        tau=trajectory.time_grid(t, t.size))
+    out = pos if pos.flags.c_contiguous else np.empty_like(pos)
+    counts = np.zeros(n, dtype=np.int64)
+    bad_row, bad_op = kernels.run("program", "decode_rows", prog.tables, rows_in,
+                                  np.ascontiguousarray(c_all), np.ascontiguousarray(s_all),
+                                  out, counts)
+    if out is not pos:
+        pos[...] = out
+    n_clamped += counts
+    if bad_row >= 0:
+        raise_unreachable(model, int(bad_row), int(bad_op), lengths, pos, row0)
+
+
+def raise_unreachable(model: MotionModel, i: int, k: int, lengths: FloatArray, pos: FloatArray,
+                       row0: int) -> None:
+    """The reference's error for row ``i``, whose start or target a non-clamp chain
+    (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain."""
+    spec: ChainSpec = model.layout_.order[int(model.program_.tables.ops[k, PROG_STEP])].spec
+    midx = model.layout_.midx
+    lens = np.array([lengths[i, model.link_keys_.index(link_key(lk))]
+                     for lk in spec.links])[None, None, :]
+    check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
+                pos[i:i + 1, :, midx[spec.markers[-1]]], lens, rows=np.array([row0 + i]))
+    raise AssertionError("the compiled program found a row out of reach that "
+                         "check_reach accepts")  # pragma: no cover
+
+
+def design_rows(model: MotionModel, gk: str, cols: Mapping[str, NDArray[Any]]) -> FloatArray:
+    """Design matrix (n_rows, p) of group ``gk`` for the rows of ``cols``."""
+    design = model.submodels_[gk][0].reg.design_
+    n_rows = len(next(iter(cols.values())))
+    miss = [v for v in design.variables if v not in cols]
+    if miss:
+        raise PredictorError(f"prediction inputs lack predictor column(s) {miss} used by "
+                             "the model's formula")
+    return design.transform_rows({v: cols[v] for v in design.variables}, n_rows=n_rows)
+
+
+def predicted_lengths(model: MotionModel, derived: Mapping[str, NDArray[Any]],
+                      n: int) -> FloatArray:
+    """Predicted segment lengths (n, n_links), m."""
+    xl = model.length_design_.transform_rows({v: derived[v] for v in
+                                             model.length_design_.variables}, n_rows=n)
+    return np.asarray(xl @ model.length_coef_, dtype=np.float64)
