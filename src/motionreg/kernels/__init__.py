@@ -163,11 +163,17 @@ def ready(module: str, function: str) -> bool:
 
 
 def _compile_and_run(module: str, fn: Any, args: tuple[Any, ...]) -> Any:
-    print(f"motionreg: compiling the {module} decoder with numba (once after installation; "
-          "cached from then on) ...", end="", file=sys.stderr, flush=True)
+    print(f"motionreg: compiling the {module} decoder with numba (about a minute on 2 cores, "
+          "once after installation; cached from then on) ...", end="", file=sys.stderr,
+          flush=True)
     t0 = time.perf_counter()
-    out = fn(*args)
-    print(f" done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    ok = False
+    try:
+        out = fn(*args)
+        ok = True
+    finally:
+        print(f" {'done' if ok else 'failed'} in {time.perf_counter() - t0:.1f} s",
+              file=sys.stderr, flush=True)
     return out
 
 
