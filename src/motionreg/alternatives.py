@@ -73,7 +73,14 @@ def _body(body: str | os.PathLike[str] | BodySpec) -> BodySpec:
 # ------------------------------------------------------------------ oracle, mean shape
 def oracle_formula(dataset: MotionDataset, body: str | os.PathLike[str] | BodySpec) -> str:
     """``"C(subject) + C(target)"`` where a ``target`` column exists and is not a group
-    column, else ``"C(subject)"`` (UE-ADL: the (task, hand) groups are the targets)."""
+    column, else ``"C(subject)"`` (UE-ADL: the (task, hand) groups are the targets).
+
+    Examples
+    --------
+    >>> from motionreg.synth import make_box_lifts
+    >>> oracle_formula(make_box_lifts(1, 1, seed=0, progress=False), "box-lift-23")
+    'C(subject) + C(target)'
+    """
     b = _body(body)
     cols = dataset.table().columns
     if "target" in cols and "target" not in b.group_by:
@@ -88,6 +95,13 @@ def oracle_model(body: str | os.PathLike[str] | BodySpec, dataset: MotionDataset
     Only for fit-and-evaluate on the same data (new subjects have no indicator).
     Unpenalised (``shrinkage=0``) unless told otherwise: shrinking the
     indicators would no longer give the floor.
+
+    Examples
+    --------
+    >>> from motionreg.synth import make_box_lifts
+    >>> m = oracle_model("box-lift-23", make_box_lifts(1, 1, seed=0, progress=False))
+    >>> m.formula, m.shrinkage
+    ('C(subject) + C(target)', 0.0)
     """
     options.setdefault("shrinkage", 0.0)
     return MotionModel(body, formula=oracle_formula(dataset, body), **options)
@@ -98,6 +112,11 @@ def intercept_formula() -> str:
 
     The fallback ``"0 + I(stature_m ** 0)"`` has the same single column of
     ones (so the same fit); it needs a ``stature_m`` column.
+
+    Examples
+    --------
+    >>> intercept_formula() in ("1", "0 + I(stature_m ** 0)")
+    True
     """
     try:
         Design.from_formula("1", pd.DataFrame({"stature_m": [1.6, 1.8]}))
@@ -108,7 +127,13 @@ def intercept_formula() -> str:
 
 def mean_shape_model(body: str | os.PathLike[str] | BodySpec, **options: Any) -> MotionModel:
     """Intercept-only model (formula ``"1"``): the mean curves of the training motions,
-    decoded to each new motion's endpoints and predicted segment lengths."""
+    decoded to each new motion's endpoints and predicted segment lengths.
+
+    Examples
+    --------
+    >>> mean_shape_model("upper-limb").formula == intercept_formula()
+    True
+    """
     return MotionModel(body, formula=intercept_formula(), **options)
 
 
@@ -126,6 +151,22 @@ class NearestNeighbourModel(MotionModel):
     retargeted motion meets the endpoints and keeps rigid links exactly.
     Scalar responses the neighbour lacks (NaN) come from the regression.
     Local models and saving are not supported.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = NearestNeighbourModel("box-lift-23", formula="stature_m + target_z",
+    ...                               shrinkage=0.0, hand_curves="polar").fit(data, progress=False)
+    >>> table = model.inputs_from_dataset(data).iloc[:1]
+    >>> pos = model.predict_positions(table, n_frames=10)[0]
+    >>> int(model.last_neighbours_[0]) >= 0  # the nearest training motion of the row's group
+    True
+    >>> hand = model.body_.markers.index("RGRIP")  # retargeted onto the row's own ends
+    >>> bool(np.allclose(pos[0, -1, hand], table[["target_x", "target_y", "target_z"]]))
+    True
     """
 
     def fit(self, dataset: MotionDataset, *, progress: bool = True) -> NearestNeighbourModel:
@@ -372,6 +413,18 @@ class CartesianModel(_CurveModel):
     position. Prediction adds them to the given anchor. Nothing ties the
     markers to each other or to the given start and target: its link-length
     and endpoint violations are what the stretch pivot coordinates avoid.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = CartesianModel("box-lift-23", formula="stature_m + target_z",
+    ...                        shrinkage=0.0).fit(data, progress=False)
+    >>> pos = model.predict_positions(model.inputs_from_dataset(data).iloc[:2], n_frames=10)[0]
+    >>> pos.shape  # no constraint: links and ends only as close as the regression gets
+    (2, 10, 23, 3)
     """
 
     def _encode(self, p: FloatArray, a0: FloatArray) -> FloatArray:
@@ -396,6 +449,20 @@ class SegmentDirectionModel(_CurveModel):
     anchor with the predicted segment lengths: links are exact, but the end
     effector misses its start and target (the paper: about 25 cm).
     Markers the tree does not reach are not predicted (NaN).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = SegmentDirectionModel("box-lift-23", formula="stature_m + target_z",
+    ...                               shrinkage=0.0).fit(data, progress=False)
+    >>> table = model.inputs_from_dataset(data).iloc[:1]
+    >>> pos = model.predict_positions(table, n_frames=10)[0]
+    >>> lens = model.predicted_link_lengths(table)  # (rows, links): kept exactly by the FK
+    >>> lens.shape[0], bool(np.isfinite(pos).all())
+    (1, True)
     """
 
     def predicted_link_lengths(self, table: pd.DataFrame) -> FloatArray:
@@ -472,6 +539,12 @@ def minimum_jerk(start: FloatArray, target: FloatArray, t: FloatArray) -> FloatA
     Returns
     -------
     ndarray, shape (n, n_t, 3)
+
+    Examples
+    --------
+    >>> p = minimum_jerk(np.zeros((1, 3)), np.ones((1, 3)), np.array([0.0, 0.5, 1.0]))
+    >>> p[0, :, 0].tolist()  # 10 t^3 - 15 t^4 + 6 t^5: half way at t = 0.5
+    [0.0, 0.5, 1.0]
     """
     s = 10 * t**3 - 15 * t**4 + 6 * t**5
     return np.asarray(start[:, None, :] + (target - start)[:, None, :] * s[None, :, None],
@@ -479,7 +552,19 @@ def minimum_jerk(start: FloatArray, target: FloatArray, t: FloatArray) -> FloatA
 
 
 class MinimumJerkModel:
-    """The primary end effector on a straight minimum-jerk line; no other marker (NaN)."""
+    """The primary end effector on a straight minimum-jerk line; no other marker (NaN).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> m = MinimumJerkModel("upper-limb").fit(None)
+    >>> row = pd.DataFrame({"anchor_x": [0.0], "anchor_y": [0.0], "anchor_z": [0.0],
+    ...                     "start_x": [0.0], "start_y": [0.2], "start_z": [0.0],
+    ...                     "target_x": [0.0], "target_y": [0.6], "target_z": [0.0]})
+    >>> pos = m.predict_positions(row, n_frames=3)[0]
+    >>> pos[0, :, m.body_.markers.index(m.body_.primary), 1].round(3).tolist()
+    [0.2, 0.4, 0.6]
+    """
 
     def __init__(self, body: str | os.PathLike[str] | BodySpec = "box-lift-23") -> None:
         self.body = body

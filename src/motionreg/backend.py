@@ -48,14 +48,31 @@ _current: ContextVar[str] = ContextVar("motionreg_backend", default="auto")
 
 
 def check(backend: str) -> Backend:
-    """``backend`` if it names a backend, else a SpecError listing them."""
+    """``backend`` if it names a backend, else a SpecError listing them.
+
+    Examples
+    --------
+    >>> check("numpy")
+    'numpy'
+    >>> check("cuda")
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.SpecError: backend must be one of ['auto', 'numpy', 'numba'], got 'cuda'
+    """
     if backend not in BACKENDS:
         raise SpecError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     return backend  # type: ignore[return-value]
 
 
 def current() -> Backend:
-    """The backend of the current context (``"auto"`` unless :func:`use_backend` set one)."""
+    """The backend of the current context (``"auto"`` unless :func:`use_backend` set one).
+
+    Examples
+    --------
+    >>> with use_backend("numba"):
+    ...     current()
+    'numba'
+    """
     return check(_current.get())
 
 
@@ -106,6 +123,14 @@ def resolve(backend: str | None, *, module: str, function: str,
     ------
     SpecError
         An unknown backend, or ``"numba"`` where numba cannot be used.
+
+    Examples
+    --------
+    >>> resolve("numpy", module="chain", function="decode_chain") is None  # the reference
+    True
+    >>> with use_backend("numpy"):
+    ...     resolve(None, module="path", function="decode_paths", frames=10**9) is None
+    True
     """
     be = current() if backend is None else check(backend)
     if be == "numpy":

@@ -115,14 +115,26 @@ def numba_available() -> bool:
 
 
 def logit(q: ArrayLike) -> FloatArray:
-    """``log(q / (1 - q))``, elementwise; ``q`` in ``(0, 1)``."""
+    """``log(q / (1 - q))``, elementwise; ``q`` in ``(0, 1)``.
+
+    Examples
+    --------
+    >>> logit([0.5, 0.9]).round(4).tolist()
+    [0.0, 2.1972]
+    """
     q = np.asarray(q, dtype=np.float64)
     with np.errstate(divide="ignore"):
         return np.asarray(np.log(q) - np.log1p(-q), dtype=np.float64)
 
 
 def expit(x: ArrayLike) -> FloatArray:
-    """The logistic function ``1 / (1 + exp(-x))``, stable for any ``x``."""
+    """The logistic function ``1 / (1 + exp(-x))``, stable for any ``x``.
+
+    Examples
+    --------
+    >>> bool(np.allclose(expit(logit([0.1, 0.5, 0.9])), [0.1, 0.5, 0.9]))
+    True
+    """
     x = np.asarray(x, dtype=np.float64)
     z = np.exp(-np.abs(x))
     return np.asarray(np.where(x >= 0, 1.0 / (1.0 + z), z / (1.0 + z)), dtype=np.float64)
@@ -140,6 +152,14 @@ def reach_range(lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
     -------
     lo, hi : ndarray, shape (...)
         ``max(0, 2 max a - sum a)`` and ``sum a`` (m).
+
+    Examples
+    --------
+    >>> lo, hi = reach_range([0.3, 0.25, 0.1])  # upper arm, forearm, hand (m)
+    >>> round(float(lo), 3), round(float(hi), 3)  # the tip reaches from 0 to 0.65 m
+    (0.0, 0.65)
+    >>> [round(float(x), 3) for x in reach_range([0.5, 0.1])]  # a long link keeps the tip away
+    [0.4, 0.6]
     """
     a = np.asarray(lengths, dtype=np.float64)
     hi = a.sum(axis=-1)
@@ -293,6 +313,13 @@ def stretch_pivot_ranges(
     Returns
     -------
     s_min, s_max, d_min, d_max : ndarray, shape (...)
+
+    Examples
+    --------
+    >>> [float(x) for x in stretch_pivot_ranges(0.6, 0.6, 0.6)]  # s_min, s_max, d_min, d_max
+    [1.0, 2.0, -1.0, 1.0]
+    >>> [float(x) for x in stretch_pivot_ranges(0.6, 0.6, 1.2)]  # fully stretched: one posture
+    [2.0, 2.0, 0.0, 0.0]
     """
     arrs = np.broadcast_arrays(
         *(np.asarray(x, dtype=np.float64) for x in (m_p, m_d, lo_p, lo_d, m_pd))
@@ -354,6 +381,13 @@ class EncodeResult:
         True where an observed stretch value fell outside ``[eps, 1 - eps]``.
     n_clipped : int
         Number of clipped stretch values.
+
+    Examples
+    --------
+    >>> ch = Chain(["P", "M", "D"])
+    >>> res = ch.encode(np.array([[0.0, 0, 0], [0.3, 0.3, 0], [0.6, 0, 0]]), [0.3 * 2**0.5] * 2)
+    >>> res.params.shape, res.n_clipped  # a pivot node: its normal only
+    ((3,), 0)
     """
 
     params: FloatArray
@@ -374,6 +408,14 @@ class DecodeResult:
         range along the proximal-distal axis (``on_unreachable="clamp"``).
     n_clamped : int
         Number of clamped frames.
+
+    Examples
+    --------
+    >>> ch = Chain(["P", "M", "D"])
+    >>> res = ch.decode_full([0.0, 0.0, 1.0], [0, 0, 0], [2.0, 0, 0], [0.5, 0.5],
+    ...                      on_unreachable="clamp")  # the distal is 2 m away, the arm 1 m
+    >>> res.n_clamped, res.positions[-1].tolist()  # moved onto the reachable range
+    (1, [1.0, 0.0, 0.0])
     """
 
     positions: FloatArray

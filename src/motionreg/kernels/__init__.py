@@ -39,7 +39,13 @@ __all__ = ["Kernels", "as_rows", "cached", "error", "importable", "load", "loade
 
 
 class Kernels(NamedTuple):
-    """The compiled kernel modules (numba imported)."""
+    """The compiled kernel modules (numba imported).
+
+    Examples
+    --------
+    >>> Kernels._fields
+    ('chain', 'path', 'program')
+    """
 
     chain: ModuleType
     path: ModuleType
@@ -54,7 +60,13 @@ _compile_lock = threading.Lock()
 
 
 def importable() -> bool:
-    """Whether numba can be imported at all (without importing it)."""
+    """Whether numba can be imported at all (without importing it).
+
+    Examples
+    --------
+    >>> importable() == (load() is not None)
+    True
+    """
     return _error is None and importlib.util.find_spec("numba") is not None
 
 
@@ -66,6 +78,12 @@ def load() -> Kernels | None:
     Kernels or None
         The modules; None (and :func:`error` says why) when numba is missing
         or incompatible with this numpy.
+
+    Examples
+    --------
+    >>> k = load()
+    >>> k is None or k.chain.__name__ == "motionreg.kernels.chain"
+    True
     """
     global _loaded, _error
     if _loaded is None and _error is None:
@@ -79,12 +97,25 @@ def load() -> Kernels | None:
 
 
 def loaded() -> Kernels | None:
-    """The kernel modules if :func:`load` has imported them, else None (imports nothing)."""
+    """The kernel modules if :func:`load` has imported them, else None (imports nothing).
+
+    Examples
+    --------
+    >>> _ = load()
+    >>> loaded() is load()  # imported once; loaded() never imports
+    True
+    """
     return _loaded
 
 
 def error() -> str | None:
-    """Why :func:`load` returned None (None if it did not)."""
+    """Why :func:`load` returned None (None if it did not).
+
+    Examples
+    --------
+    >>> error() is None or isinstance(error(), str)  # why numba cannot be used, if it cannot
+    True
+    """
     return _error
 
 
@@ -112,6 +143,11 @@ def cached(module: str, function: str) -> bool:
     bool
         An index file ``<module>.<function>-*.nbi`` exists beside the module
         (or under ``NUMBA_CACHE_DIR``).
+
+    Examples
+    --------
+    >>> isinstance(cached("chain", "decode_chain"), bool)
+    True
     """
     key = (module, function)
     if key not in _on_disk:  # asked once per process (a glob of the cache directory)
@@ -134,6 +170,17 @@ def run(module: str, function: str, *args: Any) -> Any:
     -------
     object
         What the kernel returns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.stretchpivot import Chain
+    >>> ch = Chain(["P", "M", "D"])
+    >>> X, bad = run("chain", "decode_chain", np.array([[0.0, 0.0, 1.0]]), np.zeros((1, 3)),
+    ...              np.array([[1.0, 0.0, 0.0]]), np.array([[0.6, 0.6]]),
+    ...              np.zeros(1, dtype=np.int64), ch.node_table, 3, 1e-12, 1e-11)
+    >>> round(float(np.linalg.norm(X[0, 1] - X[0, 0])), 12), bool(bad[0])  # exact length
+    (0.6, False)
     """
     k = load()
     if k is None:  # pragma: no cover - callers check load() first

@@ -53,13 +53,25 @@ XYZ = ("x", "y", "z")
 
 
 def link_key(link: tuple[str, str]) -> str:
-    """The name of a link, its two markers sorted and joined by ``-``."""
+    """The name of a link, its two markers sorted and joined by ``-``.
+
+    Examples
+    --------
+    >>> link_key(("WJC", "EJC")) == link_key(("EJC", "WJC")) == "EJC-WJC"
+    True
+    """
     a, b = sorted(link)
     return f"{a}-{b}"
 
 
 def unit_rows(v: FloatArray) -> FloatArray:
-    """``v`` divided by its norm along the last axis (NaN where the norm is 0)."""
+    """``v`` divided by its norm along the last axis (NaN where the norm is 0).
+
+    Examples
+    --------
+    >>> unit_rows(np.array([[3.0, 0.0, 4.0]])).tolist()
+    [[0.6, 0.0, 0.8]]
+    """
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray(v / n, dtype=np.float64)
@@ -67,7 +79,19 @@ def unit_rows(v: FloatArray) -> FloatArray:
 
 def response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, Chain],
                     hand_curves: str = "polar") -> tuple[list[str], list[bool], list[str]]:
-    """Curve responses (with drop_ends flags) and scalar responses of one plan."""
+    """Curve responses (with drop_ends flags) and scalar responses of one plan.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> from motionreg.stretchpivot import Chain
+    >>> body = load_body("upper-limb")
+    >>> chains = {c.name: Chain(list(c.markers), list(c.pivots)) for c in body.chains}
+    >>> curves, drop, scalars = response_names(body, body.plan({"task": "forward", "hand": "R"}),
+    ...                                        chains, "plane")
+    >>> [c for c in curves if c.startswith("FTP")], scalars
+    (['FTP.v', 'FTP.x1', 'FTP.x2'], ['log_duration'])
+    """
     hand_names, hand_drop = HAND_CURVES[hand_curves]
     curves: list[str] = []
     drop: list[bool] = []
@@ -103,6 +127,17 @@ def response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, C
 
 
 def marker_index(body: BodySpec, dataset: MotionDataset) -> list[list[int]]:
+    """Per motion, the column of each of the body's markers; DatasetError naming a missing one.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(1, 1, seed=0, progress=False)
+    >>> idx = marker_index(load_body("box-lift-23"), data)
+    >>> len(idx), len(idx[0])  # per motion, the column of each body marker
+    (4, 23)
+    """
     out = []
     for i, m in enumerate(dataset.motions):
         missing = [b for b in body.markers if b not in m]
@@ -115,7 +150,18 @@ def marker_index(body: BodySpec, dataset: MotionDataset) -> list[list[int]]:
 
 def link_lengths(dataset: MotionDataset, idx: Sequence[Sequence[int]],
                   links: Sequence[tuple[str, str]]) -> FloatArray:
-    """Median length of every link in every motion, (n_motions, n_links); batched by frame count."""
+    """Median length of every link in every motion, (n_motions, n_links); batched by frame count.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> from motionreg.synth import make_box_lifts
+    >>> body = load_body("box-lift-23")
+    >>> data = make_box_lifts(1, 1, seed=0, progress=False)
+    >>> med = link_lengths(data, marker_index(body, data), body.links)
+    >>> med.shape == (4, len(body.links)), bool((med > 0).all())
+    (True, True)
+    """
     out = np.full((len(dataset), len(links)), np.nan)
     by_len: dict[int, list[int]] = {}
     for i, m in enumerate(dataset.motions):
@@ -152,6 +198,11 @@ class GroupData:
         Per motion, its normalised times (0 to 1).
     paths : list of ndarray
         Per motion, the observed primary end effector path (n_i, 3), m.
+
+    Examples
+    --------
+    >>> sorted(GroupData.__dataclass_fields__)
+    ['curves', 'key', 'paths', 'scalars', 't', 'table']
     """
 
     key: tuple[str, ...]
@@ -183,6 +234,18 @@ class TrainingSet:
     n_clipped : int
         Stretch values clipped when encoding.
     n_motions : int
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> ts = model.encode_training(data, progress=False)
+    >>> sorted(ts.groups), ts.nominal.shape[0]  # groups; one row of lengths per subject
+    (['reach_back', 'release_return', 'return_with_box', 'to_shelf'], 3)
     """
 
     body: BodySpec
@@ -198,6 +261,17 @@ class TrainingSet:
 
 @dataclass
 class EncodedDataset:
+    """Every motion of a dataset encoded (what :func:`encode_dataset` returns).
+
+    Per motion its curves and scalars by name and its normalised times; the
+    anchor's first position, the primary's start and end (n, 3) m; and the
+    number of stretch values clipped to ``[eps, 1 - eps]``.
+
+    Examples
+    --------
+    >>> "n_clipped" in EncodedDataset.__dataclass_fields__
+    True
+    """
     curves: list[dict[str, FloatArray]]
     scalars: list[dict[str, float]]
     t: list[FloatArray]
@@ -211,7 +285,26 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
                     idx: Sequence[Sequence[int]], links: Sequence[tuple[str, str]],
                     nominal: FloatArray, eps: float, *, progress: bool,
                     hand_curves: str = "polar") -> EncodedDataset:
-    """Encode every motion into named curves, batched by frame count (no loop over frames)."""
+    """Encode every motion into named curves, batched by frame count (no loop over frames).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.body import load_body
+    >>> from motionreg.stretchpivot import Chain
+    >>> from motionreg.synth import make_box_lifts
+    >>> body = load_body("box-lift-23")
+    >>> chains = {c.name: Chain(list(c.markers), list(c.pivots)) for c in body.chains}
+    >>> data = make_box_lifts(1, 1, seed=0, progress=False, noise_m=0.0, gap_fraction=0.0)
+    >>> idx = marker_index(body, data)
+    >>> lens = link_lengths(data, idx, body.links)
+    >>> enc = encode_dataset(body, chains, data, idx, body.links, lens, 1e-4, progress=False)
+    >>> c = enc.curves[0]
+    >>> sorted(k for k in c if k.startswith("RGRIP."))  # the paper's hand curves
+    ['RGRIP.cos', 'RGRIP.r', 'RGRIP.sin', 'RGRIP.v']
+    >>> float(abs(c["RGRIP.r"][[0, -1]]).max()) < 1e-12  # no radial offset at the ends
+    True
+    """
     n = len(dataset)
     table = dataset.table()
     group_cols = list(body.group_by)
@@ -252,7 +345,7 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
             elif s.kind in ("primary", "trajectory"):
                 mk = body.primary if s.kind == "primary" else s.spec.marker
                 path = p[:, :, midx[mk]]
-                c = traj_encode(path, tt, body)
+                c = _traj_encode(path, tt, body)
                 if hand_curves != "plane":
                     for j, k in enumerate(TRAJ_CURVES):
                         out[f"{mk}.{k}"] = c[:, j]
@@ -300,7 +393,7 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
     return EncodedDataset(curves, scalars, ts, anchor0, start, end, n_clipped)
 
 
-def traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:
+def _traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:
     """Trajectory curves (b, 4, nf); motions in a batch share the frame count."""
     if np.allclose(tt, tt[:1]):
         return np.asarray(trajectory.encode(path, t=tt[0], up=body.up, forward=body.forward))
@@ -310,6 +403,17 @@ def traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:
 
 def with_derived(table: pd.DataFrame, anchor0: FloatArray, start: FloatArray,
                   end: FloatArray) -> pd.DataFrame:
+    """``table`` with the derived predictors: start and target relative to the anchor, m,
+    and the reach distance ``|target - start|``, m.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> t = with_derived(pd.DataFrame({"subject": ["S1"]}), np.zeros((1, 3)),
+    ...                  np.array([[0.0, 0.3, 0.9]]), np.array([[0.0, 0.7, 1.2]]))
+    >>> t[["start_z", "target_z"]].to_numpy().tolist(), round(float(t["reach_distance"][0]), 3)
+    ([[0.9, 1.2]], 0.5)
+    """
     out = table.copy()
     for j, a in enumerate(XYZ):
         out[f"start_{a}"] = start[:, j] - anchor0[:, j]

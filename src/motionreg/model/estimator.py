@@ -98,6 +98,25 @@ class CoefficientSource(Protocol):
         In the layout of the group's fitted regression (``reg.coef_slices_``).
     scalars : ndarray, shape (n_rows, n_scalars)
         In the order of the group's ``scalar_names`` (log duration first).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> def doubled_duration(group, inputs):  # a CoefficientSource: the regression's own
+    ...     sm = model.submodels_[group][0]  # coefficients, log duration + log 2
+    ...     x = sm.reg.design_.transform_rows({v: inputs[v] for v in sm.reg.design_.variables})
+    ...     return x @ sm.reg.coef_, x @ sm.scalar_coef + np.log(2) * (np.arange(
+    ...         sm.scalar_coef.shape[1]) == 0)
+    >>> table = model.inputs_from_dataset(data).iloc[:1]
+    >>> d1 = model.predict_positions(table, n_frames=5)[1]
+    >>> d2 = model.predict_positions(table, n_frames=5, coefficients=doubled_duration)[1]
+    >>> round(float(d2[0] / d1[0]), 12)
+    2.0
     """
 
     def __call__(self, group: str, inputs: Mapping[str, NDArray[Any]]
@@ -678,7 +697,15 @@ class MotionModel:
 
 
 def all_links(body: BodySpec) -> list[tuple[str, str]]:
-    """Every link of ``body`` the model gives a length: its links and attachment links."""
+    """Every link of ``body`` the model gives a length: its links and attachment links.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> body = load_body("box-lift-23")
+    >>> len(all_links(body)) >= len(body.links)  # the links, and attachment links
+    True
+    """
     links = list(body.links)
     for a in body.attachments:
         if frozenset((a.marker, a.to)) not in {frozenset(lk) for lk in links}:

@@ -19,10 +19,11 @@ naming the file and the field.
 
 Examples
 --------
->>> from motionreg.model.fileformat import FORMAT_VERSION, READABLE_VERSIONS, check_name
+>>> from motionreg.model.fileformat import FORMAT_VERSION, READABLE_VERSIONS, NAME
 >>> FORMAT_VERSION, READABLE_VERSIONS
 (3, (1, 2, 3))
->>> check_name("RGRIP.x1", "curve")  # a valid name passes silently
+>>> bool(NAME.fullmatch("RGRIP.x1")), bool(NAME.fullmatch("__import__('os')"))
+(True, False)
 """
 
 from __future__ import annotations
@@ -51,8 +52,6 @@ __all__ = [
     "NAME",
     "READABLE_VERSIONS",
     "check_header",
-    "check_loaded",
-    "check_name",
     "digest",
     "load_model",
     "read_model_file",
@@ -133,6 +132,28 @@ def read_model_file(path: str | os.PathLike[str]
         ``MAX_INFLATE_RATIO`` times the file size, an unexpected member name
         or dtype, an undecodable or deeply nested header, a header that
         breaks the schema.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = model.save(Path(folder.name) / "lifts.model")
+    >>> header, arrays = read_model_file(path)
+    >>> header["format"], header["version"], arrays["length_coef"].dtype
+    ('motionreg-model', 3, dtype('float64'))
+    >>> _ = (Path(folder.name) / "not-a-model.model").write_text("{}")
+    >>> read_model_file(Path(folder.name) / "not-a-model.model")
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.ModelFileError: ...
+    >>> folder.cleanup()
     """
     p = Path(path)
     if p.is_dir():
@@ -277,7 +298,7 @@ def _kind(v: Any) -> str:
                                                                           type(v).__name__)
 
 
-def check_name(v: Any, where: str) -> None:
+def _check_name(v: Any, where: str) -> None:
     """A name (marker, column, curve, group value): see :data:`NAME`."""
     if type(v) is not str or not NAME.fullmatch(v):
         raise _Fail(where, f"expected a name (letters, digits, '_', '.', ':', '+', '-'; at "
@@ -406,7 +427,7 @@ def _level(v: Any, where: str) -> None:
     _text(256)(v, where)
 
 
-_name = check_name
+_name = _check_name
 
 
 def _pair(v: Any, where: str) -> None:
@@ -417,9 +438,9 @@ def _pair(v: Any, where: str) -> None:
     _bool(v[1], f"{where}[1]")
 
 
-_names = _list(check_name)
+_names = _list(_check_name)
 _vec3 = _list(_num(), length=3)
-_when = _map(check_name, _list(_text(256)))
+_when = _map(_check_name, _list(_text(256)))
 _BODY = _obj(
     {"name": _name, "markers": _names, "anchor": _name, "primary": _name},
     {"description": _text(4000), "anchor_motion": _one_of("fixed", "cartesian"),
@@ -529,6 +550,13 @@ def check_header(header: Any, path: str | os.PathLike[str] | None = None,
     ------
     ModelFileError
         The first violation, naming the field, what was expected and what was found.
+
+    Examples
+    --------
+    >>> check_header({"format": "motionreg-model", "version": 99})
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.ModelFileError: ... unknown model file version 99; this motionreg reads ...
     """
     if versions is None:
         versions = READABLE_VERSIONS
@@ -581,6 +609,25 @@ def save_model(model: Any, path: Path) -> Path:
     Returns
     -------
     Path
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = model.save(Path(folder.name) / "lifts.model")
+    >>> back = MotionModel.load(path)  # save_model / load_model under save and load
+    >>> table = model.inputs_from_dataset(data).iloc[:2]
+    >>> bool(np.array_equal(back.predict_positions(table, n_frames=10, backend="numpy")[0],
+    ...                     model.predict_positions(table, n_frames=10, backend="numpy")[0]))
+    True
+    >>> folder.cleanup()
     """
     from ..io import atomic_path
 
@@ -647,6 +694,23 @@ def load_model(path: Path, cls: type[Any]) -> Any:
     ModelFileError
         Not a motionreg model, an unknown version, a truncated file, an array
         whose checksum does not match (tampered), or inconsistent contents.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = model.save(Path(folder.name) / "lifts.model")
+    >>> m = load_model(path, MotionModel)
+    >>> m.groups_ == model.groups_, m.selection_["hand_curves"]["to_shelf"].chosen
+    (True, 'polar')
+    >>> folder.cleanup()
     """
     import dataclasses
 
@@ -717,7 +781,7 @@ def load_model(path: Path, cls: type[Any]) -> Any:
             if f"g{g['index']}_centres" in files:
                 model.centres_[gk] = files[f"g{g['index']}_centres"]
                 model.bandwidth_[gk] = float(g["bandwidth"])
-        check_loaded(model)
+        _check_loaded(model)
         model._compile()
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, ArithmeticError,
             MotionRegError) as exc:
@@ -726,7 +790,7 @@ def load_model(path: Path, cls: type[Any]) -> Any:
     return model
 
 
-def check_loaded(model: Any) -> None:
+def _check_loaded(model: Any) -> None:
     """Shapes and values of a loaded model agree with its header (the compiled kernels
     index these arrays without bounds checks). Raises ValueError on the first mismatch."""
     from .encoding import link_key

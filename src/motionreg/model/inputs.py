@@ -31,8 +31,7 @@ from ..errors import OutOfRangeWarning, PredictorError
 from .encoding import XYZ
 from .layout import Layout
 
-__all__ = ["Rows", "check_inputs", "check_names", "group_index", "input_table", "prepare",
-           "table_columns", "warn_out_of_range"]
+__all__ = ["Rows", "check_names", "input_table", "prepare"]
 
 FloatArray = NDArray[np.float64]
 
@@ -54,6 +53,22 @@ class Rows:
         The distinct group keys of the rows, sorted.
     gidx : ndarray of intp, shape (n,)
         Each row's index into ``groups``.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> table = model.inputs_from_dataset(data).iloc[:2]
+    >>> rows = prepare(table, body=model.body_, layout=model.layout_,
+    ...                bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
+    >>> rows.n, rows.anchor.shape, set(rows.groups) <= set(model.submodels_)
+    (2, (2, 3), True)
+    >>> [rows.groups[g] for g in rows.gidx] == table["phase"].tolist()
+    True
     """
 
     n: int
@@ -76,9 +91,24 @@ def prepare(table: pd.DataFrame, *, body: BodySpec, layout: Layout,
     PredictorError
         A missing column, a value that is not a finite number or is
         physically impossible, a group without a model.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> table = model.inputs_from_dataset(data).iloc[:1].assign(stature_m=160.0)
+    >>> prepare(table, body=model.body_, layout=model.layout_,
+    ...         bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.PredictorError: row 1: stature_m = 160 is physically impossible; ...
     """
     n = len(table)
-    cols = check_inputs(table_columns(table, layout.input_columns), layout, bounds)
+    cols = _check_inputs(_table_columns(table, layout.input_columns), layout, bounds)
     need = ["anchor_x", "anchor_y", "anchor_z", "start_x", "start_y", "start_z",
             "target_x", "target_y", "target_z"]
     missing = [c for c in need if c not in cols]
@@ -95,12 +125,12 @@ def prepare(table: pd.DataFrame, *, body: BodySpec, layout: Layout,
         derived[f"start_{a}"] = start[:, j] - anchor[:, j]
         derived[f"target_{a}"] = target[:, j] - anchor[:, j]
     derived["reach_distance"] = np.linalg.norm(target - start, axis=1)
-    warn_out_of_range(ranges, derived)
-    groups, gidx = group_index(cols, n, body, layout)
+    _warn_out_of_range(ranges, derived)
+    groups, gidx = _group_index(cols, n, body, layout)
     return Rows(n, cols, derived, anchor, start, target, groups, gidx)
 
 
-def check_inputs(cols: Mapping[str, NDArray[Any]], layout: Layout,
+def _check_inputs(cols: Mapping[str, NDArray[Any]], layout: Layout,
                  bounds: Mapping[str, PredictorBounds]) -> dict[str, NDArray[Any]]:
     """Numeric inputs as float arrays, finite and within the body's bounds.
 
@@ -169,7 +199,22 @@ def check_inputs(cols: Mapping[str, NDArray[Any]], layout: Layout,
 
 
 def check_names(names: Sequence[str], layout: Layout) -> None:
-    """Unknown input names are errors listing the known ones."""
+    """Unknown input names are errors listing the known ones.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> check_names(["stature_m", "target"], model.layout_)  # known: passes
+    >>> check_names(["statue_m"], model.layout_)
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.PredictorError: unknown prediction input(s) ['statue_m']; ...
+    """
     known = layout.input_columns | {"start", "target", "anchor"}
     unknown = sorted(str(k) for k in names if k not in known)
     if unknown:
@@ -178,7 +223,7 @@ def check_names(names: Sequence[str], layout: Layout) -> None:
 
 
 
-def warn_out_of_range(ranges: Mapping[str, tuple[float, float]],
+def _warn_out_of_range(ranges: Mapping[str, tuple[float, float]],
                       cols: Mapping[str, NDArray[Any]]) -> None:
     """An OutOfRangeWarning for each predictor outside its training range (by 2%)."""
     for v, (lo, hi) in ranges.items():
@@ -196,7 +241,7 @@ def warn_out_of_range(ranges: Mapping[str, tuple[float, float]],
 
 
 
-def group_index(cols: Mapping[str, NDArray[Any]], n: int, body: BodySpec, layout: Layout
+def _group_index(cols: Mapping[str, NDArray[Any]], n: int, body: BodySpec, layout: Layout
                 ) -> tuple[list[str], NDArray[np.intp]]:
     """The distinct group keys of the rows (sorted) and each row's index into them.
 
@@ -259,7 +304,13 @@ def group_index(cols: Mapping[str, NDArray[Any]], n: int, body: BodySpec, layout
 
 
 def input_table(rows: Any, values: Mapping[str, Any]) -> pd.DataFrame:
-    """The rows of :meth:`MotionModel.predict` as a table (``start=(x, y, z)`` spread)."""
+    """The rows of :meth:`MotionModel.predict` as a table (``start=(x, y, z)`` spread).
+
+    Examples
+    --------
+    >>> input_table([{"a": 1}, {"a": 2}], {})["a"].tolist()
+    [1, 2]
+    """
     if rows is None:
         rows = dict(values)
     elif values:
@@ -281,7 +332,7 @@ def input_table(rows: Any, values: Mapping[str, Any]) -> pd.DataFrame:
 
 
 
-def table_columns(table: pd.DataFrame, wanted: set[str]) -> dict[str, NDArray[Any]]:
+def _table_columns(table: pd.DataFrame, wanted: set[str]) -> dict[str, NDArray[Any]]:
     """The ``wanted`` columns of ``table`` as arrays (the fast path of small predictions).
 
     Columns come straight from pandas' column storage (about 10x quicker

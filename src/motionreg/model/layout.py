@@ -38,7 +38,15 @@ __all__ = ["Layout", "build_layout", "global_order", "step_id"]
 
 
 def step_id(s: Step) -> tuple[str, str]:
-    """A decode step's identity across groups: its kind and its chain or marker."""
+    """A decode step's identity across groups: its kind and its chain or marker.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> plan = load_body("upper-limb").plan({"task": "forward", "hand": "R"})
+    >>> [step_id(s) for s in plan]
+    [('anchor', ''), ('primary', ''), ('chain', 'arm')]
+    """
     if s.kind in ("anchor", "primary"):
         return (s.kind, "")
     spec = s.spec
@@ -46,7 +54,17 @@ def step_id(s: Step) -> tuple[str, str]:
 
 
 def global_order(plans: Mapping[str, list[Step]]) -> list[Step]:
-    """Steps of all plans in one order that respects every plan's dependencies."""
+    """Steps of all plans in one order that respects every plan's dependencies.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> body = load_body("box-lift-23")
+    >>> plans = {p: body.plan({"phase": p}) for p in ("to_shelf", "reach_back")}
+    >>> order = global_order(plans)
+    >>> [step_id(s)[0] for s in order][:2]
+    ['anchor', 'primary']
+    """
     level: dict[tuple[str, str], int] = {}
     first: dict[tuple[str, str], tuple[int, Step]] = {}
     counter = 0
@@ -88,6 +106,18 @@ class Layout:
         Inputs read as numbers (finite, within the body's bounds).
     optional_inputs : set of str
         Inputs that may be NaN in a row (secondary ends, box widths).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> lay = model.layout_
+    >>> sorted(lay.plans) == sorted(model.submodels_), "stature_m" in lay.input_columns
+    (True, True)
     """
 
     plans: dict[str, list[Step]]
@@ -107,7 +137,21 @@ class Layout:
 def build_layout(body: BodySpec, groups: list[tuple[str, ...]],
                  submodels: Mapping[str, list[SubModel]], length_design: Design,
                  local: Partition | KernelLocal | None) -> Layout:
-    """Lay out a fitted model (its body, groups, sub-models, length design, local model)."""
+    """Lay out a fitted model (its body, groups, sub-models, length design, local model).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> lay = build_layout(model.body_, model.groups_, model.submodels_, model.length_design_,
+    ...                    None)
+    >>> lay.curve_index == model.layout_.curve_index
+    True
+    """
     plans = {("|".join(g)): body.plan(dict(zip(body.group_by, g, strict=True)))
              for g in groups}
     curve_blocks: dict[str, list[tuple[BSplineBasis, NDArray[np.intp], NDArray[np.intp]]]] = {}

@@ -11,12 +11,9 @@ compiled program takes.
 Examples
 --------
 >>> import numpy as np
->>> from motionreg.model.local import Partition, kernel_weights
+>>> from motionreg.model.local import Partition
 >>> Partition("target_z", (0.5, 1.2)).regions(np.array([0.1, 0.7, 1.5])).tolist()
 [0, 1, 2]
->>> w = kernel_weights(np.zeros((1, 2)), np.array([[0.0, 0.0], [1.0, 0.0]]), 1.0)
->>> float(w.sum()), bool(w[0, 0] > w[0, 1])
-(1.0, True)
 """
 
 from __future__ import annotations
@@ -35,7 +32,7 @@ from ..regression import FunctionalRegression, fit_huber, fit_least_squares, rid
 from .selection import ShrinkageSelection, select_shrinkage
 
 __all__ = ["FitSettings", "GroupFit", "KernelLocal", "Partition", "SubModel", "fit_group",
-           "group_coefficients", "kernel_weights", "kmeans", "local_design", "local_from_dict"]
+           "group_coefficients", "local_design", "local_from_dict"]
 
 FloatArray = NDArray[np.float64]
 
@@ -121,7 +118,7 @@ def local_from_dict(d: Mapping[str, Any] | None) -> Partition | KernelLocal | No
                          "or 'kernel'")
 
 
-def kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatArray:
+def _kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatArray:
     """Normalised Gaussian weights of every point at every centre, shape (n, C)."""
     d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
     logw = -d2 / (2.0 * h * h)
@@ -130,7 +127,7 @@ def kernel_weights(points: FloatArray, centres: FloatArray, h: float) -> FloatAr
     return np.asarray(w / w.sum(axis=1, keepdims=True), dtype=np.float64)
 
 
-def kmeans(points: FloatArray, k: int, seed: int) -> FloatArray:
+def _kmeans(points: FloatArray, k: int, seed: int) -> FloatArray:
     """``k`` centres of ``points`` (n, d) by k-means++ (scipy), shape (k, d)."""
     from scipy.cluster.vq import kmeans2
 
@@ -142,7 +139,13 @@ def kmeans(points: FloatArray, k: int, seed: int) -> FloatArray:
 
 @dataclass(frozen=True)
 class FitSettings:
-    """The options of a fit that every sub-model shares (see :class:`MotionModel`)."""
+    """The options of a fit that every sub-model shares (see :class:`MotionModel`).
+
+    Examples
+    --------
+    >>> FitSettings("stature_m", 8, "huber", "column", "cv").n_basis
+    8
+    """
 
     formula: str
     n_basis: int
@@ -163,6 +166,18 @@ class SubModel:
     scalar_coef : ndarray, shape (p, n_scalars)
         Coefficients of the scalar responses (NaN: too few observations).
     n_motions : int
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> sm = model.submodels_["to_shelf"][0]
+    >>> sm.reg.coef_.shape[0], sm.scalar_names[0]  # intercept, stature, target_z; log duration
+    (3, 'log_duration')
     """
 
     curve_names: list[str]
@@ -174,7 +189,13 @@ class SubModel:
 
 @dataclass
 class GroupFit:
-    """What :func:`fit_group` returns: the sub-models, kernel centres and selections."""
+    """What :func:`fit_group` returns: the sub-models, kernel centres and selections.
+
+    Examples
+    --------
+    >>> GroupFit([]).centres is None
+    True
+    """
 
     submodels: list[SubModel]
     centres: FloatArray | None = None
@@ -182,7 +203,7 @@ class GroupFit:
     shrinkage: list[ShrinkageSelection] = field(default_factory=list)
 
 
-def fit_submodel(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: list[str],
+def _fit_submodel(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: list[str],
                  curves: list[FloatArray], ts: list[FloatArray], scal: FloatArray,
                  weights: FloatArray | None, where: str, settings: FitSettings
                  ) -> tuple[SubModel, ShrinkageSelection]:
@@ -250,10 +271,25 @@ def fit_group(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: li
     ------
     InsufficientDataError
         A region without motions, or a kernel centre with too few effective motions.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> tab = pd.DataFrame({"subject": np.repeat(["a", "b", "c", "d"], 6),
+    ...                     "x": rng.normal(size=24)})
+    >>> curves = [np.vstack([np.sin(np.pi * np.linspace(0, 1, 20)) * (1 + 0.3 * x)])
+    ...           for x in tab["x"]]
+    >>> ts = [np.linspace(0, 1, 20)] * 24
+    >>> settings = FitSettings("x", 6, None, "column", 0.0)
+    >>> gf = fit_group(tab, ["y"], [False], [], curves, ts, np.zeros((24, 0)), "g",
+    ...                Partition("x", (0.0,)), settings)
+    >>> len(gf.submodels), [s.where for s in gf.shrinkage]
+    (2, ['group g, region 0', 'group g, region 1'])
     """
     where = f"group {gk or '(all)'}"
     if local is None:
-        sm, sel = fit_submodel(tab, names, drop, scalars, curves, ts, scal, None, where, settings)
+        sm, sel = _fit_submodel(tab, names, drop, scalars, curves, ts, scal, None, where, settings)
         return GroupFit([sm], shrinkage=[sel])
     out = GroupFit([])
     if isinstance(local, Partition):
@@ -266,7 +302,7 @@ def fit_group(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: li
             if rows.size == 0:
                 raise InsufficientDataError(f"{where}: region {k} of {local.column} (edges "
                                             f"{list(local.edges)}) has no motions")
-            sm, sel = fit_submodel(tab.iloc[rows].reset_index(drop=True), names, drop, scalars,
+            sm, sel = _fit_submodel(tab.iloc[rows].reset_index(drop=True), names, drop, scalars,
                                    [curves[i] for i in rows], [ts[i] for i in rows], scal[rows],
                                    None, f"{where}, region {k}", settings)
             out.submodels.append(sm)
@@ -278,7 +314,7 @@ def fit_group(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: li
             raise PredictorError(f"kernel column {c!r} is not a predictor; columns: "
                                  f"{list(tab.columns)}")
     pts = tab[list(local.columns)].to_numpy(dtype=float)
-    centres = kmeans(pts, min(local.n_centres, len(np.unique(pts, axis=0))), local.seed)
+    centres = _kmeans(pts, min(local.n_centres, len(np.unique(pts, axis=0))), local.seed)
     if local.bandwidth is not None:
         h = float(local.bandwidth)
     elif len(centres) > 1:
@@ -299,7 +335,7 @@ def fit_group(tab: pd.DataFrame, names: list[str], drop: list[bool], scalars: li
                 f"predictors (bandwidth {h:.3g}); use fewer centres, a wider bandwidth "
                 "or a smaller formula")
         try:
-            sm, sel = fit_submodel(tab, names, drop, scalars, curves, ts, scal, wc,
+            sm, sel = _fit_submodel(tab, names, drop, scalars, curves, ts, scal, wc,
                                    f"{where}, kernel centre {ci}", settings)
         except (InsufficientDataError, ValueError) as exc:
             raise InsufficientDataError(
@@ -319,6 +355,23 @@ def group_coefficients(subs: list[SubModel], local: Partition | KernelLocal | No
 
     ``x`` (n, p) is the group's design matrix of the rows, ``cols`` their
     input columns (a partition's column, the kernel columns).
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> tab = pd.DataFrame({"subject": np.repeat(["a", "b", "c", "d"], 6),
+    ...                     "x": rng.normal(size=24)})
+    >>> curves = [np.vstack([np.sin(np.pi * np.linspace(0, 1, 20)) * (1 + 0.3 * x)])
+    ...           for x in tab["x"]]
+    >>> ts = [np.linspace(0, 1, 20)] * 24
+    >>> settings = FitSettings("x", 6, None, "column", 0.0)
+    >>> gf = fit_group(tab, ["y"], [False], [], curves, ts, np.zeros((24, 0)), "g", None,
+    ...                settings)
+    >>> x = gf.submodels[0].reg.design_.transform(tab)
+    >>> coefs, scal = group_coefficients(gf.submodels, None, x, {}, None, 0.0)
+    >>> bool(np.allclose(coefs, x @ gf.submodels[0].reg.coef_)), scal.shape
+    (True, (24, 0))
     """
     if local is None:
         return x @ subs[0].reg.coef_, x @ subs[0].scalar_coef
@@ -334,7 +387,7 @@ def group_coefficients(subs: list[SubModel], local: Partition | KernelLocal | No
         return coefs, scal
     assert centres is not None
     pts = np.stack([np.asarray(cols[c], dtype=float) for c in local.columns], -1)
-    w = kernel_weights(pts, centres, bandwidth)  # (n, C)
+    w = _kernel_weights(pts, centres, bandwidth)  # (n, C)
     coefs = np.zeros((x.shape[0], subs[0].reg.coef_.shape[1]))
     scal = np.zeros((x.shape[0], subs[0].scalar_coef.shape[1]))
     for c, sm in enumerate(subs):
@@ -351,6 +404,27 @@ def local_design(subs: list[SubModel], local: Partition | KernelLocal | None, x:
     ``z @ vstack(coefficients of the sub-models)`` equals the coefficients of
     :func:`group_coefficients` (global: ``z = x``; a partition: ``x`` in
     its region's block; kernel-local: ``w_c x`` in block ``c``).
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> tab = pd.DataFrame({"subject": np.repeat(["a", "b", "c", "d"], 6),
+    ...                     "x": rng.normal(size=24)})
+    >>> curves = [np.vstack([np.sin(np.pi * np.linspace(0, 1, 20)) * (1 + 0.3 * x)])
+    ...           for x in tab["x"]]
+    >>> ts = [np.linspace(0, 1, 20)] * 24
+    >>> settings = FitSettings("x", 6, None, "column", 0.0)
+    >>> local = Partition("x", (0.0,))
+    >>> gf = fit_group(tab, ["y"], [False], [], curves, ts, np.zeros((24, 0)), "g", local,
+    ...                settings)
+    >>> x = gf.submodels[0].reg.design_.transform(tab)
+    >>> cols = {"x": tab["x"].to_numpy()}
+    >>> z, _ = local_design(gf.submodels, local, x, cols, None, 0.0)
+    >>> stacked = np.vstack([s.reg.coef_ for s in gf.submodels])
+    >>> c, _ = group_coefficients(gf.submodels, local, x, cols, None, 0.0)
+    >>> bool(np.allclose(z @ stacked, c))  # the same coefficients, as one product
+    True
     """
     if local is None:
         return x, x @ subs[0].scalar_coef
@@ -367,7 +441,7 @@ def local_design(subs: list[SubModel], local: Partition | KernelLocal | None, x:
         return z, scal
     assert centres is not None
     pts = np.stack([np.asarray(cols[c], dtype=float) for c in local.columns], -1)
-    w = kernel_weights(pts, centres, bandwidth)  # (n, C)
+    w = _kernel_weights(pts, centres, bandwidth)  # (n, C)
     scal[:] = 0.0
     for c, sm in enumerate(subs):
         z[:, c * p:(c + 1) * p] = w[:, c:c + 1] * x

@@ -5,7 +5,7 @@
   decoding row by row (:func:`motionreg.kernels.program.predict_rows`);
 - :func:`predict_chunked`: chunks of rows get every curve in numpy (from the
   regression, the local fits, or a :class:`~.estimator.CoefficientSource`),
-  then are decoded by the compiled program (:func:`decode_compiled`) or by the
+  then are decoded by the compiled program (:func:`_decode_compiled`) or by the
   numpy reference (:func:`motionreg.model.reference.decode_steps`).
 
 All give the same positions to rounding. :class:`PredictionCache` keeps what
@@ -43,8 +43,7 @@ from .reference import Columns, check_reach, decode_steps
 if TYPE_CHECKING:
     from .estimator import CoefficientSource, MotionModel
 
-__all__ = ["Prediction", "PredictionCache", "decode_compiled", "design_rows", "predict_chunk",
-           "predict_chunked", "predict_fused", "predicted_lengths", "raise_unreachable"]
+__all__ = ["Prediction", "PredictionCache", "predict_chunked", "predict_fused"]
 
 FloatArray = NDArray[np.float64]
 #: positions (n, n_t, n_markers, 3) m, durations (n,) s, and ``{"n_clamped": (n,)}``
@@ -58,6 +57,21 @@ class PredictionCache:
     ----------
     model : MotionModel
         Fitted; the cache reads its sub-models, layout, program and local model.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> cache = model.prediction_cache_
+    >>> cache.basis(20) is cache.basis(20)  # computed once per number of frames
+    True
+    >>> maps = cache.curve_maps(20)
+    >>> sorted(maps) == sorted(model.submodels_)
+    True
     """
 
     def __init__(self, model: MotionModel) -> None:
@@ -84,7 +98,7 @@ class PredictionCache:
     def curve_maps(self, n_t: int) -> dict[str, FloatArray]:
         """Per group, coefficients times basis: (p, n_curve_slots * n_t).
 
-        ``design_rows @ map`` gives every curve of the group on the time grid,
+        ``_design_rows @ map`` gives every curve of the group on the time grid,
         in the layout's curve slots (other groups' slots zero).
         """
         if n_t not in self._maps:
@@ -117,7 +131,27 @@ class PredictionCache:
 def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size: int,
                     n_jobs: int, out: FloatArray | None, compiled: bool,
                     coefficients: CoefficientSource | None) -> Prediction:
-    """Every row by :func:`predict_chunk`, ``chunk_size`` rows at a time, on ``n_jobs`` threads."""
+    """Every row by :func:`_predict_chunk`, ``chunk_size`` rows at a time, on ``n_jobs`` threads.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> from motionreg.model.inputs import prepare
+    >>> table = model.inputs_from_dataset(data).iloc[:3]
+    >>> rows = prepare(table, body=model.body_, layout=model.layout_,
+    ...                bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
+    >>> t = np.linspace(0.0, 1.0, 20)
+    >>> pos, dur, info = predict_chunked(model, rows, t, chunk_size=2, n_jobs=1, out=None,
+    ...                                  compiled=False, coefficients=None)
+    >>> ref = model.predict_positions(table, n_frames=20, backend="numpy")[0]
+    >>> pos.shape, bool(np.allclose(pos, ref, rtol=0, atol=1e-12))  # chunks of 2 rows
+    ((3, 20, 23, 3), True)
+    """
     n = inp.n
     n_t = t.size
     pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
@@ -128,7 +162,7 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
     def run(starts: range) -> None:
         for c0 in starts:
             sl = slice(c0, min(n, c0 + step))
-            predict_chunk(model, inp, sl, t, pos[sl], duration[sl], n_clamped[sl], compiled,
+            _predict_chunk(model, inp, sl, t, pos[sl], duration[sl], n_clamped[sl], compiled,
                           coefficients)
 
     starts = range(0, n, step)
@@ -153,6 +187,24 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
 
     The design rows, scalars and segment lengths are computed for the whole
     table in numpy; the kernel does the rest one row at a time.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> from motionreg.model.inputs import prepare
+    >>> table = model.inputs_from_dataset(data).iloc[:3]
+    >>> rows = prepare(table, body=model.body_, layout=model.layout_,
+    ...                bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
+    >>> t = np.linspace(0.0, 1.0, 20)
+    >>> pos, dur, info = predict_fused(model, rows, t, n_jobs=1)  # compiles on first use
+    >>> ref = model.predict_positions(table, n_frames=20, backend="numpy")[0]
+    >>> bool(np.allclose(pos, ref, rtol=0, atol=1e-12))  # the numpy reference, to rounding
+    True
     """
     prog = model.program_
     n, n_t = inp.n, t.size
@@ -161,16 +213,16 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
     gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
     q = tables.coef.shape[1]
     if model.local is None and model.layout_.shared_design:
-        z = np.ascontiguousarray(design_rows(model, groups[0], derived))  # every row
+        z = np.ascontiguousarray(_design_rows(model, groups[0], derived))  # every row
     else:
         z = np.zeros((n, q))
         for g, gk in enumerate(groups):
             sel: Any = np.flatnonzero(gidx == g) if len(groups) > 1 else slice(None)
             sub = {k: v[sel] for k, v in derived.items()} if len(groups) > 1 else derived
-            zg = local_design(model.submodels_[gk], model.local, design_rows(model, gk, sub),
+            zg = local_design(model.submodels_[gk], model.local, _design_rows(model, gk, sub),
                               sub, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))[0]
             z[sel, :zg.shape[1]] = zg
-    lengths = np.ascontiguousarray(predicted_lengths(model, derived, n))
+    lengths = np.ascontiguousarray(_predicted_lengths(model, derived, n))
     used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
     extra, given = given_extra(prog, model.layout_, inp.cols, n, used)
     rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]), lengths=lengths,
@@ -203,11 +255,11 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
     hit = [b for b in bad if b[0] >= 0]
     if hit:
         i, k = min(hit)
-        raise_unreachable(model, int(i), int(k), lengths, pos, 0)
+        _raise_unreachable(model, int(i), int(k), lengths, pos, 0)
     return pos, duration, {"n_clamped": n_clamped}
 
 
-def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: FloatArray,
+def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: FloatArray,
                   duration: FloatArray, n_clamped: NDArray[np.int64], compiled: bool,
                   coefficients: CoefficientSource | None) -> None:
     """One chunk: every curve in numpy, then the compiled program or the reference."""
@@ -237,9 +289,9 @@ def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: 
         sub_cols = derived if whole else {k: v[rows] for k, v in derived.items()}
         if maps is not None:
             if lay.shared_design and x_shared is None:
-                x_shared = design_rows(model, gk, derived)
+                x_shared = _design_rows(model, gk, derived)
             x = (x_shared if whole else x_shared[rows]) if x_shared is not None else \
-                design_rows(model, gk, sub_cols)
+                _design_rows(model, gk, sub_cols)
             block = (x @ maps[gk]).reshape(rows.size, len(cidx), n_t)
             if whole:
                 c_all[:] = block
@@ -251,7 +303,7 @@ def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: 
                 coefs, scal = coefficients(gk, sub_cols)
             else:
                 coefs, scal = group_coefficients(
-                    model.submodels_[gk], model.local, design_rows(model, gk, sub_cols),
+                    model.submodels_[gk], model.local, _design_rows(model, gk, sub_cols),
                     sub_cols, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))
             for (basis, sel_cols, slots) in lay.curve_blocks[gk]:
                 block = coefs[:, sel_cols] @ psis[basis]  # (n_g, K_b, n_t)
@@ -270,10 +322,10 @@ def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: 
             s_all[:, slots_s] = scal
         else:
             s_all[rows[:, None], slots_s[None, :]] = scal
-    lengths = predicted_lengths(model, derived, n)
+    lengths = _predicted_lengths(model, derived, n)
     duration[:] = np.exp(s_all[:, sidx["log_duration"]])
     if compiled:
-        decode_compiled(model, groups, gidx, c_all, s_all, lengths, cols, anchor, start,
+        _decode_compiled(model, groups, gidx, c_all, s_all, lengths, cols, anchor, start,
                               target, t, pos, n_clamped, row0)
         return
     length_of = {k: lengths[:, j] for j, k in enumerate(model.link_keys_)}
@@ -282,7 +334,7 @@ def predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: 
                  n_clamped, row0)
 
 
-def decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
+def _decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
                      c_all: FloatArray, s_all: FloatArray, lengths: FloatArray,
                      cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
                      start: FloatArray, target: FloatArray, t: FloatArray,
@@ -311,10 +363,10 @@ def decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.
         pos[...] = out
     n_clamped += counts
     if bad_row >= 0:
-        raise_unreachable(model, int(bad_row), int(bad_op), lengths, pos, row0)
+        _raise_unreachable(model, int(bad_row), int(bad_op), lengths, pos, row0)
 
 
-def raise_unreachable(model: MotionModel, i: int, k: int, lengths: FloatArray, pos: FloatArray,
+def _raise_unreachable(model: MotionModel, i: int, k: int, lengths: FloatArray, pos: FloatArray,
                        row0: int) -> None:
     """The reference's error for row ``i``, whose start or target a non-clamp chain
     (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain."""
@@ -328,7 +380,7 @@ def raise_unreachable(model: MotionModel, i: int, k: int, lengths: FloatArray, p
                          "check_reach accepts")  # pragma: no cover
 
 
-def design_rows(model: MotionModel, gk: str, cols: Mapping[str, NDArray[Any]]) -> FloatArray:
+def _design_rows(model: MotionModel, gk: str, cols: Mapping[str, NDArray[Any]]) -> FloatArray:
     """Design matrix (n_rows, p) of group ``gk`` for the rows of ``cols``."""
     design = model.submodels_[gk][0].reg.design_
     n_rows = len(next(iter(cols.values())))
@@ -339,7 +391,7 @@ def design_rows(model: MotionModel, gk: str, cols: Mapping[str, NDArray[Any]]) -
     return design.transform_rows({v: cols[v] for v in design.variables}, n_rows=n_rows)
 
 
-def predicted_lengths(model: MotionModel, derived: Mapping[str, NDArray[Any]],
+def _predicted_lengths(model: MotionModel, derived: Mapping[str, NDArray[Any]],
                       n: int) -> FloatArray:
     """Predicted segment lengths (n, n_links), m."""
     xl = model.length_design_.transform_rows({v: derived[v] for v in

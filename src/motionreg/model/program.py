@@ -68,6 +68,18 @@ class ProgramTables(NamedTuple):
         ``trajectory.MIN_REACH`` (m).
     reach_rtol, fold_rtol : float
         ``stretchpivot.REACH_RTOL`` and ``FOLD_RTOL``.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> P = model.program_.tables
+    >>> P.ops.shape[1] == codes.N_PROG, P.group_live.shape[0]  # 4 lift phases
+    (True, 4)
     """
 
     ops: I64
@@ -111,6 +123,18 @@ class CurveTables(NamedTuple):
         The scalar slot of the log duration.
     n_slots : int
         Number of curve slots.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> C = model.prediction_cache_.curve_tables(20)
+    >>> C.psi_t.shape[2], C.psi_t.shape[1] % 8  # frames; basis padded to a multiple of 8
+    (20, 0)
     """
 
     coef: FloatArray
@@ -140,6 +164,11 @@ class RowInputs(NamedTuple):
         Given attachment lengths (m).
     tau : ndarray, shape (n_t,)
         Normalised times.
+
+    Examples
+    --------
+    >>> RowInputs._fields[:3]
+    ('gidx', 'lengths', 'anchor')
     """
 
     gidx: I64
@@ -169,6 +198,18 @@ class Program:
         Curve slots of all chains' stretch parameters.
     group_pos : dict of str to int
         The row of every group in the tables.
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> prog = model.program_
+    >>> prog.group_names == list(model.submodels_), prog.group_pos["to_shelf"]
+    (True, 3)
     """
 
     tables: ProgramTables
@@ -197,6 +238,21 @@ def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequ
     Returns
     -------
     Program
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> prog = compile_program(model.body_, model.chains_, model.link_keys_, model.layout_,
+    ...                        list(model.submodels_))
+    >>> ops = prog.tables.ops
+    >>> int((ops[:, codes.PROG_OP] == codes.OP_CHAIN).sum()) == sum(
+    ...     s.kind == "chain" for s in model.layout_.order)  # one operation per chain step
+    True
     """
     midx = layout.midx
     cidx, sidx = layout.curve_index, layout.scalar_index
@@ -318,6 +374,19 @@ def curve_tables(program: Program, layout: Layout, submodels: Mapping[str, list[
     """The coefficient, curve and basis tables of the fused kernel for one frame count.
 
     ``psis``: every basis evaluated on the time grid, (m_b, n_t).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> C = curve_tables(model.program_, model.layout_, model.submodels_, None,
+    ...                  model.prediction_cache_.basis(10))
+    >>> C.coef.shape[0], C.dur_slot == model.layout_.scalar_index["log_duration"]
+    (4, True)
     """
     names = program.group_names
     cidx = layout.curve_index
@@ -373,6 +442,20 @@ def given_extra(program: Program, layout: Layout, cols: Mapping[str, NDArray[Any
 
     A length column that a step of the rows (``used``) needs and the table
     lacks is an error; secondary ends without columns are NaN (predicted).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> cols = {"box_width_m": np.array([0.3, 0.4])}
+    >>> used = np.ones(model.program_.tables.group_live.shape[1], dtype=bool)
+    >>> extra, given = given_extra(model.program_, model.layout_, cols, 2, used)
+    >>> extra[:, 0].tolist(), bool(np.isnan(given).all())  # box widths; no given hand ends
+    ([0.3, 0.4], True)
     """
     extra = np.full((n, max(1, len(program.extra_cols))), np.nan)
     ops = program.tables.ops

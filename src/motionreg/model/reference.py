@@ -49,7 +49,15 @@ FloatArray = NDArray[np.float64]
 
 
 class Columns(Mapping[str, FloatArray]):
-    """Name -> column view of a stacked array (curves (n, K, n_t) or scalars (n, K))."""
+    """Name -> column view of a stacked array (curves (n, K, n_t) or scalars (n, K)).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = Columns(np.zeros((2, 3, 4)), {"v": 0, "r": 1})
+    >>> c["r"].shape, len(c)
+    ((2, 4), 2)
+    """
 
     __slots__ = ("_a", "_index")
 
@@ -86,6 +94,18 @@ def check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: Float
     ------
     UnreachableTargetError
         The start or target of a row lies outside the chain's reach.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.body import ChainSpec
+    >>> spec = ChainSpec("arm", ("SJC", "EJC", "WJC"), ())
+    >>> prox = np.zeros((1, 2, 3))
+    >>> dist = np.array([[[0.5, 0, 0], [0.9, 0, 0]]])  # start in reach, target not
+    >>> check_reach(spec, prox, dist, np.array([[[0.3, 0.3]]]), rows=np.array([4]))
+    Traceback (most recent call last):
+    ...
+    motionreg.errors.UnreachableTargetError: the target of WJC ... (row 5 of the prediction table)
     """
     d = np.linalg.norm(dist - prox, axis=-1)  # (n, n_t)
     total = lens.sum(-1)  # (n, 1)
@@ -133,6 +153,20 @@ def decode_steps(body: BodySpec, chains: Mapping[str, Chain], layout: Layout,
         Clamped frames per row (incremented).
     row0 : int
         Table row of the chunk's first row (for messages).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> table = model.inputs_from_dataset(data).iloc[:2]
+    >>> pos = model.predict_positions(table, n_frames=10, backend="numpy")[0]  # decode_steps
+    >>> hand = model.body_.markers.index("RGRIP")
+    >>> bool(np.allclose(pos[:, -1, hand], table[["target_x", "target_y", "target_z"]]))
+    True
     """
     n = pos.shape[0]
     live: dict[tuple[str, str], list[NDArray[np.intp]]] = {}
@@ -156,7 +190,23 @@ def decode_step(body: BodySpec, chains: Mapping[str, Chain], midx: Mapping[str, 
                 cols: Mapping[str, NDArray[Any]], anchor: FloatArray, start: FloatArray,
                 target: FloatArray, t: FloatArray, n_clamped: NDArray[np.int64],
                 row0: int = 0) -> None:
-    """One decode step for the rows ``sel`` (see :func:`decode_steps`)."""
+    """One decode step for the rows ``sel`` (see :func:`decode_steps`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.body import load_body
+    >>> body = load_body("upper-limb")
+    >>> anchor_step = body.plan({"task": "forward", "hand": "R"})[0]
+    >>> pos = np.full((1, 3, 5, 3), np.nan)
+    >>> drift = {f"{body.anchor}.d{a}": np.array([[0.5, 0.5, 0.5]]) for a in "xy"}
+    >>> drift[f"{body.anchor}.dz"] = np.array([[0.0, 0.1, 0.2]])  # the sternum rises
+    >>> decode_step(body, {}, {m: j for j, m in enumerate(body.markers)}, anchor_step,
+    ...             slice(None), pos, drift, {}, {}, {}, np.array([[0.0, 0.1, 1.0]]), None,
+    ...             None, np.linspace(0, 1, 3), np.zeros(1, dtype=np.int64))
+    >>> pos[0, :, body.markers.index(body.anchor)].round(6).tolist()  # start + d - d(0)
+    [[0.0, 0.1, 1.0], [0.0, 0.1, 1.1], [0.0, 0.1, 1.2]]
+    """
     if s.kind == "anchor":
         a0 = anchor[sel][:, None, :]
         if body.anchor_motion == "cartesian":

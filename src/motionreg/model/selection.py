@@ -67,6 +67,11 @@ class ShrinkageSelection:
         How they were set (cross-validation needs at least 3 subjects).
     alphas : dict of str to float
         The alpha of every curve and scalar response.
+
+    Examples
+    --------
+    >>> ShrinkageSelection("group to_shelf", "fixed", {"RGRIP.v": 0.0}).alphas
+    {'RGRIP.v': 0.0}
     """
 
     where: str
@@ -89,6 +94,12 @@ class HandCurveSelection:
         level with it).
     reason : str
         Why ``chosen`` was chosen.
+
+    Examples
+    --------
+    >>> h = HandCurveSelection("group g", "plane", {"polar": 0.03, "plane": 0.02})
+    >>> h.chosen == min(h.scores, key=h.scores.get)
+    True
     """
 
     where: str
@@ -156,13 +167,26 @@ def cv_alphas(x: FloatArray, y: FloatArray, subjects: NDArray[Any], blocks: Sequ
 
     Parameters and returns as for :func:`loso_ridge_alpha`; ``mode`` is
     ``"cv"`` or ``"cv-each"``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> x = np.column_stack([np.ones(40), rng.normal(size=40)])
+    >>> y = np.column_stack([x @ [1.0, 2.0], rng.normal(size=40)])  # signal, then pure noise
+    >>> subjects = np.repeat(np.arange(8), 5)
+    >>> each = cv_alphas(x, y, subjects, [slice(0, 1), slice(1, 2)], "cv-each")
+    >>> each[0] < each[1]  # the noise column is shrunk harder
+    True
+    >>> len(set(cv_alphas(x, y, subjects, [slice(0, 1), slice(1, 2)], "cv")))  # one shared
+    1
     """
     if mode == "cv":
         return loso_ridge_alpha(x, y, subjects, [slice(0, y.shape[1])]) * len(blocks)
     return loso_ridge_alpha(x, y, subjects, blocks)
 
 
-def fixed_alpha(shrinkage: float | str) -> float:
+def _fixed_alpha(shrinkage: float | str) -> float:
     """A fixed ``shrinkage`` as a float >= 0, else a PredictorError naming the value."""
     try:
         alpha = float(shrinkage)
@@ -205,10 +229,27 @@ def select_shrinkage(tab: pd.DataFrame, names: list[str], drop: list[bool], scal
     Returns
     -------
     ShrinkageSelection
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> tab = pd.DataFrame({"subject": np.repeat(["a", "b", "c", "d"], 6),
+    ...                     "x": rng.normal(size=24)})
+    >>> curves = [np.vstack([np.sin(np.pi * np.linspace(0, 1, 20)) * (1 + 0.3 * x)])
+    ...           for x in tab["x"]]
+    >>> ts = [np.linspace(0, 1, 20)] * 24
+    >>> sel = select_shrinkage(tab, ["y"], [False], [], curves, ts, np.zeros((24, 0)),
+    ...                        "group g", formula="x", n_basis=6, shrinkage="cv")
+    >>> sel.method, sel.alphas["y"] in SHRINKAGE_GRID
+    ('cv', True)
+    >>> select_shrinkage(tab, ["y"], [False], [], curves, ts, np.zeros((24, 0)), "g",
+    ...                  formula="x", n_basis=6, shrinkage=0.5).alphas
+    {'y': 0.5}
     """
     n_s = scal.shape[1]
     if shrinkage not in SHRINKAGE_CV:
-        alpha = fixed_alpha(shrinkage)
+        alpha = _fixed_alpha(shrinkage)
         return ShrinkageSelection(where, "fixed", dict.fromkeys(names + scalars, alpha))
     subjects = tab["subject"].astype(str).to_numpy()
     if np.unique(subjects).size < 3:
@@ -261,6 +302,22 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
     Returns
     -------
     HandCurveSelection
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> ts = model.encode_training(data, progress=False)
+    >>> gd = ts.groups["to_shelf"]
+    >>> sel = select_hand_curves(gd.table, gd.curves, gd.t, gd.paths, "group to_shelf",
+    ...                          body=model.body_, formula="stature_m + target_z", n_basis=8,
+    ...                          shrinkage=0.0, robust="huber", unit="column")
+    >>> sel.chosen in ("polar", "plane"), sorted(sel.scores)
+    (True, ['plane', 'polar'])
     """
     subjects = tab["subject"].astype(str).to_numpy()
     uniq = np.unique(subjects)
