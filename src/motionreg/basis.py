@@ -62,6 +62,28 @@ class BSplineBasis:
     Knots: ``order`` repeated knots at each end and ``n_basis - order``
     uniformly spaced interior knots. Outside the domain the end polynomial
     pieces are extended (no error), so callers should stay inside it.
+
+    Examples
+    --------
+    A cubic basis of 8 functions reproduces a cubic exactly, and the coefficients of
+    many curves are fitted at once:
+
+    >>> import numpy as np
+    >>> from motionreg.basis import BSplineBasis
+    >>> basis = BSplineBasis(8)
+    >>> t = np.linspace(0.0, 1.0, 50)
+    >>> y = np.stack([t**3, np.sin(np.pi * t)])          # two curves, shape (2, 50)
+    >>> coef = basis.fit(t, y)
+    >>> coef.shape
+    (2, 8)
+    >>> bool(np.allclose(basis.curves(coef, t)[0], t**3))
+    True
+
+    With ``drop_ends`` every curve of the basis is 0 at both ends:
+
+    >>> inner = BSplineBasis(8, drop_ends=True)
+    >>> inner.n_functions, inner.curves(np.ones(6), [0.0, 1.0]).tolist()
+    (6, [0.0, 0.0])
     """
 
     n_basis: int = 8

@@ -137,6 +137,18 @@ def reach_frame(
     a1, a2 : ndarray, shape (..., 3)
         Orthonormal reference directions perpendicular to ``e``
         (``phi = 0`` along ``a1``; ``a2 = e x a1``), see the module docstring.
+
+    Examples
+    --------
+    A reach along the forward axis: its reference direction ``a1`` is "up":
+
+    >>> import numpy as np
+    >>> from motionreg.trajectory import reach_frame
+    >>> e, length, a1, a2 = reach_frame([0.0, 0.0, 1.0], [0.0, 0.5, 1.0])
+    >>> e.tolist(), float(length), a1.tolist()
+    ([0.0, 1.0, 0.0], 0.5, [0.0, 0.0, 1.0])
+    >>> float(np.dot(e, a1)), float(np.dot(e, a2)), float(np.dot(a1, a2))
+    (0.0, 0.0, 0.0)
     """
     u0, f0 = _up_forward(up, forward)
     S = np.asarray(start, dtype=np.float64)
@@ -222,6 +234,21 @@ def encode(
         A missing (NaN) interior frame gives NaN in every row at that frame
         (and, through the finite difference, in ``v`` at its neighbours); the
         first and last frames must be observed.
+
+    Examples
+    --------
+    A straight reach at constant speed: ``v = 1`` (the whole reach per unit of normalised
+    time), no radial deviation:
+
+    >>> import numpy as np
+    >>> from motionreg.trajectory import encode
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> path = np.array([0.0, 0.0, 1.0]) + t[:, None] * np.array([0.3, 0.4, 0.0])
+    >>> curves = encode(path)
+    >>> curves.shape
+    (4, 11)
+    >>> bool(np.allclose(curves[0], 1.0)), bool(np.allclose(curves[1], 0.0))
+    (True, True)
     """
     H = np.asarray(path, dtype=np.float64)
     if H.ndim < 2 or H.shape[-1] != 3 or H.shape[-2] < 2:
@@ -284,6 +311,22 @@ def decode(
     -------
     path : ndarray, shape (..., n_t, 3)
         ``path[..., 0, :] == start`` and ``path[..., -1, :] == end`` exactly.
+
+    Examples
+    --------
+    Encoding then decoding gives the path back, and the ends are exact:
+
+    >>> import numpy as np
+    >>> from motionreg.trajectory import decode, encode
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> path = np.stack([0.3 * t, 0.4 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=1)
+    >>> back = decode(encode(path), path[0], path[-1], backend="numpy")
+    >>> back.shape
+    (101, 3)
+    >>> float(np.max(np.abs(back - path))) < 1e-12
+    True
+    >>> bool(np.array_equal(back[-1], path[-1]))
+    True
     """
     C = np.asarray(curves, dtype=np.float64)
     if C.ndim < 2 or C.shape[-2] != 4 or C.shape[-1] < 2:
