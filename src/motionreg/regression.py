@@ -102,6 +102,24 @@ def fit_least_squares(
     Returns
     -------
     ndarray, shape (p, q) (or (p,) for a 1-D Y)
+
+    Examples
+    --------
+    Exact data give the exact coefficients, one column per response:
+
+    >>> import numpy as np
+    >>> from motionreg.regression import fit_least_squares
+    >>> X = np.column_stack([np.ones(5), np.arange(5.0)])
+    >>> Y = np.column_stack([1.0 + 2.0 * X[:, 1], -X[:, 1]])
+    >>> fit_least_squares(X, Y).round(12).tolist()
+    [[1.0, 0.0], [2.0, -1.0]]
+
+    A ridge penalty shrinks the slope, never the intercept column:
+
+    >>> from motionreg.regression import ridge_penalty
+    >>> b = fit_least_squares(X, Y[:, 0], penalty=ridge_penalty(X, 1.0))
+    >>> bool(0.0 < b[1] < 2.0)
+    True
     """
     x, y, sw, vector = _check_xy(X, Y, sample_weight)
     if penalty is not None and np.any(np.asarray(penalty) > 0):
@@ -148,6 +166,17 @@ def ridge_penalty(
     Returns
     -------
     ndarray, shape (p,)
+
+    Examples
+    --------
+    The intercept is never penalised; a slope column is penalised by ``alpha`` times its
+    spread (sum of squared deviations):
+
+    >>> import numpy as np
+    >>> from motionreg.regression import ridge_penalty
+    >>> X = np.column_stack([np.ones(4), [0.0, 1.0, 2.0, 3.0]])
+    >>> ridge_penalty(X, 0.5).tolist()
+    [0.0, 2.5]
     """
     x = np.asarray(X, dtype=np.float64)
     w = np.ones(x.shape[0]) if sample_weight is None else np.asarray(sample_weight, float)
@@ -197,6 +226,15 @@ class HuberResult:
         Whether the change in deviance fell to ``tol`` before ``max_iter``.
     resid : ndarray, shape (n, q)
         Residuals Y - X coef.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.regression import huber_irls
+    >>> X = np.column_stack([np.ones(20), np.linspace(0.0, 1.0, 20)])
+    >>> res = huber_irls(X, 2.0 * X[:, 1:] + 0.01 * np.sin(np.arange(20.0))[:, None])
+    >>> res.coef.shape, res.weights.shape, bool(res.converged.all())
+    ((2, 1), (20, 1), True)
     """
 
     coef: FloatArray
@@ -260,6 +298,23 @@ def huber_irls(
     Returns
     -------
     HuberResult
+
+    Examples
+    --------
+    One gross outlier pulls least squares away; the Huber fit stays near the true line
+    and gives the outlier a small weight:
+
+    >>> import numpy as np
+    >>> from motionreg.regression import fit_least_squares, huber_irls
+    >>> x = np.linspace(0.0, 1.0, 21)
+    >>> X = np.column_stack([np.ones_like(x), x])
+    >>> y = 1.0 + 2.0 * x + 0.01 * np.sin(7.0 * x)
+    >>> y[10] += 5.0
+    >>> res = huber_irls(X, y[:, None])
+    >>> res.coef[:, 0].round(2).tolist(), fit_least_squares(X, y).round(2).tolist()
+    ([1.0, 2.0], [1.24, 2.0])
+    >>> bool(res.weights[10, 0] < 0.05), bool(res.converged[0])
+    (True, True)
     """
     x, y, sw, _ = _check_xy(X, Y, sample_weight)
     if not t > 0:
@@ -449,6 +504,17 @@ def fit_huber(
     Returns
     -------
     ndarray, shape (p, q)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.regression import fit_huber
+    >>> x = np.linspace(0.0, 1.0, 21)
+    >>> X = np.column_stack([np.ones_like(x), x])
+    >>> Y = np.column_stack([1.0 + 2.0 * x, 3.0 - x]) + 0.01 * np.cos(9.0 * x)[:, None]
+    >>> Y[4, 1] = 50.0                                       # an outlier in column 1
+    >>> fit_huber(X, Y).round(1).tolist()
+    [[1.0, 3.0], [2.0, -1.0]]
     """
     return huber_irls(X, Y, t=t, max_iter=max_iter, tol=tol, sample_weight=sample_weight,
                       penalty=penalty).coef
@@ -542,6 +608,30 @@ class FunctionalRegression:
         Final robust weights (ones for least squares).
     df_resid_ : float
         sum of sample weights - p.
+
+    Examples
+    --------
+    Curves that depend linearly on a predictor: the fitted model predicts a new row's
+    curve, and the coefficient function of the predictor is the curve it adds per unit:
+
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg.regression import FunctionalRegression
+    >>> t = np.linspace(0.0, 1.0, 40)
+    >>> table = pd.DataFrame({"height_m": [1.5, 1.6, 1.7, 1.8, 1.9, 1.65]})
+    >>> shape = np.sin(np.pi * t)                          # one response function, K = 1
+    >>> curves = (table["height_m"].to_numpy()[:, None] * shape)[:, None, :]
+    >>> model = FunctionalRegression("height_m", robust=None).fit(table, curves, t)
+    >>> model.coef_.shape                                   # (intercept + slope, 8 B-splines)
+    (2, 8)
+    >>> pred = model.predict(pd.DataFrame({"height_m": [1.75]}), t)
+    >>> pred.shape
+    (1, 1, 40)
+    >>> float(np.max(np.abs(pred[0, 0] - 1.75 * shape))) < 1e-3
+    True
+    >>> beta = model.beta(t)                                # (2, K, n_t): intercept, slope
+    >>> float(np.max(np.abs(beta[1, 0] - shape))) < 1e-3
+    True
     """
 
     def __init__(
