@@ -84,7 +84,20 @@ def _applies(when: When, group: Mapping[str, Any]) -> bool:
 
 @dataclass(frozen=True)
 class ChainSpec:
-    """A closed chain, proximal to distal, decoded by stretch pivot coordinates."""
+    """A closed chain, proximal to distal, decoded by stretch pivot coordinates.
+
+    Examples
+    --------
+    The upper-limb body's arm: a closed chain from the sternum to the fingertip with the
+    elbow as its pivot:
+
+    >>> from motionreg.body import load_body
+    >>> arm = load_body("upper-limb").chains[0]
+    >>> arm.name, arm.pivots, len(arm.links)
+    ('arm', ('EJC',), 4)
+    >>> arm.links[0]
+    ('STRN', 'SJC')
+    """
 
     name: str
     markers: tuple[str, ...]
@@ -99,7 +112,16 @@ class ChainSpec:
 
 @dataclass(frozen=True)
 class CartesianSpec:
-    """A marker whose offset from ``relative_to`` is regressed coordinate by coordinate."""
+    """A marker whose offset from ``relative_to`` is regressed coordinate by coordinate.
+
+    Examples
+    --------
+    In the box lift the right foot's offset from the left foot is regressed directly:
+
+    >>> from motionreg.body import load_body
+    >>> load_body("box-lift-23").cartesian
+    (CartesianSpec(marker='RBALL', relative_to='LBALL', when=()),)
+    """
 
     marker: str
     relative_to: str
@@ -108,7 +130,20 @@ class CartesianSpec:
 
 @dataclass(frozen=True)
 class AttachmentSpec:
-    """A marker at a fixed distance from ``to``, in a modelled direction."""
+    """A marker at a fixed distance from ``to``, in a modelled direction.
+
+    Examples
+    --------
+    While the box is carried, the left grip is the box's width from the right grip
+    (the ``box_width_m`` column of each trial):
+
+    >>> from motionreg.body import load_body
+    >>> grip = load_body("box-lift-23").attachments[0]
+    >>> grip.marker, grip.to, grip.length_column
+    ('LGRIP', 'RGRIP', 'box_width_m')
+    >>> dict(grip.when)
+    {'phase': ('to_shelf', 'return_with_box')}
+    """
 
     marker: str
     to: str
@@ -118,7 +153,17 @@ class AttachmentSpec:
 
 @dataclass(frozen=True)
 class TrajectorySpec:
-    """A secondary end effector on its own modelled path."""
+    """A secondary end effector on its own modelled path.
+
+    Examples
+    --------
+    Without the box, the left grip follows a path of its own:
+
+    >>> from motionreg.body import load_body
+    >>> path = load_body("box-lift-23").trajectories[0]
+    >>> path.marker, path.relative_to, dict(path.when)["phase"]
+    ('LGRIP', 'RGRIP', ('release_return', 'reach_back'))
+    """
 
     marker: str
     relative_to: str
@@ -127,7 +172,15 @@ class TrajectorySpec:
 
 @dataclass(frozen=True)
 class OpenChainSpec:
-    """An open chain: segment directions modelled, forward kinematics from the first marker."""
+    """An open chain: segment directions modelled, forward kinematics from the first marker.
+
+    Examples
+    --------
+    >>> from motionreg.body import OpenChainSpec
+    >>> head = OpenChainSpec("head", ("C7T1", "TRAGION", "NASION"))
+    >>> head.links
+    [('C7T1', 'TRAGION'), ('TRAGION', 'NASION')]
+    """
 
     name: str
     markers: tuple[str, ...]
@@ -145,6 +198,18 @@ class PredictorBounds:
     ``min`` <= value <= ``max`` (either may be None), and value > 0 when
     ``positive``. ``unit`` names the unit (``"m"``, ``"years"``); for lengths in
     metres an error suggests the unit the value was probably given in.
+
+    Examples
+    --------
+    A stature given in centimetres is refused with the likely unit:
+
+    >>> from motionreg.body import PredictorBounds
+    >>> stature = PredictorBounds("stature_m", min=0.5, max=2.5, unit="m")
+    >>> stature.violation(1.75) is None
+    True
+    >>> print(stature.violation(175.0))
+    stature_m = 175 is physically impossible; expected m between 0.5 and 2.5;
+    was it in centimetres? (175 centimetres = 1.75 m)
     """
 
     column: str
@@ -186,7 +251,20 @@ StepKind = Literal["anchor", "primary", "cartesian", "attachment", "trajectory",
 
 @dataclass(frozen=True)
 class Step:
-    """One step of decoding: which part determines which markers."""
+    """One step of decoding: which part determines which markers.
+
+    Examples
+    --------
+    The decoding plan of the upper limb: the anchor and the fingertip are given, then the
+    chain places the three joint centres between them:
+
+    >>> from motionreg.body import load_body
+    >>> for step in load_body("upper-limb").plan({"task": "reach", "hand": "R"}):
+    ...     print(step.kind, step.determines)
+    anchor ('STRN',)
+    primary ('FTP',)
+    chain ('SJC', 'EJC', 'WJC')
+    """
 
     kind: StepKind
     spec: Any
@@ -195,7 +273,25 @@ class Step:
 
 @dataclass(frozen=True)
 class BodySpec:
-    """A validated body specification (see the module docstring for the TOML form)."""
+    """A validated body specification (see the module docstring for the TOML form).
+
+    Examples
+    --------
+    A body is validated when it is made: every marker must be determined exactly once.
+
+    >>> from motionreg.body import BodySpec, ChainSpec
+    >>> arm = BodySpec(name="arm", markers=("S", "E", "W"), anchor="S", primary="W",
+    ...                chains=(ChainSpec("arm", ("S", "E", "W"), pivots=("E",)),))
+    >>> arm.links
+    [('S', 'E'), ('E', 'W')]
+    >>> [step.kind for step in arm.plan()]
+    ['anchor', 'primary', 'chain']
+    >>> try:
+    ...     BodySpec(name="bad", markers=("S", "E", "W"), anchor="S", primary="W")
+    ... except Exception as exc:
+    ...     print(type(exc).__name__)
+    SpecError
+    """
 
     name: str
     markers: tuple[str, ...]
@@ -526,7 +622,21 @@ def _bounds(raw: Any, src: str) -> tuple[PredictorBounds, ...]:
 
 
 def body_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> BodySpec:
-    """Build and validate a :class:`BodySpec` from a parsed TOML (or JSON) mapping."""
+    """Build and validate a :class:`BodySpec` from a parsed TOML (or JSON) mapping.
+
+    Examples
+    --------
+    A body survives its dict (the form stored in model files):
+
+    >>> from motionreg.body import body_from_dict, load_body
+    >>> body = load_body("upper-limb")
+    >>> body_from_dict(body.to_dict()) == body
+    True
+    >>> body_from_dict({"name": "x", "markers": ["A"], "anchor": "A"})
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.SpecError: body specification: missing required key 'primary'
+    """
     src = source or "body specification"
     unknown = set(d) - _TOP_KEYS
     if unknown:
@@ -600,7 +710,14 @@ def body_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> BodySp
 
 
 def builtin_bodies() -> list[str]:
-    """Names of the built-in bodies (``box-lift-23``, ``upper-limb``)."""
+    """Names of the built-in bodies (``box-lift-23``, ``upper-limb``).
+
+    Examples
+    --------
+    >>> from motionreg.body import builtin_bodies
+    >>> builtin_bodies()
+    ['box-lift-23', 'upper-limb']
+    """
     files = resources.files("motionreg").joinpath("bodies")
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
 
@@ -613,6 +730,13 @@ def load_body(spec: str | os.PathLike[str]) -> BodySpec:
     SpecError
         Unknown name, unreadable TOML, or an invalid specification (unknown
         marker, a chain that does not close, a pivot that is not interior, ...).
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> body = load_body("box-lift-23")
+    >>> body.anchor, body.primary, len(body.markers), body.group_by
+    ('LBALL', 'RGRIP', 23, ('phase',))
     """
     s = os.fspath(spec)
     path = Path(s)
