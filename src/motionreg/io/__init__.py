@@ -68,7 +68,19 @@ LENGTH_UNITS: dict[str, float] = {
 
 
 def length_scale(unit: str, *, path: str | os.PathLike[str] | None = None) -> float:
-    """Metres per ``unit`` (``"mm"`` gives 0.001); :class:`FileFormatError` if unknown."""
+    """Metres per ``unit`` (``"mm"`` gives 0.001); :class:`FileFormatError` if unknown.
+
+    Examples
+    --------
+    >>> from motionreg.io import length_scale
+    >>> length_scale("mm"), length_scale(" IN ")
+    (0.001, 0.0254)
+    >>> length_scale("furlong")
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.FileFormatError: units: unknown length unit 'furlong'; expected one of
+    ['cm', 'ft', 'in', 'inch', 'm', 'mm']
+    """
     key = unit.strip().lower()
     try:
         return LENGTH_UNITS[key]
@@ -118,7 +130,19 @@ def _sniff_csv(path: Path) -> str:
 
 
 def format_for(path: str | os.PathLike[str], format: str | None = None, *, reading: bool) -> str:
-    """The format name for ``path`` (from ``format`` or the extension)."""
+    """The format name for ``path`` (from ``format`` or the extension).
+
+    Examples
+    --------
+    From the extension; a ``.csv`` being read is sniffed (Vicon exports start with
+    ``Trajectories``), a ``.csv`` being written is the plain layout:
+
+    >>> from motionreg.io import format_for
+    >>> format_for("walk.c3d", reading=True), format_for("walk.csv", reading=False)
+    ('c3d', 'csv')
+    >>> format_for("walk.csv", "vicon", reading=False)
+    'vicon'
+    """
     p = Path(path)
     if format is not None:
         if format not in FORMATS:
@@ -167,6 +191,25 @@ def read_motion(
         the line, field or marker.
     FileNotFoundError
         There is no such file.
+
+    Examples
+    --------
+    A file written in one format and read back (millimetres in the file, metres in
+    memory):
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import read_motion, write_motion
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> walk = Motion(np.random.default_rng(0).uniform(-1, 1, (5, 2, 3)), ["HIP", "KNEE"],
+    ...               rate=100.0)
+    >>> write_motion(walk, Path(folder.name) / "walk.trc")
+    >>> back = read_motion(Path(folder.name) / "walk.trc")
+    >>> back.markers, back.rate, back.allclose(walk, atol=1e-9)
+    (('HIP', 'KNEE'), 100.0, True)
+    >>> folder.cleanup()
     """
     p = Path(path)
     name = format_for(p, format, reading=True)
@@ -190,6 +233,29 @@ def write_motion(
         Default: from the extension (``.csv`` is the plain layout).
     **options
         Passed to the format's writer (e.g. ``units="mm"``).
+
+    Examples
+    --------
+    The format follows the extension; options go to the format's writer:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import read_motion, write_motion
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> walk = Motion(np.full((3, 1, 3), 0.5), ["HIP"], rate=50.0)
+    >>> write_motion(walk, Path(folder.name) / "walk.csv", units="cm")
+    >>> print((Path(folder.name) / "walk.csv").read_text().splitlines()[1:4])
+    ['# units: cm', 'time,HIP.x,HIP.y,HIP.z', '0,50,50,50']
+    >>> read_motion(Path(folder.name) / "walk.csv").allclose(walk)
+    True
+    >>> write_motion(walk, Path(folder.name) / "walk.bvh")
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.FileFormatError: ...walk.bvh: format 'bvh' can be read but not written;
+    writable formats: ['c3d', 'csv', 'trc', 'vicon']
+    >>> folder.cleanup()
     """
     p = Path(path)
     name = format_for(p, format, reading=False)
@@ -238,6 +304,16 @@ def check_marker_names(markers: Any, format: str, *, path: str | os.PathLike[str
     ------
     FileFormatError
         Naming the marker and the character.
+
+    Examples
+    --------
+    >>> from motionreg.io import check_marker_names
+    >>> check_marker_names(["HIP", "KNEE"], "trc")              # fine: returns None
+    >>> check_marker_names(["HIP,L"], "csv")
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.FileFormatError: HIP,L: marker name 'HIP,L' holds ',', the cell
+    separator of csv files; it could not be read back from a csv file; rename the marker
     """
     for m in markers:
         why = None
@@ -263,7 +339,16 @@ _NONFINITE_WORD = re.compile(r"(?<![\w.])[-+]?(?:nan|inf(?:inity)?)(?![\w.])", r
 
 
 def count_nonfinite_words(text: str) -> int:
-    """Cells of a text data block holding ``nan`` or ``inf`` words (for the gap warning)."""
+    """Cells of a text data block holding ``nan`` or ``inf`` words (for the gap warning).
+
+    Examples
+    --------
+    Words, not substrings: ``nano`` or ``info`` are not counted:
+
+    >>> from motionreg.io import count_nonfinite_words
+    >>> count_nonfinite_words("1.0,nan,NaN;-inf,nano,info,2")
+    3
+    """
     return len(_NONFINITE_WORD.findall(text))
 
 
@@ -304,6 +389,26 @@ def sanitise_positions(positions: NDArray[np.float64], path: str | os.PathLike[s
     ------
     FileFormatError
         A coordinate of absurd magnitude, naming the frame and the marker index.
+
+    Examples
+    --------
+    A marker-frame with one NaN coordinate becomes a gap in all three; a coordinate
+    of absurd magnitude is an error:
+
+    >>> import warnings
+    >>> import numpy as np
+    >>> from motionreg.io import sanitise_positions
+    >>> pos = np.zeros((2, 1, 3))
+    >>> pos[1, 0, 2] = np.nan
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")
+    ...     sanitise_positions(pos, "walk.trc")[1].tolist()
+    [[nan, nan, nan]]
+    >>> sanitise_positions(np.full((1, 1, 3), 3e6), "walk.trc")
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.FileFormatError: walk.trc: coordinate of 3e+06 m (frame 1, marker 1,
+    axis x) is beyond 100000 m: not a plausible position; is the length unit right?
     """
     finite = np.isfinite(positions)
     n_inf = int(np.isinf(positions).sum())
@@ -336,6 +441,20 @@ def check_output(path: str | os.PathLike[str]) -> Path:
     WriteError
         The parent folder is missing or is a file, the target is a folder or a
         read-only file (never silently replaced).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.io import check_output
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> check_output(Path(folder.name) / "new.trc").name
+    'new.trc'
+    >>> check_output(Path(folder.name))
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.WriteError: cannot write ...: it is a folder
+    >>> folder.cleanup()
     """
     target = Path(path)
     parent = target.parent
@@ -364,8 +483,29 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     (or any other failing write) is a :class:`~motionreg.errors.WriteError`
     that says so.
 
-    >>> with atomic_path("out.trc") as tmp:  # doctest: +SKIP
-    ...     tmp.write_text(...)
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.io import atomic_path
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> out = Path(folder.name) / "out.txt"
+    >>> with atomic_path(out) as tmp:
+    ...     _ = tmp.write_text("complete")
+    >>> out.read_text()
+    'complete'
+
+    A write that fails half way leaves the old file as it was, and no temporary file:
+
+    >>> try:
+    ...     with atomic_path(out) as tmp:
+    ...         _ = tmp.write_text("half")
+    ...         raise RuntimeError("interrupted")
+    ... except RuntimeError:
+    ...     pass
+    >>> out.read_text(), sorted(p.name for p in Path(folder.name).iterdir())
+    ('complete', ['out.txt'])
+    >>> folder.cleanup()
     """
     target = check_output(path)
     try:
