@@ -266,6 +266,47 @@ def read(
     ------
     FileFormatError
         A malformed hierarchy or motion section (naming the line).
+
+    Examples
+    --------
+    A two-joint leg in centimetres (Y up in the file, Z up in the motion). Turning the
+    knee by 90 degrees in the second frame swings the foot (the end site) level with
+    the knee:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.io import bvh
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "leg.bvh"
+    >>> _ = path.write_text('''HIERARCHY
+    ... ROOT Hips
+    ... {
+    ...   OFFSET 0 0 0
+    ...   CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+    ...   JOINT Knee
+    ...   {
+    ...     OFFSET 0 -40 0
+    ...     CHANNELS 3 Zrotation Xrotation Yrotation
+    ...     End Site
+    ...     {
+    ...       OFFSET 0 -40 0
+    ...     }
+    ...   }
+    ... }
+    ... MOTION
+    ... Frames: 2
+    ... Frame Time: 0.01
+    ... 0 90 0 0 0 0 0 0 0
+    ... 0 90 0 0 0 0 90 0 0
+    ... ''')
+    >>> leg = bvh.read(path, length_unit="cm", end_sites=True)
+    >>> leg.markers, leg.rate
+    (('Hips', 'Knee', 'Knee_End'), 100.0)
+    >>> (leg.positions.round(3) + 0.0).tolist()[0]                   # standing: metres, z up
+    [[0.0, 0.0, 0.9], [0.0, 0.0, 0.5], [0.0, 0.0, 0.1]]
+    >>> (leg.positions.round(3) + 0.0).tolist()[1]                   # knee bent 90 degrees
+    [[0.0, 0.0, 0.9], [0.0, 0.0, 0.5], [0.4, 0.0, 0.5]]
+    >>> folder.cleanup()
     """
     path = Path(path)
     if isinstance(length_unit, str):

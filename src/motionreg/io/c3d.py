@@ -199,6 +199,22 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     FileFormatError
         A truncated or corrupt file, a file without 3D points, an unknown
         unit, a missing rate; the message names the file and the problem.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import c3d
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.c3d"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> c3d.write(walk, path)
+    >>> back = c3d.read(path)                 # float32 in the file: equal to a micrometre
+    >>> back.markers, back.n_frames, back.rate, back.allclose(walk, atol=1e-6)
+    (('HIP', 'KNEE'), 4, 100.0, True)
+    >>> folder.cleanup()
     """
     path = Path(path)
     raw = _c3d_raw.parse(path)
@@ -280,6 +296,26 @@ def write(
     ------
     FileFormatError
         An unknown unit, or a motion without a constant frame rate.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import c3d
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.c3d"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> c3d.write(walk, path)
+    >>> import ezc3d
+    >>> point = ezc3d.c3d(str(path))["parameters"]["POINT"]
+    >>> point["UNITS"]["value"], point["LABELS"]["value"], point["RATE"]["value"].tolist()
+    (['mm'], ['HIP', 'KNEE'], [100.0])
+    >>> c3d.write(walk, path, units="m")                     # replaces the file atomically
+    >>> c3d.read(path).allclose(walk, atol=1e-6)
+    True
+    >>> folder.cleanup()
     """
     import ezc3d
 

@@ -34,7 +34,24 @@ _AXES = ("x", "y", "z")
 
 
 def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
-    """Read a plain-layout CSV; see the module docstring for the layout."""
+    """Read a plain-layout CSV; see the module docstring for the layout.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import csv
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.csv"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> csv.write(walk, path)
+    >>> back = csv.read(path)
+    >>> back.markers, back.n_frames, back.rate, back.allclose(walk, atol=1e-9)
+    (('HIP', 'KNEE'), 4, 100.0, True)
+    >>> folder.cleanup()
+    """
     text = path.read_text(encoding="utf-8-sig")
     lines = text.splitlines()
     unit = "m"
@@ -130,7 +147,27 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
 
 
 def write(motion: Motion, path: Path, *, units: str = "m", precision: int = 12, **_: Any) -> None:
-    """Write ``motion`` in the plain layout (atomically)."""
+    """Write ``motion`` in the plain layout (atomically).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import csv
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.csv"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> csv.write(walk, path)
+    >>> for line in path.read_text().splitlines()[:4]:
+    ...     print(line)
+    # motionreg-csv 1
+    # units: m
+    time,HIP.x,HIP.y,HIP.z,KNEE.x,KNEE.y,KNEE.z
+    0,0,0.01,0.02,0.03,0.04,0.05
+    >>> folder.cleanup()
+    """
     scale = length_scale(units, path=path)
     header = ["time"] + [f"{m}.{a}" for m in motion.markers for a in _AXES]
     data = np.concatenate(

@@ -102,6 +102,22 @@ def read(path: Path, *, units: str | None = None, **_: Any) -> Motion:
     FileFormatError
         A broken header (naming the line) or a non-numeric cell (naming the
         line and the marker).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import trc
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.trc"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> trc.write(walk, path)
+    >>> back = trc.read(path)
+    >>> back.markers, back.n_frames, back.rate, back.allclose(walk, atol=1e-9)
+    (('HIP', 'KNEE'), 4, 100.0, True)
+    >>> folder.cleanup()
     """
     path = Path(path)
     raw = path.read_bytes()
@@ -336,6 +352,29 @@ def write(
         Length unit of the file.
     precision : int, default 10
         Significant digits of positions and times.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import trc
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.trc"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> trc.write(walk, path)
+    >>> for line in path.read_text().splitlines()[:7]:
+    ...     print(line.replace("\\t", " | "))
+    PathFileType | 4 | (X/Y/Z) | walk.trc
+    DataRate | CameraRate | NumFrames | NumMarkers | Units | OrigDataRate |
+    OrigDataStartFrame | OrigNumFrames
+    100 | 100 | 4 | 2 | mm | 100 | 1 | 4
+    Frame# | Time | HIP |  |  | KNEE
+     |  | X1 | Y1 | Z1 | X2 | Y2 | Z2
+    <BLANKLINE>
+    1 | 0 | 0 | 10 | 20 | 30 | 40 | 50
+    >>> folder.cleanup()
     """
     path = Path(path)
     scale = length_scale(units, path=path)

@@ -117,6 +117,22 @@ def read(
     FileFormatError
         The header does not follow the layout, or a cell is not a number
         (the message names the file, the 1-based line and the marker).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import vicon
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.csv"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> vicon.write(walk, path)
+    >>> back = vicon.read(path)
+    >>> back.markers, back.n_frames, back.rate, back.allclose(walk, atol=1e-9)
+    (('HIP', 'KNEE'), 4, 100.0, True)
+    >>> folder.cleanup()
     """
     path = Path(path)
     raw = path.read_bytes()
@@ -335,6 +351,27 @@ def write(
     ------
     FileFormatError
         The motion has no constant frame rate.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.io import vicon
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = Path(folder.name) / "walk.csv"
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> vicon.write(walk, path)
+    >>> for line in path.read_text().splitlines()[:6]:
+    ...     print(line)
+    Trajectories
+    100
+    ,,HIP,,,KNEE,,
+    Frame,Sub Frame,X,Y,Z,X,Y,Z
+    ,,mm,mm,mm,mm,mm,mm
+    1,0,0.000000,10.000000,20.000000,30.000000,40.000000,50.000000
+    >>> folder.cleanup()
     """
     path = Path(path)
     if motion.rate is None:
