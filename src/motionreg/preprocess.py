@@ -97,6 +97,22 @@ def speed(motion: Motion, marker: str, *, smooth: int = 5) -> FloatArray:
     ------
     InsufficientDataError
         Fewer than 2 frames where the marker is seen.
+
+    Examples
+    --------
+    A minimum-jerk reach of 0.4 m in 1 s peaks at 1.875 x 0.4 m/s, half way:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import speed
+    >>> v = speed(reach, "FTP")
+    >>> v.shape, round(float(v.max()), 2), round(float(t[np.argmax(v)]), 2)
+    ((200,), 0.75, 1.0)
     """
     if smooth < 1:
         raise SpecError(f"smooth must be a number of frames >= 1, got {smooth}")
@@ -148,6 +164,20 @@ def motion_bounds(
     InsufficientDataError
         The speed never falls below the threshold before (or after) the
         peak: the recording starts (or ends) during the movement.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import motion_bounds
+    >>> start, stop = motion_bounds(reach, "FTP")            # 3 % of the peak speed
+    >>> float(t[start]), float(t[stop - 1])
+    (0.54, 1.46)
     """
     if not (0.0 < threshold < 1.0):
         raise SpecError(f"threshold must be a fraction of peak speed in (0, 1), got {threshold}")
@@ -198,6 +228,22 @@ def cut_motion(
         Frames ``start`` to ``stop - 1``; metadata gains ``onset_frame``,
         ``offset_frame`` (indices in the input) and ``onset_time`` (s, input
         clock).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import cut_motion
+    >>> moving = cut_motion(reach, "FTP")
+    >>> moving
+    Motion('reach', 93 frames x 1 markers, rate=100 Hz, 0.920 s)
+    >>> moving.metadata["onset_frame"], float(moving.times[0])
+    (54, 0.0)
     """
     start, stop = motion_bounds(motion, marker, threshold=threshold, smooth=smooth)
     cut = motion.slice_frames(start, stop)
@@ -215,6 +261,15 @@ def normalised_time(motion: Motion) -> FloatArray:
     -------
     ndarray, shape (n_frames,)
         From 0 to 1. The real duration stays in ``motion.duration``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.preprocess import normalised_time
+    >>> m = Motion(np.zeros((5, 1, 3)), ["FTP"], rate=4.0, start_time=2.0)
+    >>> normalised_time(m).tolist(), m.duration
+    ([0.0, 0.25, 0.5, 0.75, 1.0], 1.0)
     """
     if motion.n_frames < 2:
         raise InsufficientDataError(
@@ -241,6 +296,25 @@ def resample(motion: Motion, n_points: int) -> tuple[FloatArray, float]:
         with 2 or 3 frames).
     duration : float
         Seconds from the first to the last frame.
+
+    Examples
+    --------
+    Any number of frames onto a common grid of normalised time; the real duration is
+    returned beside it:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import resample
+    >>> positions, duration = resample(reach, 11)
+    >>> positions.shape, round(duration, 2)
+    ((11, 1, 3), 1.99)
+    >>> bool(np.allclose(positions[[0, -1], 0, 0], [0.0, 0.4]))
+    True
     """
     if n_points < 2:
         raise SpecError(f"n_points must be >= 2, got {n_points}")
@@ -274,6 +348,21 @@ class Gap:
         Times (s) of the first and last missing frames.
     duration : float
         ``(stop - start) / rate`` seconds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import find_gaps
+    >>> reach.positions[100:104] = np.nan                     # 4 frames unseen
+    >>> gap = find_gaps(reach)[0]
+    >>> gap.marker, gap.start, gap.stop, gap.duration
+    ('FTP', 100, 104, 0.04)
     """
 
     marker: str
@@ -285,7 +374,23 @@ class Gap:
 
 
 def find_gaps(motion: Motion, markers: Sequence[str] | None = None) -> list[Gap]:
-    """All gaps of ``markers`` (default: every marker), by marker then time."""
+    """All gaps of ``markers`` (default: every marker), by marker then time.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import find_gaps
+    >>> reach.positions[100:104] = np.nan
+    >>> reach.positions[190:, 0, 2] = np.nan                  # one coordinate is enough
+    >>> [(g.start, g.stop) for g in find_gaps(reach)]
+    [(100, 104), (190, 200)]
+    """
     names = list(motion.markers) if markers is None else list(markers)
     idx = motion.indices(names)
     missing = ~np.isfinite(motion.positions[:, idx, :]).all(axis=2)  # (n_frames, k)
@@ -339,6 +444,30 @@ def fill_gaps(
     InsufficientDataError
         A gap is longer than ``max_gap`` or a marker has fewer than 2
         observed frames; the message names the marker and the gap times.
+
+    Examples
+    --------
+    A 40 ms gap in a smooth reach is filled to a fraction of a micrometre; a gap longer
+    than max_gap is refused:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import fill_gaps
+    >>> gappy = reach.replace(positions=reach.positions.copy())
+    >>> gappy.positions[100:104] = np.nan
+    >>> filled = fill_gaps(gappy, max_gap=0.1)
+    >>> float(np.max(np.abs(filled.positions - reach.positions))) < 1e-6
+    True
+    >>> fill_gaps(gappy, max_gap=0.02)
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.InsufficientDataError: motion reach: marker 'FTP' is missing for 0.040
+    s (frames 100-103, 1.000-1.030 s), longer than the 0.02 s that may be filled
     """
     if not max_gap >= 0:
         raise SpecError(f"max_gap must be a duration >= 0 s, got {max_gap}")
@@ -383,6 +512,29 @@ def fill_gaps_dataset(
     dropped : list of (trial, reason)
         One entry per dropped motion; each is also logged (INFO) on the
         ``"motionreg.preprocess"`` logger, with one WARNING summarising the count.
+
+    Examples
+    --------
+    Two trials: one with a short gap (filled), one with a marker lost for 0.5 s
+    (dropped, with the reason):
+
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.preprocess import fill_gaps_dataset
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> path = np.stack([t, 0 * t, 0 * t + 1.0], axis=-1)[:, None, :]
+    >>> short, long = path.copy(), path.copy()
+    >>> short[40:43] = np.nan
+    >>> long[20:70] = np.nan
+    >>> trials = pd.DataFrame({"trial": ["t1", "t2"], "subject": ["s1", "s1"]})
+    >>> ds = MotionDataset([Motion(short, ["FTP"], rate=100.0),
+    ...                     Motion(long, ["FTP"], rate=100.0)], trials)
+    >>> kept, dropped = fill_gaps_dataset(ds, max_gap=0.1)
+    >>> len(kept), [trial for trial, _ in dropped]
+    (1, ['t2'])
+    >>> bool(np.isfinite(kept.motions[0].positions).all())
+    True
     """
     filled: list[Motion] = []
     keep: list[int] = []
@@ -425,6 +577,29 @@ def lowpass(motion: Motion, cutoff: float, *, order: int = 4) -> Motion:
     -------
     Motion
         Same frames and markers, filtered positions (m).
+
+    Examples
+    --------
+    Two millimetres of white noise on the reach; a 6 Hz zero-lag filter removes most of
+    it and does not delay the movement:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.arange(0.0, 2.0, 0.01)                     # 2 s at 100 Hz
+    >>> s = np.clip(t - 0.5, 0.0, 1.0)                    # rest, a 1 s reach, rest
+    >>> x = 0.4 * (10 * s**3 - 15 * s**4 + 6 * s**5)      # minimum jerk over 0.4 m
+    >>> reach = Motion(np.stack([x, 0 * x, 0 * x + 1.0], axis=-1)[:, None, :], ["FTP"],
+    ...                rate=100.0, name="reach")
+    >>> from motionreg.preprocess import lowpass
+    >>> noise = 0.002 * np.random.default_rng(0).standard_normal(reach.positions.shape)
+    >>> noisy = reach.replace(positions=reach.positions + noise)
+    >>> smooth = lowpass(noisy, 6.0)
+    >>> def rms(m):
+    ...     return float(np.sqrt(np.mean((m.positions - reach.positions) ** 2)))
+    >>> round(rms(noisy) * 1000, 1), round(rms(smooth) * 1000, 1)    # mm
+    (2.0, 0.7)
+    >>> round(float(smooth.marker("FTP")[100, 0]), 3)        # half way at t = 1 s: no lag
+    0.2
     """
     if motion.rate is None:
         raise InsufficientDataError(
@@ -483,6 +658,20 @@ def kabsch(
         Reference-to-frame rotation matrices.
     translations : ndarray, shape (..., 3)
         In metres; ``moving ≈ reference @ R.T + t``.
+
+    Examples
+    --------
+    A cluster turned by 90 degrees about z and moved: the rotation and translation are
+    recovered exactly:
+
+    >>> import numpy as np
+    >>> from motionreg.preprocess import kabsch
+    >>> ref = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, 0.02]])
+    >>> turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> moved = ref @ turn.T + [1.0, 2.0, 0.5]
+    >>> R, t = kabsch(ref, moved[None])                       # one frame
+    >>> bool(np.allclose(R[0], turn)), t[0].round(12).tolist()
+    (True, [1.0, 2.0, 0.5])
     """
     ref = np.asarray(reference, dtype=np.float64)
     mov = np.asarray(moving, dtype=np.float64)
@@ -536,6 +725,14 @@ def apply_rigid(rotations: ArrayLike, translations: ArrayLike, points: ArrayLike
     -------
     ndarray, shape (..., n_points, 3)
         ``points @ R.T + t`` for each frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.preprocess import apply_rigid
+    >>> turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> apply_rigid(turn[None], [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]]).tolist()
+    [[[0.0, 1.0, 1.0]]]
     """
     rot = np.asarray(rotations, dtype=np.float64)
     tr = np.asarray(translations, dtype=np.float64)
@@ -568,6 +765,19 @@ def carry_landmarks(
     -------
     ndarray, shape (..., n_frames, n_landmarks, 3)
         Landmark positions in each frame, metres.
+
+    Examples
+    --------
+    An elbow landmark seen only in the static trial follows a cluster of three markers
+    on the upper arm:
+
+    >>> import numpy as np
+    >>> from motionreg.preprocess import carry_landmarks
+    >>> cluster = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]])
+    >>> elbow = np.array([[0.0, 0.0, -0.3]])
+    >>> lifted = cluster[None] + [0.0, 0.0, 0.2]              # one frame, 0.2 m higher
+    >>> carry_landmarks(cluster, elbow, lifted).round(12).tolist()
+    [[[0.0, 0.0, -0.1]]]
     """
     rot, tr = kabsch(static_cluster, cluster, min_markers=min_markers)
     return apply_rigid(rot, tr, static_landmarks)
@@ -580,6 +790,15 @@ def static_reference(static: Motion, markers: Sequence[str]) -> FloatArray:
     ------
     InsufficientDataError
         A marker is never seen in the static trial.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.preprocess import static_reference
+    >>> static = Motion(np.array([[[0.0, 0.0, 1.0]], [[0.0, 0.0, 1.02]]]), ["C7"], rate=10.0)
+    >>> static_reference(static, ["C7"]).round(12).tolist()
+    [[0.0, 0.0, 1.01]]
     """
     idx = static.indices(markers)
     sub = static.positions[:, idx, :]
@@ -620,6 +839,22 @@ def carry_from_static(
     -------
     ndarray, shape (n_frames, n_landmarks, 3)
         Metres, in the frames of ``motion``.
+
+    Examples
+    --------
+    The static trial sees the cluster and the epicondyle; in the motion only the
+    cluster is seen, turned 90 degrees about the vertical:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.preprocess import carry_from_static
+    >>> cluster = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 1.0]])
+    >>> static = Motion(np.vstack([cluster, [[0.1, 0.1, 1.0]]])[None], ["C1", "C2", "C3", "LEP"],
+    ...                 rate=100.0)
+    >>> turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> motion = Motion((cluster @ turn.T)[None], ["C1", "C2", "C3"], rate=100.0)
+    >>> carry_from_static(motion, static, ["C1", "C2", "C3"], ["LEP"]).round(12).tolist()
+    [[[-0.1, 0.1, 1.0]]]
     """
     ref = static_reference(static, [*cluster, *landmarks])
     k = len(cluster)
@@ -644,6 +879,14 @@ def joint_centre(a: ArrayLike, b: ArrayLike, weight: float = 0.5) -> FloatArray:
     -------
     ndarray, shape (..., 3)
         ``(1 - weight) * a + weight * b``.
+
+    Examples
+    --------
+    >>> from motionreg.preprocess import joint_centre
+    >>> joint_centre([0.0, 0.0, 0.0], [0.08, 0.0, 0.0]).tolist()      # the midpoint
+    [0.04, 0.0, 0.0]
+    >>> joint_centre([0.0, 0.0, 0.0], [0.08, 0.0, 0.0], 0.25).tolist()
+    [0.02, 0.0, 0.0]
     """
     pa = np.asarray(a, dtype=np.float64)
     pb = np.asarray(b, dtype=np.float64)
@@ -668,6 +911,19 @@ def add_joint_centres(
     -------
     Motion
         With one new marker per definition (NaN where a landmark is missing).
+
+    Examples
+    --------
+    The elbow joint centre, midway between the lateral and medial epicondyles:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.preprocess import add_joint_centres
+    >>> arm = Motion(np.array([[[0.03, 0.0, 1.0], [-0.03, 0.0, 1.0]]]), ["RLEP", "RMEP"],
+    ...              rate=100.0)
+    >>> with_ejc = add_joint_centres(arm, {"REJC": ("RLEP", "RMEP")})
+    >>> with_ejc.markers, with_ejc.marker("REJC").tolist()
+    (('RLEP', 'RMEP', 'REJC'), [[0.0, 0.0, 1.0]])
     """
     names = list(definitions)
     pts = []

@@ -302,9 +302,9 @@ def read(
     >>> leg = bvh.read(path, length_unit="cm", end_sites=True)
     >>> leg.markers, leg.rate
     (('Hips', 'Knee', 'Knee_End'), 100.0)
-    >>> (leg.positions.round(3) + 0.0).tolist()[0]                   # standing: metres, z up
+    >>> (leg.positions.round(3) + 0.0).tolist()[0]  # standing: metres, z up
     [[0.0, 0.0, 0.9], [0.0, 0.0, 0.5], [0.0, 0.0, 0.1]]
-    >>> (leg.positions.round(3) + 0.0).tolist()[1]                   # knee bent 90 degrees
+    >>> (leg.positions.round(3) + 0.0).tolist()[1]  # knee bent 90 degrees
     [[0.0, 0.0, 0.9], [0.0, 0.0, 0.5], [0.4, 0.0, 0.5]]
     >>> folder.cleanup()
     """
