@@ -129,6 +129,31 @@ def load_dataset(
         subject is not in ``subjects.csv`` (naming the line of trials.csv).
     FileFormatError
         A motion file that cannot be read (naming the file).
+
+    Examples
+    --------
+    A dataset written to a folder and read back: the tables and the motions survive
+    (subject columns are joined onto each trial by :meth:`MotionDataset.table`):
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.datasets import load_dataset, save_dataset
+    >>> motions = [Motion(np.full((4, 1, 3), k / 10), ["FTP"], rate=100.0) for k in range(2)]
+    >>> trials = pd.DataFrame({"trial": ["t1", "t2"], "subject": ["s1", "s2"],
+    ...                        "phase": ["reach", "return"]})
+    >>> subjects = pd.DataFrame({"subject": ["s1", "s2"], "stature_m": [1.62, 1.80]})
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = save_dataset(MotionDataset(motions, trials, subjects), Path(folder.name) / "lifts",
+    ...                     progress=False)
+    >>> ds = load_dataset(path, progress=False)
+    >>> len(ds), ds.table()[["trial", "phase", "stature_m"]].values.tolist()
+    (2, [['t1', 'reach', 1.62], ['t2', 'return', 1.8]])
+    >>> ds.motions[1].allclose(motions[1])
+    True
+    >>> folder.cleanup()
     """
     root = Path(path)
     if not root.is_dir():
@@ -184,6 +209,25 @@ def check_dataset_target(path: str | os.PathLike[str], *, overwrite: bool = Fals
     ------
     WriteError
         As :func:`save_dataset`.
+
+    Examples
+    --------
+    Checked before hours of work: a folder that is not a dataset folder written by
+    motionreg is never replaced:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.datasets.folder import check_dataset_target
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> check_dataset_target(Path(folder.name) / "new").name
+    'new'
+    >>> _ = (Path(folder.name) / "notes.txt").write_text("mine")
+    >>> check_dataset_target(folder.name)
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.WriteError: ... holds files that are not part of a dataset folder
+    (['notes.txt']); refusing to replace it; choose a new or empty folder
+    >>> folder.cleanup()
     """
     root = Path(path)
     parent = root.parent
@@ -233,6 +277,27 @@ def save_dataset(
         folder that motionreg did not write (without ``overwrite``).
     DatasetError
         Two trials whose names map to the same file.
+
+    Examples
+    --------
+    The written folder, with the motions in the chosen format:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.datasets import save_dataset
+    >>> ds = MotionDataset([Motion(np.zeros((4, 1, 3)), ["FTP"], rate=100.0)],
+    ...                    pd.DataFrame({"trial": ["t1"], "subject": ["s1"]}))
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = save_dataset(ds, Path(folder.name) / "lifts", format="trc", progress=False)
+    >>> sorted(str(p.relative_to(path)) for p in path.rglob("*") if not p.name.startswith("."))
+    ['motions', 'motions/t1.trc', 'subjects.csv', 'trials.csv']
+    >>> print((path / "trials.csv").read_text().strip())
+    trial,subject,file
+    t1,s1,motions/t1.trc
+    >>> folder.cleanup()
     """
     if format not in FORMATS or not FORMATS[format].writable:
         raise FileFormatError(

@@ -316,6 +316,28 @@ def load_ue_adl(
         without a row in participants.csv, or no reach at all.
     FileFormatError
         A trial file that does not follow the Vicon layout.
+
+    Examples
+    --------
+    The UE-ADL recordings are not part of motionreg; where they are absent the loader
+    says so:
+
+    >>> import tempfile
+    >>> from motionreg.datasets import load_ue_adl
+    >>> empty = tempfile.TemporaryDirectory()
+    >>> load_ue_adl(empty.name)
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.DatasetError: ...: the UE-ADL folder has no participants.csv
+    >>> empty.cleanup()
+
+    With the data (one subject: 20 reaches, about a second):
+
+    >>> ds = load_ue_adl("ue_adl", subjects=["ADL001"], progress=False)  # doctest: +SKIP
+    >>> len(ds), ds.motions[0]  # doctest: +SKIP
+    (20, Motion('ADL001FL1', 119 frames x 9 markers, rate=100 Hz, 1.180 s))
+    >>> ds.trials.loc[0, ["task", "hand", "duration_s"]].tolist()  # doctest: +SKIP
+    ['forward', 'L', 1.18]
     """
     if shoulder_cluster not in ("shoulder", "upper_arm"):
         raise SpecError(
@@ -437,6 +459,24 @@ def moving_arm(dataset: MotionDataset, *, hand_column: str = "hand") -> MotionDa
     ------
     DatasetError
         A missing hand column or a value other than "L" or "R".
+
+    Examples
+    --------
+    A left-hand reach keeps its left arm under the side-neutral names of the
+    ``upper-limb`` body:
+
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.datasets.ue_adl import JOINT_CENTRES, moving_arm
+    >>> JOINT_CENTRES
+    ('STRN', 'RSJC', 'REJC', 'RWJC', 'RFTP', 'LSJC', 'LEJC', 'LWJC', 'LFTP')
+    >>> positions = np.arange(9.0)[None, :, None] * np.ones((3, 9, 3))   # marker k at k m
+    >>> ds = MotionDataset([Motion(positions, JOINT_CENTRES, rate=100.0)],
+    ...                    pd.DataFrame({"trial": ["FL1"], "subject": ["s1"], "hand": ["L"]}))
+    >>> arm = moving_arm(ds).motions[0]
+    >>> arm.markers, arm.positions[0, :, 0].tolist()
+    (('STRN', 'SJC', 'EJC', 'WJC', 'FTP'), [0.0, 5.0, 6.0, 7.0, 8.0])
     """
     if hand_column not in dataset.trials.columns:
         raise DatasetError(f"moving_arm needs a {hand_column!r} trial column; columns are "
