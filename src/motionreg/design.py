@@ -103,6 +103,18 @@ def check_formula(formula: object, *, what: str = "formula") -> str:
     ------
     PredictorError
         Anything outside the grammar, naming the offending part.
+
+    Examples
+    --------
+    A formula is checked as text before formulaic sees it:
+
+    >>> from motionreg.design import check_formula
+    >>> check_formula("stature_m * C(phase) + np.log(weight_kg)")
+    'stature_m * C(phase) + np.log(weight_kg)'
+    >>> check_formula("__import__('os')")
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.PredictorError: formula "__import__('os')": character "'" is not allowed; ...
     """
     if not isinstance(formula, str):
         raise PredictorError(f"{what}: expected a string, got {type(formula).__name__}")
@@ -302,6 +314,33 @@ class Design:
         Names of the design matrix columns, length p.
     variables : list of str
         Input columns the design reads from a table, sorted.
+
+    Examples
+    --------
+    The encoding learnt from the training table (here the levels of ``phase``) is kept,
+    so a new row gets the same columns; the fast path agrees with formulaic, and the
+    design survives a JSON round trip:
+
+    >>> import json
+    >>> import pandas as pd
+    >>> from motionreg.design import Design
+    >>> table = pd.DataFrame({"stature_m": [1.6, 1.7, 1.8, 1.75],
+    ...                       "phase": ["lift", "lower", "lift", "lower"]})
+    >>> design = Design.from_formula("stature_m + C(phase)", table)
+    >>> design.column_names
+    ['Intercept', 'stature_m', 'C(phase)[T.lower]']
+    >>> design.transform(pd.DataFrame({"stature_m": [1.65], "phase": ["lower"]})).tolist()
+    [[1.0, 1.65, 1.0]]
+    >>> design.transform_rows({"stature_m": 1.65, "phase": "lower"}).tolist()
+    [[1.0, 1.65, 1.0]]
+    >>> again = Design.from_dict(json.loads(json.dumps(design.to_dict())))
+    >>> again.transform_rows({"stature_m": 1.9, "phase": "lift"}).tolist()
+    [[1.0, 1.9, 0.0]]
+    >>> design.transform_rows({"stature_m": 1.65, "phase": "carry"})
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.PredictorError: column 'phase' (factor 'C(phase)') has unknown level(s) ['carry'];
+    known levels: ['lift', 'lower']
     """
 
     def __init__(
