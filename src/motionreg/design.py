@@ -339,7 +339,8 @@ class Design:
     >>> design.transform_rows({"stature_m": 1.65, "phase": "carry"})
     Traceback (most recent call last):
         ...
-    motionreg.errors.PredictorError: column 'phase' (factor 'C(phase)') has unknown level(s) ['carry'];
+    motionreg.errors.PredictorError: column 'phase' (factor 'C(phase)') has unknown level(s)
+    ['carry'];
     known levels: ['lift', 'lower']
     """
 
