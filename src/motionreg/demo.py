@@ -84,6 +84,19 @@ class DemoResult:
         The requested person's predicted lift (four phases in a row).
     heldout_predicted, heldout_observed : Motion
         The held-out subject's predicted and observed lift.
+    seconds : dict of str to float
+        Wall time of each step (``generate``, ``fit``, ``predict``, ``write``,
+        ``total``), also in ``summary["seconds"]``.
+
+    Examples
+    --------
+    What :func:`run_demo` returns (see its example):
+
+    >>> import dataclasses
+    >>> from motionreg.demo import DemoResult
+    >>> [f.name for f in dataclasses.fields(DemoResult)]
+    ['out_dir', 'files', 'summary', 'text', 'predicted', 'heldout_predicted', 'heldout_observed',
+     'seconds']
     """
 
     out_dir: Path
@@ -113,6 +126,22 @@ def concat_phases(motions: Sequence[Motion], name: str = "") -> Motion:
     -------
     Motion
         Positions ``(sum n_i - (k - 1), n_markers, 3)`` in metres.
+
+    Examples
+    --------
+    Two phases of 1 s at 10 Hz: the shared frame is kept once, the clock runs on:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.demo import concat_phases
+    >>> up = Motion(np.linspace(0.0, 1.0, 11)[:, None, None] * np.ones((1, 1, 3)), ["RGRIP"],
+    ...             rate=10.0)
+    >>> down = Motion(up.positions[::-1], ["RGRIP"], rate=10.0)
+    >>> both = concat_phases([up, down], name="up and down")
+    >>> both.n_frames, round(both.duration, 6), both.metadata["phase_starts_s"]
+    (21, 2.0, [0.0, 1.0])
+    >>> both.marker("RGRIP")[[0, 10, 20], 2].tolist()
+    [0.0, 1.0, 0.0]
     """
     if not motions:
         raise SpecError("concat_phases needs at least one motion")
@@ -154,6 +183,23 @@ def rest_positions(inputs: pd.DataFrame) -> dict[str, FloatArray]:
         right hand at rest: end of ``release_return``, start of
         ``reach_back``): coefficients of shape (2, 3), position relative to
         the anchor = ``[1, stature_m] @ coef``.
+
+    Examples
+    --------
+    Where the box rests at waist height, as a line in stature, learnt from synthetic
+    box lifts:
+
+    >>> import numpy as np
+    >>> from motionreg.demo import rest_positions
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 3, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> rest = rest_positions(MotionModel("box-lift-23").inputs_from_dataset(lifts))
+    >>> rest["box"].shape                                    # [1, stature_m] @ coef
+    (2, 3)
+    >>> box = np.array([1.0, 1.75]) @ rest["box"]            # metres from the left ball of foot
+    >>> bool(0.8 < box[2] < 1.2)                             # about waist height
+    True
     """
     out: dict[str, FloatArray] = {}
     for kind in ("box", "free"):
@@ -198,6 +244,23 @@ def predict_lift(model: Any, rows: pd.DataFrame, *, rate: float = 50.0) -> Motio
     -------
     Motion
         Metadata ``phase_starts_s`` and ``durations_s`` (predicted, seconds).
+
+    Examples
+    --------
+    The four phases of one lift, predicted from one subject's inputs and played in a
+    row at 50 Hz:
+
+    >>> from motionreg.demo import predict_lift
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 3, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> rows = model.inputs_from_dataset(lifts).iloc[:4]      # one lift: its four phases
+    >>> rows["phase"].tolist()
+    ['to_shelf', 'release_return', 'reach_back', 'return_with_box']
+    >>> lift = predict_lift(model, rows, rate=50.0)
+    >>> lift.rate, lift.n_markers, len(lift.metadata["phase_starts_s"])
+    (50.0, 23, 4)
     """
     if not (rate > 0 and np.isfinite(rate)):
         raise SpecError(f"rate must be a positive number of Hz, got {rate!r}")
@@ -372,6 +435,22 @@ def run_demo(
     Returns
     -------
     DemoResult
+
+    Examples
+    --------
+    The whole demo on a small synthetic data set (about 4 s), into a temporary folder:
+
+    >>> import tempfile
+    >>> from motionreg.demo import run_demo
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> result = run_demo(folder.name, n_subjects=5, n_targets=3, progress=False)
+    >>> sorted(path.name for path in result.files.values())
+    ['demo.html', 'demo.png', 'predicted_lift.c3d', 'predicted_lift.trc', 'summary.txt']
+    >>> result.summary["endpoint_error_max_m"]                 # the hands reach exactly
+    0.0
+    >>> result.predicted.n_markers, result.predicted.rate
+    (23, 50.0)
+    >>> folder.cleanup()
     """
     from . import stretchpivot
 
