@@ -93,7 +93,18 @@ FloatArray = NDArray[np.float64]
 
 
 class MotionPredictor(Protocol):
-    """What the evaluation needs of a model (MotionModel and the alternatives)."""
+    """What the evaluation needs of a model (MotionModel and the alternatives).
+
+    Examples
+    --------
+    :class:`~motionreg.model.MotionModel` is one (so are the alternatives); anything with
+    these methods can be scored by :func:`evaluate_fitted` and :func:`cross_validate`:
+
+    >>> from motionreg.model import MotionModel
+    >>> [name for name in ("fit", "predict_positions", "inputs_from_dataset")
+    ...  if callable(getattr(MotionModel, name, None))]
+    ['fit', 'predict_positions', 'inputs_from_dataset']
+    """
 
     def fit(self, dataset: MotionDataset, *, progress: bool = ...) -> Any: ...
 
@@ -143,6 +154,20 @@ def motion_errors(
         Long table with columns ``motion``, ``marker``, ``error_m``:
         ``mean_k |p_k - o_k|`` over the frames where both are finite (NaN
         when there is none, e.g. a marker the method does not predict).
+
+    Examples
+    --------
+    Two motions of one marker: the first predicted 1 cm off all along, the second exactly:
+
+    >>> import numpy as np
+    >>> from motionreg.evaluate import motion_errors
+    >>> observed = np.zeros((2, 5, 1, 3))                     # 2 motions, 5 frames, 1 marker
+    >>> predicted = observed.copy()
+    >>> predicted[0, :, 0, 2] += 0.01
+    >>> motion_errors(predicted, observed, ["RGRIP"], motion_ids=["lift1", "lift2"])
+      motion marker  error_m
+    0  lift1  RGRIP     0.01
+    1  lift2  RGRIP     0.00
     """
     pred = _as_list(predicted, "predicted")
     obs = _as_list(observed, "observed")
@@ -185,6 +210,20 @@ def summarise(errors: pd.DataFrame) -> pd.DataFrame:
         motion's mean over its markers with a finite error), columns
         ``median_error_m``, ``mean_error_m``, ``p90_error_m`` (linear
         interpolation, as ``numpy.percentile``) and ``n`` (motions counted).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from motionreg.evaluate import summarise
+    >>> errors = pd.DataFrame({"motion": [0, 0, 1, 1, 2, 2],
+    ...                        "marker": ["RGRIP", "C7T1"] * 3,
+    ...                        "error_m": [0.02, 0.04, 0.03, 0.05, 0.10, 0.06]})
+    >>> summarise(errors)[["median_error_m", "n"]]
+            median_error_m  n
+    marker
+    RGRIP             0.03  3
+    C7T1              0.05  3
+    all               0.04  3
     """
     for c in ("motion", "marker", "error_m"):
         if c not in errors.columns:
@@ -234,6 +273,24 @@ class EvaluationResult:
         The primary end effector's predicted and observed path of every
         motion (for figures; not in the JSON).
     primary : str
+
+    Examples
+    --------
+    Usually made by :func:`evaluate_fitted` or :func:`cross_validate`; here from two
+    motions' errors by hand:
+
+    >>> import pandas as pd
+    >>> from motionreg.evaluate import EvaluationResult, summarise
+    >>> def scored(method, errors_m):
+    ...     errors = pd.DataFrame({"motion": [0, 0, 1, 1], "marker": ["RGRIP", "C7T1"] * 2,
+    ...                            "error_m": errors_m})
+    ...     return EvaluationResult(errors, summarise(errors), 0.0, 0.0,
+    ...                             pd.DataFrame({"motion": [0, 1]}), method=method)
+    >>> result = scored("model", [0.02, 0.04, 0.04, 0.06])
+    >>> result.n_motions, result.median("RGRIP"), result.median("all")
+    (2, 0.03, 0.04)
+    >>> result.to_dict()["markers"]["C7T1"]["median_error_m"]
+    0.05
     """
 
     errors: pd.DataFrame
@@ -328,6 +385,21 @@ def predict_dataset(model: Any, dataset: MotionDataset, *, inputs: pd.DataFrame 
         ``unreachable``: (row, message) of motions whose start or target was
         out of the predicted person's reach (:class:`UnreachableTargetError`);
         their predictions are NaN, so they drop out of the error summary.
+
+    Examples
+    --------
+    Every motion predicted with its own number of frames, in the body's marker order:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.evaluate import predict_dataset
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> predictions, info = predict_dataset(model, lifts)
+    >>> len(predictions), predictions[0].shape == lifts.motions[0].positions.shape
+    (16, True)
+    >>> info["n_out_of_range_warnings"], info["unreachable"]
+    (0, [])
     """
     table = _inputs(model, dataset) if inputs is None else inputs
     nfs = np.array([m.n_frames for m in dataset.motions])
@@ -503,6 +575,22 @@ def evaluate_fitted(model: Any, dataset: MotionDataset, *, method: str = "",
     Returns
     -------
     EvaluationResult
+
+    Examples
+    --------
+    The endpoints are exact and the link lengths are those of the model, whatever the
+    error elsewhere:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.evaluate import evaluate_fitted
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> result = evaluate_fitted(model, lifts)
+    >>> result.endpoint_error_max_m, result.link_length_error_max_m < 1e-12
+    (0.0, True)
+    >>> bool(0.0 < result.median("all") < 0.2)                  # metres, time-averaged
+    True
     """
     if not hasattr(model, "body_"):
         raise DatasetError("the model is not fitted (it has no body_); call fit first")
@@ -515,6 +603,17 @@ def fit_and_evaluate(make_model: Callable[[], Any], dataset: MotionDataset, *,
 
     This flatters the model (it has seen every motion it predicts); see
     :func:`cross_validate` for the honest figure.
+
+    Examples
+    --------
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.evaluate import fit_and_evaluate
+    >>> result = fit_and_evaluate(lambda: MotionModel("box-lift-23", formula="stature_m"), lifts,
+    ...                           method="stature only", progress=False)
+    >>> result.protocol, result.n_motions, result.endpoint_error_max_m
+    ('same-data', 16, 0.0)
     """
     model = make_model()
     model.fit(dataset, progress=progress)
@@ -538,6 +637,15 @@ def folds(dataset: MotionDataset, by: str = "subject") -> list[tuple[str, NDArra
     list of (value, indices)
         Value held out and the dataset rows of the fold, in order of first
         appearance.
+
+    Examples
+    --------
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.evaluate import folds
+    >>> [(subject, rows.tolist()) for subject, rows in folds(lifts, "subject")][:2]
+    [('S01', [0, 1, 2, 3]), ('S02', [4, 5, 6, 7])]
     """
     table = dataset.table()
     if by not in table.columns:
@@ -657,6 +765,25 @@ def cross_validate(
     MotionRegError
         A fold that cannot be fitted or predicted (e.g. an indicator model
         meeting an unseen subject), re-raised naming the fold.
+
+    Examples
+    --------
+    Leave-one-subject-out: every motion is predicted by the model of the fold that
+    left its subject out:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.evaluate import cross_validate
+    >>> def make():
+    ...     return MotionModel("box-lift-23", formula="stature_m")
+    >>> held_out = cross_validate(make, lifts, by="subject", n_jobs=1, progress=False)
+    >>> sorted(held_out.errors["fold"].unique())
+    ['S01', 'S02', 'S03', 'S04']
+    >>> bool((held_out.errors["fold"] == held_out.errors["subject"]).all())
+    True
+    >>> held_out.n_motions, held_out.endpoint_error_max_m
+    (16, 0.0)
     """
     fl = folds(dataset, by)
     jobs = min(2, os.cpu_count() or 1) if n_jobs is None else int(n_jobs)
@@ -725,6 +852,23 @@ def oracle_ratios(model: EvaluationResult, oracles: Sequence[EvaluationResult]
     ------
     SpecError
         No oracle given.
+
+    Examples
+    --------
+    A model 20 % above the oracle at the hand and 25 % above it at the neck:
+
+    >>> import pandas as pd
+    >>> from motionreg.evaluate import EvaluationResult, summarise
+    >>> def scored(method, errors_m):
+    ...     errors = pd.DataFrame({"motion": [0, 0, 1, 1], "marker": ["RGRIP", "C7T1"] * 2,
+    ...                            "error_m": errors_m})
+    ...     return EvaluationResult(errors, summarise(errors), 0.0, 0.0,
+    ...                             pd.DataFrame({"motion": [0, 1]}), method=method)
+    >>> from motionreg.evaluate import oracle_ratios
+    >>> model = scored("model", [0.06, 0.10, 0.06, 0.10])
+    >>> oracle = scored("oracle", [0.05, 0.08, 0.05, 0.08])
+    >>> {marker: round(ratio, 3) for marker, ratio in oracle_ratios(model, [oracle]).items()}
+    {'RGRIP': 1.2, 'C7T1': 1.25, 'all': 1.231}
     """
     if not oracles:
         raise SpecError("oracle_ratios needs at least one oracle result, got none")
@@ -735,7 +879,25 @@ def oracle_ratios(model: EvaluationResult, oracles: Sequence[EvaluationResult]
 
 
 def results_table(results: Mapping[str, EvaluationResult]) -> str:
-    """Markdown table: median error (cm) per marker, endpoint and link-length errors (m)."""
+    """Markdown table: median error (cm) per marker, endpoint and link-length errors (m).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from motionreg.evaluate import EvaluationResult, summarise
+    >>> def scored(method, errors_m):
+    ...     errors = pd.DataFrame({"motion": [0, 0, 1, 1], "marker": ["RGRIP", "C7T1"] * 2,
+    ...                            "error_m": errors_m})
+    ...     return EvaluationResult(errors, summarise(errors), 0.0, 0.0,
+    ...                             pd.DataFrame({"motion": [0, 1]}), method=method)
+    >>> from motionreg.evaluate import results_table
+    >>> print(results_table({"model": scored("model", [0.06, 0.10, 0.06, 0.10]),
+    ...                      "oracle": scored("oracle", [0.05, 0.08, 0.05, 0.08])}))
+    | method | RGRIP | C7T1 | all | endpoint max (m) | link max (m) | n |
+    |---|---|---|---|---|---|---|
+    | model | 6.00 | 10.00 | 8.00 | 0.0e+00 | 0.0e+00 | 2 |
+    | oracle | 5.00 | 8.00 | 6.50 | 0.0e+00 | 0.0e+00 | 2 |
+    """
     markers: list[str] = []
     for r in results.values():
         for m in r.summary.index:
@@ -855,6 +1017,27 @@ def write_report(results: Mapping[str, EvaluationResult], path: str | os.PathLik
     Returns
     -------
     Path of the markdown file.
+
+    Examples
+    --------
+    The report and its three figures, in a temporary folder:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.evaluate import fit_and_evaluate, write_report
+    >>> result = fit_and_evaluate(lambda: MotionModel("box-lift-23", formula="stature_m"), lifts,
+    ...                           progress=False)
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> report = write_report({"stature only": result}, Path(folder.name) / "report.md",
+    ...                       title="Synthetic lifts")
+    >>> sorted(p.name for p in Path(folder.name).iterdir())
+    ['report.md', 'report_by_marker.png', 'report_paths.png', 'report_stature.png']
+    >>> report.read_text().splitlines()[0]
+    '# Synthetic lifts'
+    >>> folder.cleanup()
     """
     if not results:
         raise DatasetError("write_report needs at least one result")
