@@ -88,6 +88,14 @@ def forward_kinematics(
     Returns
     -------
     positions : ndarray, shape (..., n_links + 1, 3)
+
+    Examples
+    --------
+    Two links of 0.3 m, forward then up; the directions need not be unit vectors:
+
+    >>> from motionreg.baselines import forward_kinematics
+    >>> forward_kinematics([0.0, 0.0, 0.0], [[2.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [0.3, 0.3]).tolist()
+    [[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.3, 0.0, 0.3]]
     """
     Dr = _check(directions, "directions", (None, 3))
     n_links = Dr.shape[-2]
@@ -116,6 +124,16 @@ class FabrikResult:
         Forward-backward iterations used (0 when the initial posture already met ``tol``).
     converged : ndarray of bool, shape (...)
         Endpoint within ``tol`` of the target.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.baselines import fabrik
+    >>> straight = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.6, 0.0, 0.0]])
+    >>> result = fabrik(np.stack([straight, straight]), [0.3, 0.3],
+    ...                 [[0.3, 0.0, 0.3], [1.0, 0.0, 0.0]])    # two frames
+    >>> result.positions.shape, result.converged.tolist()      # the second is out of reach
+    ((2, 3, 3), [True, False])
     """
 
     positions: FloatArray
@@ -155,6 +173,20 @@ def fabrik(
     Returns
     -------
     FabrikResult
+
+    Examples
+    --------
+    A straight arm bent to a target at 0.42 m: the end reaches it within ``tol`` and
+    both links keep their length:
+
+    >>> import numpy as np
+    >>> from motionreg.baselines import fabrik
+    >>> straight = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.6, 0.0, 0.0]])
+    >>> result = fabrik(straight, [0.3, 0.3], [0.3, 0.0, 0.3], tol=1e-6)
+    >>> bool(result.converged), float(np.linalg.norm(result.positions[-1] - [0.3, 0.0, 0.3])) < 1e-6
+    (True, True)
+    >>> np.linalg.norm(np.diff(result.positions, axis=0), axis=1).round(12).tolist()
+    [0.3, 0.3]
     """
     X0 = _check(initial, "initial", (None, 3))
     nm = X0.shape[-2]
@@ -207,6 +239,15 @@ class ClosestResult:
         SLSQP reported success.
     n_iter : ndarray of int, shape (...)
         SLSQP iterations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.baselines import closest_constrained
+    >>> guess = np.array([[0.0, 0.0, 0.0], [0.25, 0.0, 0.1], [0.35, 0.0, 0.3]])
+    >>> result = closest_constrained(guess, [0.3, 0.3], [0.0, 0.0, 0.0], [0.3, 0.0, 0.3])
+    >>> bool(result.success), result.positions.shape
+    (True, (3, 3))
     """
 
     positions: FloatArray
@@ -245,6 +286,21 @@ def closest_constrained(
     Returns
     -------
     ClosestResult
+
+    Examples
+    --------
+    A prediction whose links are too short and whose end misses: the closest posture
+    with links of exactly 0.3 m and both ends where required:
+
+    >>> import numpy as np
+    >>> from motionreg.baselines import closest_constrained
+    >>> guess = np.array([[0.0, 0.0, 0.0], [0.25, 0.0, 0.1], [0.35, 0.0, 0.3]])
+    >>> result = closest_constrained(guess, [0.3, 0.3], [0.0, 0.0, 0.0], [0.3, 0.0, 0.3])
+    >>> fixed = result.positions
+    >>> np.linalg.norm(np.diff(fixed, axis=0), axis=1).round(9).tolist()
+    [0.3, 0.3]
+    >>> (fixed[-1].round(12) + 0.0).tolist(), (fixed[1].round(4) + 0.0).tolist()
+    ([0.3, 0.0, 0.3], [0.3, 0.0, 0.0])
     """
     Y0 = _check(fk_positions, "fk_positions", (None, 3))
     nm = Y0.shape[-2]
