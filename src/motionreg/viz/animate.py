@@ -40,6 +40,18 @@ def clock_times(motions: Sequence[Motion], fps: float) -> NDArray[np.float64]:
     -------
     ndarray, shape (n_out,)
         Seconds.
+
+    Examples
+    --------
+    A 1 s motion at 10 Hz and a 2 s one starting at 0.5 s share one clock:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> from motionreg.viz.animate import clock_times
+    >>> a = Motion(np.zeros((11, 1, 3)), ["S"], rate=10.0)
+    >>> b = Motion(np.zeros((5, 1, 3)), ["S"], rate=2.0, start_time=0.5)
+    >>> clock_times([a, b], fps=4.0).tolist()
+    [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5]
     """
     tmin = min(float(m.times[0]) for m in motions)
     tmax = max(float(m.times[-1]) for m in motions)
@@ -64,6 +76,20 @@ def sample_motion(motion: Motion, times: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (n_out, n_markers, 3)
         Metres.
+
+    Examples
+    --------
+    Between frames the positions are interpolated; after the end the last pose is held:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> from motionreg.viz.animate import sample_motion
+    >>> sample_motion(arm, [0.05, 5.0])[:, 1].round(3).tolist()
+    [[0.03, 0.0, 1.015], [0.6, 0.0, 1.0]]
     """
     t = np.asarray(times, dtype=np.float64)
     mt = motion.times
@@ -165,6 +191,28 @@ def animate(
         A link that is not a pair, a non-positive ``fps`` or ``dpi``.
     FileFormatError
         A suffix other than ``.gif`` / ``.mp4``, or ``.mp4`` without ffmpeg.
+
+    Examples
+    --------
+    A GIF of a reach at 5 frames per second, in a temporary folder:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from PIL import Image
+    >>> from motionreg.viz.animate import animate
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> gif = animate(arm, Path(folder.name) / "reach.gif", links=[("S", "W")], fps=5, dpi=40,
+    ...               targets=[0.6, 0.0, 1.0])
+    >>> with Image.open(gif) as image:
+    ...     image.n_frames                                      # 1 s at 5 fps, both ends
+    6
+    >>> folder.cleanup()
     """
     items = _check_motions(motions)
     names = _check_labels(labels, items)

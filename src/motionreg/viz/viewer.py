@@ -90,6 +90,17 @@ def check_targets(targets: ArrayLike | None) -> NDArray[np.float64]:
     Returns
     -------
     ndarray, shape (n_targets, 3)
+
+    Examples
+    --------
+    >>> from motionreg.viz.viewer import check_targets
+    >>> check_targets([0.2, 0.5, 1.4]).shape, check_targets(None).shape
+    ((1, 3), (0, 3))
+    >>> check_targets([[0.2, 0.5]])
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.ShapeError: Expected targets with shape (3,) or (n_targets, 3), got
+    shape (1, 2)
     """
     if targets is None:
         return np.zeros((0, 3))
@@ -113,7 +124,19 @@ def check_targets(targets: ArrayLike | None) -> NDArray[np.float64]:
 
 
 def check_links(links: Sequence[tuple[str, str]] | None) -> list[tuple[str, str]]:
-    """Validate ``links`` as a list of ``(marker_a, marker_b)`` name pairs."""
+    """Validate ``links`` as a list of ``(marker_a, marker_b)`` name pairs.
+
+    Examples
+    --------
+    >>> from motionreg.viz.viewer import check_links
+    >>> check_links([["SJC", "EJC"], ("EJC", "WJC")])
+    [('SJC', 'EJC'), ('EJC', 'WJC')]
+    >>> check_links([("SJC",)])
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.SpecError: links[0] must be a pair (marker_a, marker_b) of marker
+    names, got ('SJC',)
+    """
     if links is None:
         return []
     out: list[tuple[str, str]] = []
@@ -131,6 +154,20 @@ def link_indices(motion: Motion, links: Sequence[tuple[str, str]]) -> list[tuple
 
     Links naming a marker the motion lacks are skipped, so one link set can
     serve bodies with fewer markers.
+
+    Examples
+    --------
+    A link to a marker the motion lacks is skipped:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> from motionreg.viz.viewer import link_indices
+    >>> link_indices(arm, [("S", "W"), ("W", "FTP")])
+    [(0, 1)]
     """
     return [(motion.index(a), motion.index(b)) for a, b in links if a in motion and b in motion]
 
@@ -154,6 +191,20 @@ def side_by_side_offsets(motions: Sequence[Motion], gap: float = _SIDE_GAP) -> N
     -------
     ndarray, shape (n_motions, 3)
         Offsets in metres (only the X column is non-zero).
+
+    Examples
+    --------
+    The second copy of a 0.6 m wide reach is moved 0.6 m plus the gap along X:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> from motionreg.viz.viewer import side_by_side_offsets
+    >>> side_by_side_offsets([arm, arm], gap=0.3).tolist()
+    [[0.0, 0.0, 0.0], [0.9, 0.0, 0.0]]
     """
     ext = np.array([_x_extent(m) for m in motions], dtype=np.float64).reshape(-1, 2)
     width = ext[:, 1] - ext[:, 0]
@@ -199,7 +250,25 @@ def viewer_data(
     azim: float = -60.0,
     elev: float = 15.0,
 ) -> dict[str, Any]:
-    """The JSON-ready payload embedded by :func:`write_viewer` (see there)."""
+    """The JSON-ready payload embedded by :func:`write_viewer` (see there).
+
+    Examples
+    --------
+    The payload is plain JSON: positions as integers of 0.1 mm, links as marker columns:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> import json
+    >>> from motionreg.viz.viewer import viewer_data
+    >>> data = viewer_data(arm, links=[("S", "W")], targets=[0.6, 0.0, 1.0])
+    >>> motion = json.loads(json.dumps(data))["motions"][0]
+    >>> data["scale"], motion["n_frames"], motion["links"], motion["pos"][3:6]
+    (0.0001, 11, [[0, 1]], [0, 0, 10000])
+    """
     items = _check_motions(motions)
     names = _check_labels(labels, items)
     pairs = check_links(links)
@@ -253,7 +322,23 @@ def _asset(name: str) -> str:
 
 
 def render_viewer(data: dict[str, Any]) -> str:
-    """HTML text of the viewer for a payload made by :func:`viewer_data`."""
+    """HTML text of the viewer for a payload made by :func:`viewer_data`.
+
+    Examples
+    --------
+    One self-contained page: no script or style is loaded from the network:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> from motionreg.viz.viewer import render_viewer, viewer_data
+    >>> html = render_viewer(viewer_data(arm, links=[("S", "W")], title="A reach"))
+    >>> html.startswith("<!DOCTYPE html>"), "<title>A reach</title>" in html, 'src="http' in html
+    (True, True, False)
+    """
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
     # Keep the JSON inside its <script> element whatever the labels contain.
     payload = payload.replace("</", "<\\/").replace("<!--", "<\\u0021--")
@@ -347,6 +432,24 @@ def write_viewer(
     ``<body>``: ``data-status="ok"`` once the first frame is drawn,
     ``data-errors`` (count of script errors), ``data-t`` and ``data-frames``
     (0-based frame shown for each motion).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg.viz.viewer import write_viewer
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> page = write_viewer([arm, arm.replace(name="again")], Path(folder.name) / "reach.html",
+    ...                     links=[("S", "W")], layout="side-by-side")
+    >>> page.name, '"layout":"side-by-side"' in page.read_text()
+    ('reach.html', True)
+    >>> folder.cleanup()
     """
     data = viewer_data(
         motions,
