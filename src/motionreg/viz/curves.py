@@ -114,6 +114,20 @@ def path_curves(
     table : DataFrame
         The rows (trial and subject columns) of the motions kept. Motions
         with a gap (NaN) in ``marker`` are left out.
+
+    Examples
+    --------
+    The radial deviation of the right hand's path in the four synthetic lifts to the
+    shelf: zero at both ends (the start-target axis passes through them):
+
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> from motionreg.viz.curves import path_curves
+    >>> t, r, table = path_curves(lifts, "RGRIP", "radial", select={"phase": "to_shelf"})
+    >>> len(r), table["subject"].tolist()
+    (4, ['S01', 'S02', 'S03', 'S04'])
+    >>> all(abs(c[0]) < 1e-12 and abs(c[-1]) < 1e-12 and c.max() > 0.05 for c in r)
+    True
     """
     key = _param(param)
     ds = _select(dataset, select)
@@ -193,6 +207,18 @@ def plot_path_curves(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> import matplotlib.pyplot as plt
+    >>> from motionreg.viz.curves import plot_path_curves
+    >>> fig = plot_path_curves(lifts, "RGRIP", "radial", select={"phase": "to_shelf"})
+    >>> ax = fig.axes[0]
+    >>> len(ax.lines), ax.get_ylabel()                        # one line per motion
+    (4, 'RGRIP radial deviation from the axis (cm)')
+    >>> plt.close(fig)
     """
     key = _param(param)
     ts, vals, table = path_curves(dataset, marker, key, up=up, forward=forward, select=select)
@@ -292,6 +318,22 @@ def beta_curves(
     -------
     t, beta, lower, upper : ndarray, shape (n_t,)
         Units: the curve's unit per unit of the predictor.
+
+    Examples
+    --------
+    The coefficient of stature in the hand's radial deviation, with its 95 % band; like
+    the curve itself it is 0 at both ends:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> from motionreg.viz.curves import beta_curves
+    >>> t, beta, lower, upper = beta_curves(model, "stature_m", group="to_shelf")
+    >>> t.shape, bool((lower <= beta).all() and (beta <= upper).all())
+    ((101,), True)
+    >>> float(beta[0]), float(beta[-1])
+    (0.0, 0.0)
     """
     gk = _group_key(model, group)
     reg = _regression(model, gk, region)
@@ -326,6 +368,20 @@ def plot_beta(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> import matplotlib.pyplot as plt
+    >>> from motionreg.viz.curves import plot_beta
+    >>> fig = plot_beta(model, ["Intercept", "stature_m"], group="to_shelf")
+    >>> [ax.get_title() for ax in fig.axes]
+    ['RGRIP.r, group to_shelf: coefficient of Intercept', 'RGRIP.r, group to_shelf:
+    coefficient of stature_m']
+    >>> plt.close(fig)
     """
     names = [params] if isinstance(params, str) else list(params)
     if not names:
@@ -405,6 +461,25 @@ def mean_band_curves(
     -------
     t : ndarray, shape (n_t,)
     mean, lower, upper : ndarray, shape (n_rows, n_t)
+
+    Examples
+    --------
+    The band for a new motion is wider than the band of the mean:
+
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> import numpy as np
+    >>> from motionreg.viz.curves import mean_band_curves
+    >>> inputs = model.inputs_from_dataset(lifts)
+    >>> rows = inputs[inputs["phase"] == "to_shelf"].iloc[:2]
+    >>> t, mean, lower, upper = mean_band_curves(model, rows)
+    >>> mean.shape, bool((lower <= mean).all() and (mean <= upper).all())
+    ((2, 101), True)
+    >>> _, _, lower_new, upper_new = mean_band_curves(model, rows, prediction=True)
+    >>> bool(np.all(upper_new - lower_new >= upper - lower))
+    True
     """
     group_by = list(model.body_.group_by)
     missing = [c for c in group_by if c not in rows.columns]
@@ -443,6 +518,21 @@ def plot_mean_band(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts = make_box_lifts(4, 1, gap_fraction=0.0, outlier_fraction=0.0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m").fit(lifts, progress=False)
+    >>> import matplotlib.pyplot as plt
+    >>> from motionreg.viz.curves import plot_mean_band
+    >>> inputs = model.inputs_from_dataset(lifts)
+    >>> rows = inputs[inputs["phase"] == "to_shelf"].iloc[:2]
+    >>> fig = plot_mean_band(model, rows, labels=["S01", "S02"])
+    >>> fig.axes[0].get_legend_handles_labels()[1]
+    ['S01', 'S02']
+    >>> plt.close(fig)
     """
     t, mean, lo, hi = mean_band_curves(model, rows, curve=curve, region=region, alpha=alpha,
                                        prediction=prediction)

@@ -63,6 +63,25 @@ def draw_stick_figure(
     Returns
     -------
     ax
+
+    Examples
+    --------
+    One segment per link; a link touching an unseen (NaN) marker is not drawn:
+
+    >>> import matplotlib.pyplot as plt
+    >>> import numpy as np
+    >>> from motionreg.viz.sticks import draw_stick_figure
+    >>> arm = np.array([[0.0, 0.0, 1.0], [0.3, 0.0, 1.0], [0.6, 0.0, 1.0]])
+    >>> links = [("S", "E"), ("E", "W")]
+    >>> fig = plt.figure()
+    >>> ax = draw_stick_figure(fig.add_subplot(projection="3d"), arm, ["S", "E", "W"], links)
+    >>> [line.get_xdata().tolist() for line in ax.lines]
+    [[0.0, 0.3], [0.3, 0.6]]
+    >>> arm[2] = np.nan
+    >>> ax = draw_stick_figure(fig.add_subplot(projection="3d"), arm, ["S", "E", "W"], links)
+    >>> [line.get_xdata().tolist() for line in ax.lines]
+    [[0.0, 0.3]]
+    >>> plt.close(fig)
     """
     pos = np.asarray(positions, dtype=np.float64)
     names = list(markers)
@@ -119,6 +138,23 @@ def contact_sheet(
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    One panel per motion, five key frames each:
+
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> import matplotlib.pyplot as plt
+    >>> from motionreg.viz.sticks import contact_sheet
+    >>> fig = contact_sheet([arm, arm.replace(name="again")], [("S", "W")], trace="W")
+    >>> [ax.get_title() for ax in fig.axes]
+    ['reach', 'again']
+    >>> plt.close(fig)
     """
     plt = _pyplot()
     n = len(motions)
@@ -171,6 +207,13 @@ def radial_deviation(positions: ArrayLike) -> NDArray[np.float64]:
     -------
     ndarray, shape (n_frames,)
         Metres; 0 at both ends.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.viz.sticks import radial_deviation
+    >>> radial_deviation([[0.0, 0.0, 0.0], [0.5, 0.2, 0.0], [1.0, 0.0, 0.0]]).tolist()
+    [0.0, 0.2, 0.0]
     """
     p = np.asarray(positions, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -209,6 +252,16 @@ def plot_curves(
     Returns
     -------
     ax
+
+    Examples
+    --------
+    >>> import matplotlib.pyplot as plt
+    >>> import numpy as np
+    >>> from motionreg.viz.sticks import plot_curves
+    >>> ax = plot_curves([np.sin(np.linspace(0, np.pi, 20)), np.zeros(50)], labels=["a", "b"])
+    >>> len(ax.lines), ax.lines[0].get_xdata()[[0, -1]].tolist(), ax.get_xlabel()
+    (2, [0.0, 1.0], 'normalised time')
+    >>> plt.close(ax.figure)
     """
     plt = _pyplot()
     if ax is None:
@@ -248,6 +301,22 @@ def plot_radial_deviation(
     Returns
     -------
     ax
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg import Motion
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> hand = np.stack([0.6 * t, 0.0 * t, 1.0 + 0.1 * np.sin(np.pi * t)], axis=-1)
+    >>> arm = Motion(np.stack([np.zeros((11, 3)) + [0.0, 0.0, 1.0], hand], axis=1), ["S", "W"],
+    ...              rate=10.0, name="reach")
+    >>> import matplotlib.pyplot as plt
+    >>> from motionreg.viz.sticks import plot_radial_deviation
+    >>> ax = plot_radial_deviation([arm], marker="W")
+    >>> line = ax.lines[0].get_ydata()
+    >>> round(float(line[0]), 6), round(float(line.max()), 3)
+    (0.0, 10.0)
+    >>> plt.close(ax.figure)
     """
     plt = _pyplot()
     if ax is None:
