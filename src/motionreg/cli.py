@@ -1102,6 +1102,30 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     SIGTERM and SIGHUP unwind like Ctrl-C while a command runs, so that writers
     remove their temporary files and leave existing outputs untouched.
+
+    Examples
+    --------
+    The command line run in-process: a C3D file converted to TRC (the result line on
+    stdout, progress messages on stderr), then a user error, which returns 2 with one
+    line on stderr instead of raising:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from motionreg import Motion, read_motion, write_motion
+    >>> from motionreg.cli import main
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = Path(tmp.name)
+    >>> walk = Motion(np.arange(24.0).reshape(4, 2, 3) / 100, ["HIP", "KNEE"], rate=100.0)
+    >>> write_motion(walk, folder / "walk.c3d")
+    >>> main(["-q", "convert", str(folder / "walk.c3d"), str(folder / "walk.trc")])
+    wrote .../walk.trc (4 frames, 2 markers, 100 Hz)
+    0
+    >>> read_motion(folder / "walk.trc").allclose(walk, atol=1e-6)
+    True
+    >>> main(["-q", "convert", str(folder / "missing.c3d"), str(folder / "out.trc")])
+    2
+    >>> tmp.cleanup()
     """
     import signal
     import threading
