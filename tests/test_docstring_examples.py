@@ -21,13 +21,9 @@ import motionreg
 # get their Examples with the rewrite. The lead removes this list when that lands: after
 # that every public module is checked.
 BEING_REWRITTEN = {
-    "motionreg.model",
-    "motionreg.stretchpivot",
-    "motionreg.alternatives",
-    "motionreg.modelfile",
     "motionreg.synth",
 }
-BEING_REWRITTEN_PACKAGES = ("motionreg.model.", "motionreg.analysis")
+BEING_REWRITTEN_PACKAGES = ("motionreg.analysis",)
 
 _SECTION = re.compile(r"^Examples\n-{8,}\n(?P<body>.*?)(?=^\S[^\n]*\n-{3,}\n|\Z)", re.M | re.S)
 
