@@ -132,6 +132,18 @@ def loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
     -------
     list of float
         One alpha per block.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> x = np.column_stack([np.ones(40), rng.normal(size=40)])
+    >>> subjects = np.repeat(np.arange(8), 5)
+    >>> loso_ridge_alpha(x, (x @ [[1.0], [2.0]]) + 0.01 * rng.normal(size=(40, 1)), subjects,
+    ...                  [slice(0, 1)])  # a strong slope: no shrinkage
+    [0.0]
+    >>> loso_ridge_alpha(x, rng.normal(size=(40, 1)), subjects, [slice(0, 1)])[0] > 1  # noise
+    True
     """
     ok = np.isfinite(y).all(axis=1)
     x, y, subjects = x[ok], y[ok], subjects[ok]
