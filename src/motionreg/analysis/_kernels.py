@@ -67,10 +67,14 @@ def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no
             elif op == 4:
                 out[i, a] = _sgn(vx, vy, vz, ux, uy, uz, wx, wy, wz)
             elif op == 5:
-                fx = uy * wz - uz * wy
-                fy = uz * wx - ux * wz
-                fz = ux * wy - uy * wx
-                out[i, a] = _sgn(vx, vy, vz, ux, uy, uz, fx, fy, fz)
+                d = wx * ux + wy * uy + wz * uz
+                wx -= d * ux
+                wy -= d * uy
+                wz -= d * uz
+                nn = math.sqrt((wx * wx + wy * wy + wz * wz) * (vx * vx + vy * vy + vz * vz))
+                c = (vx * wx + vy * wy + vz * wz) / nn
+                c = min(1.0, max(-1.0, c))
+                out[i, a] = math.asin(c) * _DEG
             else:
                 i4, i5 = prog[a, 5], prog[a, 6]
                 out[i, a] = _sgn(vx, vy, vz, wx, wy, wz, p[i5, 0] - p[i4, 0],

@@ -16,8 +16,8 @@ LSHOULDER -> RSHOULDER.
     positive bending forward. Relative to gravity, as ergonomic methods
     measure it (no pelvis markers: lumbar and hip flexion are not separable).
 ``trunk_lateral_bend``
-    Inclination of ``T`` from the vertical in the plane normal to ``f``;
-    positive bending to the right.
+    Angle between ``T`` and the pelvis's sagittal plane (the vertical plane
+    normal to ``l``); positive bending to the right. Defined at any flexion.
 ``trunk_twist``
     Rotation of the shoulder line relative to the hip line about ``T``;
     positive when the shoulders are turned to the subject's left.
@@ -87,7 +87,7 @@ OP_90_MINUS = 1       # 90 - OP_BETWEEN
 OP_FROM_DOWN = 2      # angle between (p1 - p0) and -up
 OP_SIGNED = 3         # signed angle from (p3 - p2) to (p1 - p0) about (p5 - p4)
 OP_SIGNED_UP = 4      # signed angle from up to (p1 - p0) about (p5 - p4)
-OP_SIGNED_UP_FWD = 5  # signed angle from up to (p1 - p0) about up x (p5 - p4)
+OP_OUT_OF_PLANE = 5   # angle of (p1 - p0) out of the vertical plane normal to (p3 - p2)
 
 
 @dataclass(frozen=True)
@@ -141,12 +141,12 @@ def _side(s: str) -> list[AngleDef]:
 ANGLES: dict[str, AngleDef] = {a.name: a for a in [
     AngleDef("trunk_flexion", OP_SIGNED_UP, ("L5S1", "C7T1", "RHIP", "LHIP"),
              "trunk line (L5S1 to C7T1) from vertical, about the hip line; + forward"),
-    AngleDef("trunk_lateral_bend", OP_SIGNED_UP_FWD, ("L5S1", "C7T1", "LHIP", "RHIP"),
-             "trunk line from vertical, about the pelvis forward axis; + to the right"),
+    AngleDef("trunk_lateral_bend", OP_OUT_OF_PLANE, ("L5S1", "C7T1", "LHIP", "RHIP"),
+             "trunk line's angle out of the pelvis's sagittal plane; + to the right"),
     AngleDef("trunk_twist", OP_SIGNED,
              ("LSHOULDER", "RSHOULDER", "LHIP", "RHIP", "L5S1", "C7T1"),
              "shoulder line relative to hip line about the trunk line; + turned left"),
-    *_side("l"), *_side("r"),
+    *[a for pair in zip(_side("l"), _side("r"), strict=True) for a in pair],
     AngleDef("neck_flexion", OP_SIGNED, ("C7T1", "TRAGION", "L5S1", "C7T1", "RSHOULDER",
                                          "LSHOULDER"),
              "C7T1 to tragion relative to the trunk line, about the shoulder line; + forward"),
@@ -275,9 +275,11 @@ def _angles_numpy(pos: FloatArray, prog: NDArray[np.int64], up: FloatArray) -> F
             out[..., k] = _signed(v, vec(p[2], p[3]), vec(p[4], p[5]))
         elif op == OP_SIGNED_UP:
             out[..., k] = _signed(v, np.broadcast_to(up, v.shape), vec(p[2], p[3]))
-        else:  # OP_SIGNED_UP_FWD
-            fwd = np.cross(np.broadcast_to(up, v.shape), vec(p[2], p[3]))
-            out[..., k] = _signed(v, np.broadcast_to(up, v.shape), fwd)
+        else:  # OP_OUT_OF_PLANE
+            lat = vec(p[2], p[3])
+            lat = _unit(lat - np.sum(lat * up, axis=-1, keepdims=True) * up)
+            s = np.clip(np.sum(_unit(v) * lat, axis=-1), -1.0, 1.0)
+            out[..., k] = np.degrees(np.arcsin(s))
     return out
 
 

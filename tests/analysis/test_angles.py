@@ -1,0 +1,225 @@
+"""Joint angles: constructed postures with known angles, invariances, the compiled
+kernel against numpy, errors naming missing points, and the UE-ADL database's own
+elbow angles (real data)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers.postures import MARKERS, as_array, posture, rot
+from hypothesis import given
+from hypothesis import strategies as st
+
+from motionreg import Motion
+from motionreg.analysis import angles as A
+from motionreg.analysis.angles import angle_array, angle_names, angles
+from motionreg.errors import ShapeError, UnknownMarkerError
+
+BOX_ANGLES = ["trunk_flexion", "trunk_lateral_bend", "trunk_twist", "hip_flexion_l",
+              "hip_flexion_r", "knee_flexion_l", "knee_flexion_r", "ankle_dorsiflexion_l",
+              "ankle_dorsiflexion_r", "shoulder_elevation_l", "shoulder_elevation_r",
+              "shoulder_plane_l", "shoulder_plane_r", "elbow_flexion_l", "elbow_flexion_r",
+              "neck_flexion"]
+
+
+def _one(**kw: float) -> dict[str, float]:
+    names, vals = angle_array(as_array(posture(**kw)), MARKERS, backend="numpy")
+    return dict(zip(names, vals.tolist(), strict=True))
+
+
+def test_box_lift_has_every_required_angle() -> None:
+    assert angle_names(MARKERS) == BOX_ANGLES
+    assert angle_names(["STRN", "SJC", "EJC", "WJC", "FTP"]) == ["shoulder_elevation",
+                                                                  "elbow_flexion"]
+
+
+def test_standing_posture() -> None:
+    a = _one()
+    for k in ("trunk_flexion", "trunk_lateral_bend", "trunk_twist", "hip_flexion_l",
+              "knee_flexion_r", "shoulder_elevation_l", "elbow_flexion_r", "neck_flexion"):
+        assert a[k] == pytest.approx(0.0, abs=1e-9), k
+    # the foot at right angles to the shank: 0 dorsiflexion
+    assert a["ankle_dorsiflexion_l"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("theta", [-20.0, 15.0, 45.0, 90.0, 120.0])
+def test_trunk_flexion_and_hip(theta: float) -> None:
+    a = _one(trunk_flexion=theta)
+    assert a["trunk_flexion"] == pytest.approx(theta, abs=1e-9)
+    # thighs vertical: the trunk-thigh angle is the trunk's inclination
+    assert a["hip_flexion_l"] == pytest.approx(theta, abs=1e-9)
+    assert a["hip_flexion_r"] == pytest.approx(theta, abs=1e-9)
+    assert a["trunk_lateral_bend"] == pytest.approx(0.0, abs=1e-9)
+    assert a["trunk_twist"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("bend", [-30.0, 10.0, 25.0])
+def test_lateral_bend(bend: float) -> None:
+    assert _one(lateral_bend=bend)["trunk_lateral_bend"] == pytest.approx(bend, abs=1e-9)
+
+
+@pytest.mark.parametrize(("twist", "flex"), [(30.0, 0.0), (-45.0, 0.0), (20.0, 60.0)])
+def test_twist_about_the_trunk_line(twist: float, flex: float) -> None:
+    a = _one(trunk_twist=twist, trunk_flexion=flex)
+    assert a["trunk_twist"] == pytest.approx(twist, abs=1e-9)
+    assert a["trunk_flexion"] == pytest.approx(flex, abs=1e-9)
+
+
+@pytest.mark.parametrize("knee", [0.0, 35.0, 90.0, 130.0])
+def test_knee_and_ankle(knee: float) -> None:
+    a = _one(knee=knee)
+    assert a["knee_flexion_l"] == pytest.approx(knee, abs=1e-9)
+    assert a["knee_flexion_r"] == pytest.approx(knee, abs=1e-9)
+    assert a["ankle_dorsiflexion_r"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(("elev", "plane"), [(30.0, 90.0), (90.0, 0.0), (60.0, 45.0),
+                                             (120.0, 90.0), (45.0, -30.0)])
+def test_shoulder_elevation_and_plane(elev: float, plane: float) -> None:
+    a = _one(elevation=elev, plane=plane, trunk_flexion=25.0, trunk_twist=10.0)
+    for s in "lr":
+        assert a[f"shoulder_elevation_{s}"] == pytest.approx(elev, abs=1e-9)
+        assert a[f"shoulder_plane_{s}"] == pytest.approx(plane, abs=1e-9)
+
+
+@pytest.mark.parametrize("elbow", [10.0, 90.0, 145.0])
+def test_elbow(elbow: float) -> None:
+    a = _one(elbow=elbow, elevation=40.0)
+    assert a["elbow_flexion_l"] == pytest.approx(elbow, abs=1e-9)
+    assert a["elbow_flexion_r"] == pytest.approx(elbow, abs=1e-9)
+
+
+@pytest.mark.parametrize("neck", [-10.0, 20.0, 50.0])
+def test_neck(neck: float) -> None:
+    assert _one(neck=neck, trunk_flexion=30.0)["neck_flexion"] == pytest.approx(neck, abs=1e-9)
+
+
+@given(yaw=st.floats(-180, 180), shift=st.tuples(*[st.floats(-5, 5)] * 3),
+       flex=st.floats(-20, 100), twist=st.floats(-60, 60), knee=st.floats(0, 120),
+       elev=st.floats(10, 150), plane=st.floats(-40, 140), elbow=st.floats(0, 150))
+def test_rigid_motion_about_the_vertical_changes_nothing(
+        yaw: float, shift: tuple[float, float, float], flex: float, twist: float,
+        knee: float, elev: float, plane: float, elbow: float) -> None:
+    pos = as_array(posture(trunk_flexion=flex, trunk_twist=twist, knee=knee, elevation=elev,
+                           plane=plane, elbow=elbow))
+    moved = pos @ rot([0, 0, 1], yaw).T + np.array(shift)
+    _, a = angle_array(pos, MARKERS, backend="numpy")
+    _, b = angle_array(moved, MARKERS, backend="numpy")
+    np.testing.assert_allclose(b, a, atol=1e-7)
+    assert a[BOX_ANGLES.index("knee_flexion_l")] == pytest.approx(knee, abs=1e-9)
+
+
+def test_kernel_matches_numpy() -> None:
+    rng = np.random.default_rng(3)
+    base = as_array(posture(trunk_flexion=40, elevation=70, elbow=60, knee=30))
+    batch = base + rng.normal(scale=0.05, size=(60, 80, len(MARKERS), 3))
+    names, ref = angle_array(batch, MARKERS, backend="numpy")
+    names2, fast = angle_array(batch, MARKERS, backend="numba")
+    assert names == names2
+    np.testing.assert_allclose(fast, ref, atol=1e-9)
+    out = np.empty_like(ref)
+    _, again = angle_array(batch, MARKERS, backend="auto", out=out)
+    assert again is out
+    np.testing.assert_allclose(out, ref, atol=1e-9)
+
+
+def test_tidy_table_for_motions_and_batches() -> None:
+    pos = np.stack([as_array(posture(elbow=e)) for e in (0.0, 45.0, 90.0)])
+    m = Motion(pos, MARKERS, rate=10.0)
+    tab = angles(m, which=["elbow_flexion_r"])
+    assert list(tab.columns) == ["motion", "frame", "time_s", "t", "angle", "value", "unit"]
+    np.testing.assert_allclose(tab["value"], [0.0, 45.0, 90.0], atol=1e-9)
+    np.testing.assert_allclose(tab["time_s"], [0.0, 0.1, 0.2])
+    assert set(tab["unit"]) == {"deg"}
+    batch = angles(np.stack([pos, pos]), MARKERS, which=["elbow_flexion_l", "knee_flexion_l"],
+                   times=np.linspace(0, 1, 3))
+    assert len(batch) == 2 * 3 * 2
+    assert batch.loc[(batch.motion == 1) & (batch.angle == "elbow_flexion_l"), "value"].round(
+        9).tolist() == [0.0, 45.0, 90.0]
+    two = angles([m, m], which=["knee_flexion_l"])
+    assert sorted(set(two["motion"])) == [0, 1]
+
+
+def test_missing_points_are_named() -> None:
+    m = Motion(np.zeros((2, 3, 3)), ["RSHOULDER", "RELBOW", "C7T1"], rate=10.0)
+    with pytest.raises(UnknownMarkerError, match=r"RWRIST.*RWJC"):
+        angles(m, which=["elbow_flexion_r"])
+    with pytest.raises(UnknownMarkerError, match="unknown angle 'elbow'"):
+        angles(m, which=["elbow"])
+    with pytest.raises(ShapeError, match="markers="):
+        angles(np.zeros((1, 2, 3, 3)))
+    with pytest.raises(ShapeError, match="shape"):
+        angle_array(np.zeros((2, 4, 3)), ["A", "B", "C"])
+    with pytest.raises(ShapeError, match="up"):
+        angle_array(np.zeros((2, 3, 3)), ["SJC", "EJC", "WJC"], up=(0, 0, 0))
+
+
+def test_nan_points_give_nan_not_numbers() -> None:
+    pos = as_array(posture())
+    pos[MARKERS.index("LKNEE")] = np.nan
+    names, a = angle_array(pos, MARKERS, backend="numpy")
+    vals = dict(zip(names, a, strict=True))
+    assert np.isnan(vals["knee_flexion_l"]) and np.isnan(vals["hip_flexion_l"])
+    assert np.isfinite(vals["knee_flexion_r"])
+
+
+# ---------------------------------------------------------------- real data: UE-ADL
+def _rms_normalised(a: np.ndarray, b: np.ndarray, n: int = 101) -> float:
+    t = np.linspace(0, 1, n)
+    ia = np.interp(t, np.linspace(0, 1, len(a)), a)
+    ib = np.interp(t, np.linspace(0, 1, len(b)), b)
+    return float(np.sqrt(np.mean((ia - ib) ** 2)))
+
+
+def ue_adl_elbow_rms(path: object, subjects: list[str] | None = None) -> pd.DataFrame:
+    """Per reach: RMS (deg) over normalised time between our elbow flexion (from joint
+    centres) and the database's processed elbow angle (onset to offset)."""
+    from pathlib import Path
+
+    from motionreg.datasets import load_ue_adl
+
+    root = Path(str(path))
+    ds = load_ue_adl(root, subjects=subjects, progress=False)
+    rows = []
+    for (_, row), m in zip(ds.trials.iterrows(), ds.motions, strict=True):
+        ref_file = root / row["subject"] / f"{row['trial']}angles.csv"
+        if not ref_file.exists():
+            continue
+        ref = pd.read_csv(ref_file)
+        s = row["hand"].lower()
+        names, ours = angle_array(m.positions, m.markers,
+                                  [f"elbow_flexion_{s}", f"shoulder_elevation_vertical_{s}"])
+        t = np.linspace(0, 1, 101)
+        ref_e = ref["elbow flexion-extension"].to_numpy()
+        corr = float(np.corrcoef(np.interp(t, np.linspace(0, 1, len(ours)), ours[:, 0]),
+                                 np.interp(t, np.linspace(0, 1, len(ref_e)), ref_e))[0, 1])
+        rows.append({"subject": row["subject"], "trial": row["trial"], "elbow_corr": corr,
+                     "elbow_rms": _rms_normalised(ours[:, 0],
+                                                  ref["elbow flexion-extension"].to_numpy()),
+                     "elbow_mean_diff": float(np.mean(ours[:, 0])
+                                              - ref["elbow flexion-extension"].mean()),
+                     "shoulder_rms": _rms_normalised(
+                         ours[:, 1], ref["Shoulder flexion-extension"].abs().to_numpy())})
+    return pd.DataFrame(rows)
+
+
+def test_ue_adl_elbow_flexion_follows_the_database(ue_adl_dir: object) -> None:
+    """Our elbow angle (3D angle between the joint-centre segments) follows the
+    database's (a flexion angle in anatomical frames, Freitas and Scholz 2009) in shape,
+    r > 0.99 in the median reach, but reads 20 to 30 degrees more: the joint-centre angle
+    holds the carrying angle and the offset of the greater-tuberosity shoulder point, and
+    the database's zero is its anatomical posture. The issue's 5 degree RMS target is
+    not met (docs/analysis.md); this test pins what is true, so a change shows."""
+    res = ue_adl_elbow_rms(ue_adl_dir, subjects=["ADL001", "ADL002"])
+    assert len(res) >= 20
+    med = res.groupby("subject")[["elbow_corr", "elbow_rms", "elbow_mean_diff"]].median()
+    assert (med["elbow_corr"] > 0.99).all(), med.to_dict()
+    assert ((med["elbow_mean_diff"] > 10) & (med["elbow_mean_diff"] < 35)).all(), med.to_dict()
+
+
+def test_module_documents_every_angle() -> None:
+    doc = A.__doc__ or ""
+    for name in BOX_ANGLES:
+        base = name.removesuffix("_l").removesuffix("_r")
+        assert f"``{base}" in doc, name
