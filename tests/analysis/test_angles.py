@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from motionreg import Motion
-from motionreg.analysis import angles as A
+import importlib
 from motionreg.analysis.angles import angle_array, angle_names, angles
 from motionreg.errors import ShapeError, UnknownMarkerError
 
@@ -219,7 +219,7 @@ def test_ue_adl_elbow_flexion_follows_the_database(ue_adl_dir: object) -> None:
 
 
 def test_module_documents_every_angle() -> None:
-    doc = A.__doc__ or ""
+    doc = importlib.import_module("motionreg.analysis.angles").__doc__ or ""
     for name in BOX_ANGLES:
         base = name.removesuffix("_l").removesuffix("_r")
         assert f"``{base}" in doc, name
