@@ -1,0 +1,139 @@
+"""Static back load: de Leva's table, hand-computed constructed postures, the
+compiled kernel against numpy, and the inputs it refuses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers.postures import MARKERS, as_array, posture
+
+from motionreg import Motion
+from motionreg.analysis.backload import (
+    BACKLOAD_COLUMNS,
+    DE_LEVA_1996,
+    back_load,
+    back_load_array,
+    default_body_mass,
+    upper_body_segments,
+)
+from motionreg.errors import PredictorError, UnknownMarkerError
+
+G = 9.81
+
+
+def test_de_leva_table_values() -> None:
+    """de Leva (1996) Table 4, J. Biomech. 29:1223: a few entries as published."""
+    assert DE_LEVA_1996["upper_arm"]["M"][:2] == (0.0271, 0.5772)
+    assert DE_LEVA_1996["forearm"]["F"][:2] == (0.0138, 0.4559)
+    assert DE_LEVA_1996["hand"]["M"][:2] == (0.0061, 0.7900)
+    assert DE_LEVA_1996["head"]["M"][0] == 0.0694
+    # upper + middle trunk + head + both arms: 49.11 % of body mass for men
+    assert sum(s.mass_fraction for s in upper_body_segments("M")) == pytest.approx(0.4911)
+    assert sum(s.mass_fraction for s in upper_body_segments("F")) == pytest.approx(0.4576)
+
+
+def _points(trunk_deg: float, arms: str = "hanging") -> np.ndarray:
+    """Hand-made posture: L5S1 at the origin height 1 m, trunk 0.5 m at ``trunk_deg``
+    from vertical (forward), arms straight down or straight forward at shoulder
+    height; every segment length 0.3 m (hand 0.1 m)."""
+    p = {m: np.zeros(3) for m in MARKERS}
+    t = np.radians(trunk_deg)
+    l5 = np.array([0.0, 0.0, 1.0])
+    c7 = l5 + 0.5 * np.array([0, np.sin(t), np.cos(t)])
+    p.update(L5S1=l5, C7T1=c7, TRAGION=c7 + 0.2 * np.array([0, np.sin(t), np.cos(t)]),
+             LHIP=np.array([-0.1, 0.05, 0.95]), RHIP=np.array([0.1, 0.05, 0.95]))
+    for s, x in (("L", -0.2), ("R", 0.2)):
+        sh = c7 + [x, 0, 0]
+        d = np.array([0, 0, -1.0]) if arms == "hanging" else np.array([0, 1.0, 0])
+        p[f"{s}SHOULDER"], p[f"{s}ELBOW"] = sh, sh + 0.3 * d
+        p[f"{s}WRIST"], p[f"{s}GRIP"] = sh + 0.6 * d, sh + 0.7 * d
+    return np.array([p[m] for m in MARKERS])
+
+
+def test_upright_with_hanging_arms_has_no_sagittal_moment() -> None:
+    r = back_load_array(_points(0.0), MARKERS, body_mass_kg=80.0)
+    assert r[3] == pytest.approx(0.0, abs=1e-9)
+    w = 0.4911 * 80 * G
+    assert r[4] == pytest.approx(w) and r[5] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_trunk_horizontal_hand_computed() -> None:
+    """Trunk bent 90 degrees, arms hanging, 15 kg box at the grips.
+
+    Hand computation (m = 70 kg, men): moment arms forward of L5/S1 along Y:
+    head at 0.7 m; trunk CoM at (1 - f) * 0.5 m from L5S1 with f = 0.507 of the way
+    from C7T1; arms hanging below C7T1 at 0.5 m; the box at 0.5 m.
+    """
+    m = 70.0
+    segs = {s.name: s for s in upper_body_segments("M")}
+    f = segs["trunk"].com_fraction
+    arms = 2 * (0.0271 + 0.0162 + 0.0061) * m
+    moment = G * (0.0694 * m * 0.7 + segs["trunk"].mass_fraction * m * (1 - f) * 0.5
+                  + arms * 0.5 + 15 * 0.5)
+    r = back_load_array(_points(90.0), MARKERS, body_mass_kg=m, load_kg=15.0)
+    assert r[3] == pytest.approx(moment, rel=1e-12)
+    # moment vector: about -X (the loads bend the trunk forward, about the left axis)
+    assert r[0] == pytest.approx(-moment) and abs(r[1]) < 1e-9 and abs(r[2]) < 1e-9
+    w = (0.4911 * m + 15) * G
+    assert r[4] == pytest.approx(moment / 0.05)  # cos(90) = 0: the muscle force alone
+    assert r[5] == pytest.approx(w)  # all the weight is shear
+    assert r[6] == pytest.approx(90.0)
+
+
+def test_arms_forward_hand_computed_and_compression() -> None:
+    m = 60.0
+    arm_moment = 2 * G * m * (0.0271 * 0.5772 * 0.3 + 0.0162 * (0.3 + 0.4574 * 0.3)
+                              + 0.0061 * (0.6 + 0.79 * 0.1))
+    load = 8.0 * G * 0.7
+    r = back_load_array(_points(0.0, "forward"), MARKERS, body_mass_kg=m, load_kg=8.0)
+    assert r[3] == pytest.approx(arm_moment + load)
+    assert r[4] == pytest.approx((arm_moment + load) / 0.05 + (0.4911 * m + 8.0) * G)
+
+
+def test_female_table_and_default_mass() -> None:
+    a = back_load_array(_points(45.0), MARKERS, body_mass_kg=60.0, sex="F")
+    b = back_load_array(_points(45.0), MARKERS, body_mass_kg=60.0, sex="M")
+    assert a[3] < b[3]  # less mass above L5/S1 in de Leva's female table
+    assert float(default_body_mass(1.8)) == pytest.approx(24.0 * 1.8 ** 2)
+
+
+def test_kernel_matches_numpy_with_masses_per_motion() -> None:
+    rng = np.random.default_rng(1)
+    base = as_array(posture(trunk_flexion=50, elevation=60, elbow=40))
+    batch = base + rng.normal(scale=0.03, size=(40, 120, len(MARKERS), 3))
+    masses = rng.choice([55.0, 70.0, 90.0], size=40)[:, None]
+    load = rng.uniform(0, 20, size=(40, 120))
+    ref = back_load_array(batch, MARKERS, body_mass_kg=masses, load_kg=load, backend="numpy")
+    fast = back_load_array(batch, MARKERS, body_mass_kg=masses, load_kg=load, backend="numba")
+    np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-8)
+    one = back_load_array(batch, MARKERS, body_mass_kg=70.0, load_kg=load, backend="numba")
+    np.testing.assert_allclose(
+        one, back_load_array(batch, MARKERS, body_mass_kg=70.0, load_kg=load,
+                             backend="numpy"), rtol=1e-10, atol=1e-8)
+
+
+def test_table_for_a_motion() -> None:
+    pos = np.stack([_points(a) for a in (0.0, 30.0, 60.0)])
+    m = Motion(pos, MARKERS, rate=50.0, metadata={"inputs": {"stature_m": 1.7}})
+    tab = back_load(m, load_kg=[0, 5, 5])
+    assert list(tab.columns) == ["frame", "time_s", "t", *BACKLOAD_COLUMNS]
+    assert tab.attrs["body_mass_kg"] == pytest.approx(24 * 1.7 ** 2)
+    assert tab["sagittal_moment_Nm"].is_monotonic_increasing
+    with_weight = Motion(pos, MARKERS, rate=50.0, metadata={"inputs": {"weight_kg": 90.0}})
+    assert back_load(with_weight).attrs["body_mass_kg"] == 90.0
+
+
+def test_refusals() -> None:
+    with pytest.raises(UnknownMarkerError, match="L5S1"):
+        back_load_array(np.zeros((2, 5, 3)), ["STRN", "SJC", "EJC", "WJC", "FTP"],
+                        body_mass_kg=70)
+    with pytest.raises(PredictorError, match="body_mass_kg"):
+        back_load_array(_points(0), MARKERS, body_mass_kg=7000)
+    with pytest.raises(PredictorError, match="load_kg"):
+        back_load_array(_points(0), MARKERS, body_mass_kg=70, load_kg=-1)
+    with pytest.raises(PredictorError, match="sex"):
+        back_load_array(_points(0), MARKERS, body_mass_kg=70, sex="X")
+    with pytest.raises(PredictorError, match="stature"):
+        back_load(Motion(_points(0)[None], MARKERS, rate=1.0))
+    with pytest.raises(PredictorError, match="stature"):
+        default_body_mass(175.0)
