@@ -75,7 +75,8 @@ def posture(*, trunk_flexion: float = 0.0, trunk_twist: float = 0.0, lateral_ben
         wr = el + 0.27 * fa
         p[f"{s}SHOULDER"], p[f"{s}ELBOW"], p[f"{s}WRIST"] = sh, el, wr
         p[f"{s}GRIP"] = wr + 0.08 * fa
-        p[f"{s}HANDBACK"] = wr + 0.06 * fa + 0.02 * lat
+        side = lat - np.dot(lat, fa) * fa  # normal to the forearm: a rigid hand
+        p[f"{s}HANDBACK"] = wr + 0.06 * fa + 0.02 * side / np.linalg.norm(side)
     return p
 
 

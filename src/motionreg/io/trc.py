@@ -322,8 +322,15 @@ def _times(path: Path, data: np.ndarray, rate: float,
     return times, False
 
 
+#: Axis conventions of written TRC files: a map from motionreg's (X right, Y forward,
+#: Z up) to the file's axes. "y-up" is OpenSim's: X forward, Y up, Z to the right
+#: (a proper rotation: file = (y, z, x)).
+AXES = {"z-up": (0, 1, 2), "y-up": (1, 2, 0)}
+
+
 def write(
-    motion: Motion, path: Path, *, units: str = "mm", precision: int = 10, **_: Any
+    motion: Motion, path: Path, *, units: str = "mm", precision: int = 10,
+    axes: str = "z-up", **_: Any
 ) -> None:
     """Write ``motion`` as a tab-separated OpenSim TRC file (atomically).
 
@@ -336,9 +343,17 @@ def write(
         Length unit of the file.
     precision : int, default 10
         Significant digits of positions and times.
+    axes : {"z-up", "y-up"}, default "z-up"
+        ``"z-up"``: motionreg's axes as they are. ``"y-up"``: OpenSim's
+        convention (X forward, Y up, Z to the subject's right), the file's
+        (X, Y, Z) being motionreg's (Y, Z, X); reading such a file back gives
+        those axes (the reader does not turn them back).
     """
     path = Path(path)
     scale = length_scale(units, path=path)
+    if axes not in AXES:
+        raise FileFormatError(f"axes must be one of {sorted(AXES)}, got {axes!r}", path=path)
+    order = list(AXES[axes])
     for m in motion.markers:
         if "\t" in m or "\n" in m:
             raise FileFormatError(
@@ -362,7 +377,7 @@ def write(
         [
             np.arange(1, n + 1, dtype=np.float64)[:, None],
             motion.times[:, None],
-            motion.positions.reshape(n, 3 * k) / scale,
+            motion.positions[:, :, order].reshape(n, 3 * k) / scale,
         ],
         axis=1,
     )
