@@ -100,7 +100,7 @@ def _fk_independent(path: Path) -> dict[str, np.ndarray]:
             glob[j] = local
         else:
             pn = parent.name
-            out[j] = out[pn] + glob[pn].apply(np.broadcast_to(off, (n, 3)))
+            out[j] = out[pn] + glob[pn].apply(np.tile(off, (n, 1)))
             glob[j] = glob[pn] * local
     return {k: np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=-1) for k, v in out.items()}
 
