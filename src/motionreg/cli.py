@@ -1075,7 +1075,109 @@ def _parser() -> _Parser:
     q.add_argument("--prediction", action="store_true",
                    help="prediction band of a new curve instead of the mean's confidence band")
     q.set_defaults(handler=_cmd_plot_mean)
+    _analyze_parser(command)  # motionreg analyze (issue 17)
     return parser
+
+
+# ---------------------------------------------------------------------------------------
+# motionreg analyze (issue 17): kept in this one block (parser and handler) for merging.
+def _analyze_parser(command: Any) -> None:
+    p = command("analyze", "Joint angles, static L5/S1 back load and the NIOSH lifting index "
+                "of a motion (recorded, predicted, or predicted here from a model): CSV, "
+                "figures, exports (.mot, Y-up TRC, BVH), a viewer and an HTML report.",
+                "motionreg analyze lift.trc -o lift-report --body-mass 70 --load 10 "
+                "--frequency 1 --duration short --coupling fair\n"
+                "  motionreg analyze --model lifts.model --set stature_m=1.6 "
+                "--set phase=to_shelf --set box_width_m=0.3 --anchor 0 0 0 "
+                "--start 0.25 0.3 0.9 --target 0.2 0.5 1.4 -o lift-report --load 8")
+    p.add_argument("motion", nargs="?", metavar="MOTION",
+                   help="motion file (c3d, trc, csv, bvh); or give --model and inputs")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output folder (created; its parent must exist)")
+    p.add_argument("--model", metavar="MODEL", help="predict the motion from this model "
+                   "with --set/--start/--target/--anchor (one row)")
+    _point_options(p)
+    p.add_argument("--frames", type=int, default=50, metavar="N",
+                   help="frames of a motion predicted here (default 50)")
+    p.add_argument("--body-mass", type=float, default=None, metavar="KG",
+                   help="body mass for the back load (default: weight_kg of a predicted "
+                        "motion, else BMI 24 x stature^2)")
+    p.add_argument("--stature", type=float, default=None, metavar="M",
+                   help="stature for the default body mass (m)")
+    p.add_argument("--sex", choices=["M", "F"], default="M",
+                   help="which de Leva (1996) table (default M)")
+    p.add_argument("--load", type=float, default=0.0, metavar="KG",
+                   help="hand load (box mass, kg) at the grips on every frame (default 0)")
+    p.add_argument("--frequency", type=float, default=None, metavar="LIFTS_PER_MIN",
+                   help="NIOSH: lifts per minute (with --duration and --coupling)")
+    p.add_argument("--duration", default=None,
+                   help="NIOSH: short (<= 1 h), moderate (<= 2 h), long (<= 8 h) or hours")
+    p.add_argument("--coupling", choices=["good", "fair", "poor"], default=None,
+                   help="NIOSH: hand-to-object coupling")
+    p.add_argument("--origin-frame", type=int, default=0, metavar="K",
+                   help="NIOSH: frame of the lift's origin (default 0)")
+    p.add_argument("--destination-frame", type=int, default=-1, metavar="K",
+                   help="NIOSH: frame of the destination (default -1, the last)")
+    p.add_argument("--floor-z", type=float, default=0.0, metavar="M",
+                   help="NIOSH: height of the floor (m, default 0)")
+    p.add_argument("--curve", default=None,
+                   help="what the viewer plots under the figure: an angle name or "
+                        "compression (default: compression when available)")
+    p.add_argument("--length-unit", default=None,
+                   help="length unit of a BVH input (a unit or metres per file unit)")
+    p.add_argument("--no-exports", action="store_true",
+                   help="skip angles.mot, motion_yup.trc and motion.bvh")
+    p.set_defaults(handler=_cmd_analyze)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis.report import analyze
+
+    niosh_args = (args.frequency, args.duration, args.coupling)
+    if any(a is not None for a in niosh_args) and not all(a is not None for a in niosh_args):
+        raise SpecError("the NIOSH lifting index needs --frequency, --duration and --coupling "
+                        "together")
+    if (args.motion is None) == (args.model is None):
+        raise SpecError("give one motion file, or --model with the prediction inputs")
+    inputs = [x for x in (args.motion, args.model, args.rows) if x]
+    out = _guard_output(args.output, files=inputs, writable=False)
+    if out.exists() and not out.is_dir():
+        raise WriteError(f"-o {out}: a file is there; expected an output folder")
+    for f in inputs:
+        fp = Path(f).resolve()
+        if out.resolve() in fp.parents:
+            raise WriteError(f"-o {out}: the input {f} is inside it; choose another folder")
+    if args.model:
+        model = _load_model(args.model)
+        rows = _input_rows(args)
+        _check_inputs_known(model, rows, args)
+        if len(rows) != 1:
+            raise SpecError(f"analyze predicts one motion; --rows has {len(rows)} rows")
+        motion = model.predict(rows, n_frames=args.frames)[0]
+    else:
+        from .io import read_motion
+
+        motion = read_motion(args.motion, **_read_options(args, args.motion, None,
+                                                           strict=False))
+        if motion.metadata.get("format") == "bvh":
+            _bvh_height_check(motion, args.motion, unit_given=bool(args.length_unit))
+    niosh = None
+    if args.frequency is not None:
+        dur: str | float = args.duration
+        try:
+            dur = float(args.duration)
+        except ValueError:
+            pass
+        niosh = {"frequency": args.frequency, "duration": dur, "coupling": args.coupling,
+                 "origin_frame": args.origin_frame, "destination_frame": args.destination_frame,
+                 "floor_z": args.floor_z, "load_kg": args.load}
+    name = Path(args.motion).stem if args.motion else (motion.name or "predicted")
+    written = analyze(motion, out, body_mass_kg=args.body_mass, stature_m=args.stature,
+                      sex=args.sex, load_kg=args.load, niosh=niosh, curve=args.curve,
+                      title=name, exports=not args.no_exports)
+    print(f"wrote {len(written)} files to {out} (report: {written['report']})")
+    return 0
+# --------------------------------------------------------------- end of motionreg analyze
 
 
 def _showwarning(message: Warning | str, category: type[Warning], filename: str, lineno: int,

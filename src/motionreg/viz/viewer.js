@@ -189,12 +189,19 @@
       var p = project(t[0], t[1], t[2]);
       if (p) prims.push({ d: p[2], kind: 2, p: p, c: "#000000" });
     });
+    lastPts = hoverPoints();
+    boxEdges().concat(shelfEdges()).forEach(function (e) {
+      var p = project(e[0][0], e[0][1], e[0][2]), q = project(e[1][0], e[1][1], e[1][2]);
+      if (p && q) prims.push({ d: 0.5 * (p[2] + q[2]) + 2e-6, kind: 3, p: p, q: q, c: e[2] });
+    });
     prims.sort(function (a, b) { return b.d - a.d; });
     var s = focal / cam.dist;  // pixels per metre near the centre of the scene
     ctx.lineCap = "round";
     prims.forEach(function (e) {
       if (e.kind === 1) {
         ctx.strokeStyle = e.c; ctx.lineWidth = Math.max(1.5, Math.min(5, 0.012 * s)); line(e.p, e.q);
+      } else if (e.kind === 3) {
+        ctx.strokeStyle = e.c; ctx.lineWidth = 1.5; line(e.p, e.q);
       } else if (e.kind === 0) {
         ctx.fillStyle = e.c; ctx.beginPath();
         ctx.arc(e.p[0], e.p[1], Math.max(2, Math.min(6, 0.018 * s)), 0, 2 * Math.PI); ctx.fill();
@@ -207,6 +214,113 @@
       }
     });
     updateReadouts();
+    drawCurve();
+  }
+
+  // ------------------------------------------- box, shelves, hover, curve
+  var lastPts = [];
+  function hoverPoints() {
+    var out = [];
+    motions.forEach(function (m, i) {
+      var X = m.cur, o = m.off, names = DATA.motions[i].markers;
+      for (var j = 0; j < m.nm; j++) {
+        var p = project(X[3 * j] + o[0], X[3 * j + 1] + o[1], X[3 * j + 2] + o[2]);
+        if (p) out.push([p[0], p[1], names[j]]);
+      }
+    });
+    return out;
+  }
+  function boxEdges() {
+    var B = DATA.box;
+    if (!B || !motions.length) return [];
+    var m = motions[0];
+    if (!B.frames[m.frame]) return [];
+    var X = m.cur, o = m.off, a = B.a * 3, b = B.b * 3;
+    var pa = [X[a] + o[0], X[a + 1] + o[1], X[a + 2] + o[2]];
+    var pb = [X[b] + o[0], X[b + 1] + o[1], X[b + 2] + o[2]];
+    if (!(isFinite(pa[0]) && isFinite(pb[0]))) return [];
+    var w = [pb[0] - pa[0], pb[1] - pa[1], 0];                 // grip to grip, horizontal
+    var wn = Math.hypot(w[0], w[1]) || 1;
+    var d = [-w[1] / wn * B.depth / 2, w[0] / wn * B.depth / 2, 0];  // horizontal, normal
+    var h = B.height / 2, c = [(pa[0] + pb[0]) / 2, (pa[1] + pb[1]) / 2, (pa[2] + pb[2]) / 2];
+    var hw = [(pb[0] - pa[0]) / 2, (pb[1] - pa[1]) / 2, 0];
+    var v = [];
+    [-1, 1].forEach(function (sx) { [-1, 1].forEach(function (sy) { [-1, 1].forEach(function (sz) {
+      v.push([c[0] + sx * hw[0] + sy * d[0], c[1] + sx * hw[1] + sy * d[1], c[2] + sz * h]);
+    }); }); });
+    var pairs = [[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7], [0, 4], [1, 5], [2, 6], [3, 7]];
+    return pairs.map(function (p) { return [v[p[0]], v[p[1]], "#8a5a2b"]; });
+  }
+  function shelfEdges() {
+    var out = [];
+    (DATA.shelves || []).forEach(function (s) {
+      var z = s[2] - 0.1, x0 = s[0] - 0.3, x1 = s[0] + 0.3, y0 = s[1] - 0.05, y1 = s[1] + 0.3;
+      var c = [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]];
+      for (var i = 0; i < 4; i++) out.push([c[i], c[(i + 1) % 4], "#555555"]);
+    });
+    return out;
+  }
+  var tip = document.getElementById("tip");
+  function showHover(x, y) {
+    var best = null, bd = 100;  // within 10 px
+    lastPts.forEach(function (p) {
+      var dd = (p[0] - x) * (p[0] - x) + (p[1] - y) * (p[1] - y);
+      if (dd < bd) { bd = dd; best = p; }
+    });
+    if (best) {
+      tip.textContent = best[2]; tip.style.left = (best[0] + 10) + "px";
+      tip.style.top = (best[1] - 24) + "px"; tip.style.display = "block";
+      body.setAttribute("data-hover", best[2]);
+    } else {
+      tip.style.display = "none"; body.setAttribute("data-hover", "");
+    }
+  }
+  var curveCanvas = document.getElementById("curve");
+  var C = DATA.curve;
+  if (!C) curveCanvas.style.display = "none";
+  function curveAt(t) {
+    var T = C.times, V = C.values, k = frameAt(T, t), k1 = Math.min(k + 1, T.length - 1);
+    if (V[k] === null || V[k1] === null) return NaN;
+    if (k1 === k || t <= T[k]) return V[k];
+    var a = Math.min(1, (t - T[k]) / (T[k1] - T[k]));
+    return V[k] * (1 - a) + V[k1] * a;
+  }
+  function drawCurve() {
+    if (!C) return;
+    var dpr = window.devicePixelRatio || 1, cw = 380, chh = 130;
+    if (curveCanvas.width !== cw * dpr) { curveCanvas.width = cw * dpr; curveCanvas.height = chh * dpr; }
+    var g = curveCanvas.getContext("2d");
+    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    g.fillStyle = "rgba(255,255,255,0.92)"; g.fillRect(0, 0, cw, chh);
+    g.strokeStyle = "#ccc"; g.strokeRect(0.5, 0.5, cw - 1, chh - 1);
+    var vals = C.values.filter(function (v) { return v !== null; });
+    var vmin = Math.min.apply(null, vals), vmax = Math.max.apply(null, vals);
+    if (!(vmax > vmin)) { vmax = vmin + 1; }
+    var L = 44, R = 8, T0 = 18, B0 = 20, t0 = C.times[0], t1 = C.times[C.times.length - 1];
+    function sx(t) { return L + (cw - L - R) * (t - t0) / (t1 - t0); }
+    function sy(v) { return chh - B0 - (chh - B0 - T0) * (v - vmin) / (vmax - vmin); }
+    g.fillStyle = "#333"; g.font = "11px system-ui, sans-serif";
+    g.fillText(C.label, L, 12);
+    g.fillText(vmax.toPrecision(4), 2, T0 + 4); g.fillText(vmin.toPrecision(4), 2, chh - B0);
+    g.fillText(t0.toFixed(2) + " s", L, chh - 5); g.fillText(t1.toFixed(2) + " s", cw - R - 40, chh - 5);
+    g.strokeStyle = "#1f77b4"; g.lineWidth = 1.5; g.beginPath();
+    var pen = false;
+    for (var i = 0; i < C.times.length; i++) {
+      var v = C.values[i];
+      if (v === null) { pen = false; continue; }
+      if (pen) g.lineTo(sx(C.times[i]), sy(v)); else g.moveTo(sx(C.times[i]), sy(v));
+      pen = true;
+    }
+    g.stroke();
+    var tc = Math.min(t1, Math.max(t0, state.t)), vc = curveAt(tc);
+    g.strokeStyle = "#d62728"; g.lineWidth = 1; g.beginPath();
+    g.moveTo(sx(tc), T0); g.lineTo(sx(tc), chh - B0); g.stroke();
+    if (isFinite(vc)) {
+      g.fillStyle = "#d62728"; g.beginPath(); g.arc(sx(tc), sy(vc), 3, 0, 2 * Math.PI); g.fill();
+      g.fillText(vc.toPrecision(4), Math.min(sx(tc) + 4, cw - 50), T0 + 12);
+    }
+    body.setAttribute("data-curve-value", isFinite(vc) ? vc.toFixed(6) : "");
+    body.setAttribute("data-curve-x", sx(tc).toFixed(2));
   }
 
   // -------------------------------------------------------------- readouts
@@ -309,7 +423,7 @@
     if (canvas.setPointerCapture) canvas.setPointerCapture(e.pointerId);
   });
   canvas.addEventListener("pointermove", function (e) {
-    if (!drag) return;
+    if (!drag) { showHover(e.clientX, e.clientY); return; }
     var dx = e.clientX - drag.x, dy = e.clientY - drag.y;
     drag.x = e.clientX; drag.y = e.clientY;
     if (drag.pan) {
@@ -349,7 +463,11 @@
   // Draw the first frame synchronously so that a headless load sees a finished picture.
   draw();
   body.setAttribute("data-status", "ok");
+  if ("hover" in opts) {  // #hover=NAME: show that marker's label (for tests, screenshots)
+    lastPts.forEach(function (p) { if (p[2] === opts.hover) showHover(p[0], p[1]); });
+  }
   window.motionregViewer = { setTime: setTime, play: function () { setPlaying(true); },
-    pause: function () { setPlaying(false); }, state: state, camera: cam, project: project };
+    pause: function () { setPlaying(false); }, state: state, camera: cam, project: project,
+    hover: showHover };
   window.requestAnimationFrame(tick);
 })();

@@ -11,7 +11,7 @@ import html
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -198,6 +198,9 @@ def viewer_data(
     colors: Sequence[str] | None = None,
     azim: float = -60.0,
     elev: float = 15.0,
+    curve: Mapping[str, Any] | None = None,
+    box: Mapping[str, Any] | None = None,
+    shelves: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """The JSON-ready payload embedded by :func:`write_viewer` (see there)."""
     items = _check_motions(motions)
@@ -245,7 +248,51 @@ def viewer_data(
             for i, m in enumerate(items)
         ],
         "targets": np.rint(tgt_all / _SCALE).astype(np.int64).tolist(),
+        "curve": _check_curve(curve),
+        "box": _check_box(box, items[0]),
+        "shelves": check_targets(shelves).round(6).tolist() if shelves is not None else [],
     }
+
+
+def _check_curve(curve: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """A curve under the figure: ``label``, ``times`` (s) and ``values``, same length."""
+    if curve is None:
+        return None
+    try:
+        tt = np.asarray(curve["times"], dtype=np.float64).reshape(-1)
+        vv = np.asarray(curve["values"], dtype=np.float64).reshape(-1)
+        label = str(curve.get("label", ""))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SpecError(f"curve must be a mapping with 'times' and 'values' (numbers) and "
+                        f"an optional 'label': {exc}") from None
+    if tt.shape != vv.shape or len(tt) < 2:
+        raise ShapeError(f"curve times {tt.shape} and values {vv.shape} must be of one length "
+                         "of at least 2")
+    if not np.all(np.isfinite(tt)) or not np.all(np.diff(tt) > 0):
+        raise ShapeError("curve times must be finite and strictly increasing")
+    return {"label": label, "times": [round(float(t), 6) for t in tt],
+            "values": [None if not np.isfinite(v) else round(float(v), 6) for v in vv]}
+
+
+def _check_box(box: Mapping[str, Any] | None, motion: Motion) -> dict[str, Any] | None:
+    """A box held between two markers of the first motion (``between``), on ``frames``
+    (a boolean per frame; default all), ``depth`` and ``height`` metres."""
+    if box is None:
+        return None
+    a, b = tuple(box.get("between", ("LGRIP", "RGRIP")))
+    if a not in motion or b not in motion:
+        raise SpecError(f"box between {a!r} and {b!r}: the motion has no such markers")
+    frames = np.ones(motion.n_frames, dtype=bool) if box.get("frames") is None else (
+        np.asarray(box["frames"], dtype=bool).reshape(-1))
+    if frames.shape != (motion.n_frames,):
+        raise ShapeError(f"box frames must be one boolean per frame ({motion.n_frames}), got "
+                         f"{frames.shape}")
+    depth, height = float(box.get("depth", 0.25)), float(box.get("height", 0.2))
+    if not (0 < depth < 3 and 0 < height < 3):
+        raise SpecError(f"box depth and height must be between 0 and 3 m, got {depth}, "
+                        f"{height}")
+    return {"a": motion.index(a), "b": motion.index(b), "frames": frames.astype(int).tolist(),
+            "depth": depth, "height": height}
 
 
 def _asset(name: str) -> str:
@@ -283,6 +330,9 @@ def write_viewer(
     colors: Sequence[str] | None = None,
     azim: float = -60.0,
     elev: float = 15.0,
+    curve: Mapping[str, Any] | None = None,
+    box: Mapping[str, Any] | None = None,
+    shelves: ArrayLike | None = None,
 ) -> Path:
     """Write an interactive 3D stick-figure viewer as one self-contained HTML file.
 
@@ -325,6 +375,16 @@ def write_viewer(
         CSS colours of the motions, cycled; defaults to :data:`PALETTE`.
     azim, elev : float, default -60, 15
         Initial camera azimuth (from +X towards +Y) and elevation, degrees.
+    curve : mapping, optional
+        ``{"label": str, "times": (n,) s, "values": (n,)}``: a curve drawn in a
+        panel under the figure (an angle, the L5/S1 compression) with a cursor
+        that follows the time slider and its value at the cursor.
+    box : mapping, optional
+        ``{"between": ("LGRIP", "RGRIP"), "frames": (n_frames,) bool,
+        "depth": 0.25, "height": 0.2}``: a box drawn between two markers of
+        the first motion on the frames where it is held.
+    shelves : array_like, shape (3,) or (n, 3), optional
+        Shelf points (m): a 0.6 x 0.35 m horizontal board is drawn under each.
 
     Returns
     -------
@@ -346,7 +406,9 @@ def write_viewer(
     ``viewer.html#t=0.5&paused&azim=90&elev=5``, and reports its state on
     ``<body>``: ``data-status="ok"`` once the first frame is drawn,
     ``data-errors`` (count of script errors), ``data-t`` and ``data-frames``
-    (0-based frame shown for each motion).
+    (0-based frame shown for each motion), ``data-curve-value`` (the curve at
+    the cursor) and ``data-hover`` (the marker under the pointer, whose name
+    is shown beside it).
     """
     data = viewer_data(
         motions,
@@ -358,6 +420,9 @@ def write_viewer(
         colors=colors,
         azim=azim,
         elev=elev,
+        curve=curve,
+        box=box,
+        shelves=shelves,
     )
     text = render_viewer(data)
     target = Path(path)
