@@ -74,8 +74,9 @@ def main() -> None:
                     backend="numba")
     t_ang = _median(lambda: angle_array(out, markers, backend="numba", out=ang_out),
                     args.repeats)
+    bl_out = np.empty((n, 50, 7))
     t_back = _median(lambda: back_load_array(out, markers, body_mass_kg=mass, load_kg=load,
-                                             backend="numba"), args.repeats)
+                                             backend="numba", out=bl_out), args.repeats)
     k = min(n, 5000)
     t_ang_np = _median(lambda: angle_array(out[:k], markers, backend="numpy"), 3) * n / k
     t_back_np = _median(lambda: back_load_array(out[:k], markers, body_mass_kg=mass[:k],

@@ -214,12 +214,12 @@ def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no
 
 
 @nb.njit(cache=True, nogil=True)
-def backload_kernel(pos: Any, seg: Any, masses: Any, load: Any, pts: Any, up: Any,
-                    g: float, arm: float, out: Any) -> None:  # pragma: no cover
+def backload_kernel(pos: Any, seg: Any, masses: Any, body: Any, load: Any, pts: Any,
+                    up: Any, g: float, arm: float, out: Any) -> None:  # pragma: no cover
     """Static L5/S1 load per frame (see :func:`motionreg.analysis.backload.back_load`).
 
-    ``seg`` (s, 3): proximal index, distal index, and (as float, in ``masses``
-    column 1) the centre-of-mass fraction; ``masses`` (s, 2): mass kg, fraction.
+    ``seg`` (s, 2): proximal and distal index; ``masses`` (s, 2): mass fraction of
+    body mass, centre-of-mass fraction; ``body`` (n,): body mass kg per frame.
     ``pts``: L5S1, C7T1, LHIP, RHIP, grip a, grip b (grip b may equal a).
     ``load`` (n,): hand load kg per frame. ``out`` (n, 7): moment x, y, z (N m),
     sagittal moment, compression, shear (N), trunk inclination (deg).
@@ -235,11 +235,12 @@ def backload_kernel(pos: Any, seg: Any, masses: Any, load: Any, pts: Any, up: An
         my = 0.0
         mz = 0.0
         w = 0.0
+        bm = body[i]
         for j in range(s):
             a = seg[j, 0]
             b = seg[j, 1]
             f = masses[j, 1]
-            m = masses[j, 0]
+            m = masses[j, 0] * bm
             cx = p[a, 0] + f * (p[b, 0] - p[a, 0]) - ox
             cy = p[a, 1] + f * (p[b, 1] - p[a, 1]) - oy
             cz = p[a, 2] + f * (p[b, 2] - p[a, 2]) - oz

@@ -212,7 +212,7 @@ def _backload_numpy(pos: FloatArray, seg: NDArray[np.int64], masses: FloatArray,
 def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
                     body_mass_kg: float | ArrayLike, sex: str = "M",
                     load_kg: float | ArrayLike = 0.0, up: ArrayLike = (0.0, 0.0, 1.0),
-                    backend: str = "auto") -> FloatArray:
+                    backend: str = "auto", out: FloatArray | None = None) -> FloatArray:
     """Static L5/S1 load of a batch, as an array: the fast path under :func:`back_load`.
 
     Parameters
@@ -229,6 +229,9 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
         Hand load (box mass, kg) at the grips' midpoint, per frame.
     up : array_like, shape (3,), default (0, 0, 1)
     backend : {"auto", "numba", "numpy"}
+        ``"auto"``: the compiled kernel from 4096 frames on, numpy below.
+    out : ndarray, shape (..., 7), optional
+        Written into (and returned) instead of a new array.
 
     Returns
     -------
@@ -282,39 +285,22 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
             from ._kernels import backload_kernel as kern
         except ImportError:  # pragma: no cover
             kern = None
-    if kern is not None and (backend == "numba" or n >= 4096) and np.all(bm_b == bm_b.flat[0]):
-        masses = frac.copy()
-        masses[:, 0] *= float(bm_b.flat[0])
-        out = np.empty((*lead, 7), dtype=np.float64)
-        kern(np.ascontiguousarray(pos).reshape(n, len(markers), 3), seg, masses,
-             np.ascontiguousarray(lk_b, dtype=np.float64).reshape(n), pts, upv, GRAVITY,
-             EXTENSOR_MOMENT_ARM_M, out.reshape(n, 7))
-        return out
+    if out is not None and (out.shape != (*lead, 7) or out.dtype != np.float64
+                            or not out.flags.c_contiguous):
+        raise ShapeError(f"out must be a C-contiguous float64 array of shape {(*lead, 7)}, "
+                         f"got {out.dtype} {out.shape}")
+    res = out if out is not None else np.empty((*lead, 7), dtype=np.float64)
+    flat_bm = np.ascontiguousarray(bm_b, dtype=np.float64).reshape(n)
+    flat_lk = np.ascontiguousarray(lk_b, dtype=np.float64).reshape(n)
     if kern is not None and (backend == "numba" or n >= 4096):
-        # one body mass per motion: loop over the distinct masses (few)
-        out = np.empty((*lead, 7), dtype=np.float64)
-        flat_pos = np.ascontiguousarray(pos).reshape(n, len(markers), 3)
-        flat_bm = np.ascontiguousarray(bm_b).reshape(n)
-        flat_lk = np.ascontiguousarray(lk_b, dtype=np.float64).reshape(n)
-        flat_out = out.reshape(n, 7)
-        for value in np.unique(flat_bm):
-            sel = np.flatnonzero(flat_bm == value)
-            masses = frac.copy()
-            masses[:, 0] *= float(value)
-            res = np.empty((len(sel), 7))
-            kern(flat_pos[sel], seg, masses, flat_lk[sel], pts, upv, GRAVITY,
-                 EXTENSOR_MOMENT_ARM_M, res)
-            flat_out[sel] = res
-        return out
-    masses_b = frac[None, :, :].repeat(1, axis=0)
-    res = np.empty((*lead, 7))
+        kern(np.ascontiguousarray(pos).reshape(n, len(markers), 3), seg, frac, flat_bm, flat_lk,
+             pts, upv, GRAVITY, EXTENSOR_MOMENT_ARM_M, res.reshape(n, 7))
+        return res
     flat_pos = pos.reshape(n, len(markers), 3)
-    flat_bm = bm_b.reshape(n)
-    flat_lk = lk_b.reshape(n)
     flat_res = res.reshape(n, 7)
     for value in np.unique(flat_bm):
         sel = np.flatnonzero(flat_bm == value)
-        masses = masses_b[0].copy()
+        masses = frac.copy()
         masses[:, 0] *= float(value)
         flat_res[sel] = _backload_numpy(flat_pos[sel], seg, masses, flat_lk[sel], pts, upv,
                                         GRAVITY, EXTENSOR_MOMENT_ARM_M)
