@@ -63,7 +63,7 @@ def main() -> None:
     model.predict_positions(batch, n_frames=50, out=out)
     t_pred = _median(lambda: model.predict_positions(batch, n_frames=50, out=out),
                      args.repeats)
-    names, ang = angle_array(out[:10], markers, backend="numba")  # compile / load cache
+    names, _ = angle_array(out[:10], markers, backend="numba")  # compile / load cache
     ang_out = np.empty((n, 50, len(names)))
     mass = np.full((n, 1), 75.0)
     if "weight_kg" in batch:

@@ -4,15 +4,16 @@ elbow angles (real data)."""
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.postures import MARKERS, as_array, posture, rot
 from hypothesis import given
 from hypothesis import strategies as st
 
+from helpers.postures import MARKERS, as_array, posture, rot
 from motionreg import Motion
-import importlib
 from motionreg.analysis.angles import angle_array, angle_names, angles
 from motionreg.errors import ShapeError, UnknownMarkerError
 
@@ -188,7 +189,7 @@ def ue_adl_elbow_rms(path: object, subjects: list[str] | None = None) -> pd.Data
             continue
         ref = pd.read_csv(ref_file)
         s = row["hand"].lower()
-        names, ours = angle_array(m.positions, m.markers,
+        _, ours = angle_array(m.positions, m.markers,
                                   [f"elbow_flexion_{s}", f"shoulder_elevation_vertical_{s}"])
         t = np.linspace(0, 1, 101)
         ref_e = ref["elbow flexion-extension"].to_numpy()

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers.postures import MARKERS, as_array, posture
 
+from helpers.postures import MARKERS, as_array, posture
 from motionreg import Motion
 from motionreg.analysis.backload import (
     BACKLOAD_COLUMNS,
@@ -43,7 +43,7 @@ def _points(trunk_deg: float, arms: str = "hanging") -> np.ndarray:
     p.update(L5S1=l5, C7T1=c7, TRAGION=c7 + 0.2 * np.array([0, np.sin(t), np.cos(t)]),
              LHIP=np.array([-0.1, 0.05, 0.95]), RHIP=np.array([0.1, 0.05, 0.95]))
     for s, x in (("L", -0.2), ("R", 0.2)):
-        sh = c7 + [x, 0, 0]
+        sh = c7 + np.array([x, 0.0, 0.0])
         d = np.array([0, 0, -1.0]) if arms == "hanging" else np.array([0, 1.0, 0])
         p[f"{s}SHOULDER"], p[f"{s}ELBOW"] = sh, sh + 0.3 * d
         p[f"{s}WRIST"], p[f"{s}GRIP"] = sh + 0.6 * d, sh + 0.7 * d

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.postures import MARKERS, as_array, posture
 
+from helpers.postures import MARKERS, as_array, posture
 from motionreg import Motion
 from motionreg.analysis import angle_array, back_load_array, motion_lifting_index
 from motionreg.analysis.niosh import NioshDomainWarning
@@ -38,7 +38,7 @@ def test_analyze_a_recorded_motion(tmp_path: Path, capsys: pytest.CaptureFixture
     src = tmp_path / "lift.trc"
     write_motion(m, src)
     out = tmp_path / "rep"
-    code, so, se = in_process(capsys, "analyze", str(src), "-o", str(out), "--body-mass", "70",
+    code, _, se = in_process(capsys, "analyze", str(src), "-o", str(out), "--body-mass", "70",
                               "--load", "10", "--frequency", "1", "--duration", "short",
                               "--coupling", "fair")
     assert code == 0, se
@@ -109,7 +109,7 @@ def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_analyze_a_prediction(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                               small_model: Path) -> None:
     out = tmp_path / "pred"
-    code, so, se = in_process(
+    code, _, se = in_process(
         capsys, "analyze", "--model", str(small_model), "--set", "stature_m=1.62",
         "--set", "phase=to_shelf", "--set", "box_width_m=0.3", "--anchor", "0", "0", "0",
         "--start", "0.25", "0.3", "0.95", "--target", "0.2", "0.5", "1.3", "-o", str(out),

@@ -38,7 +38,7 @@ def posture(*, trunk_flexion: float = 0.0, trunk_twist: float = 0.0, lateral_ben
     p: dict[str, np.ndarray] = {}
     for s, x in (("L", -0.09), ("R", 0.09)):
         hip = np.array([x, 0.0, 0.95])
-        kn = hip + [0, 0, -0.45]
+        kn = hip + np.array([0.0, 0.0, -0.45])
         shank = rot([1, 0, 0], -knee) @ np.array([0, 0, -0.42])  # the shank swings back
         an = kn + shank
         foot = rot([1, 0, 0], -knee) @ np.array([0, 0.15, 0.0])  # 90 degrees to the shank

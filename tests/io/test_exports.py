@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers.postures import MARKERS, as_array, posture
 from scipy.spatial.transform import Rotation
 
+from helpers.postures import MARKERS, as_array, posture
 from motionreg import Motion
 from motionreg.analysis import angles
 from motionreg.errors import FileFormatError, ShapeError, SpecError

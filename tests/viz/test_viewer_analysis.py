@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers.postures import MARKERS, as_array, posture
 from test_viewer import body_attrs, console_lines, run_chromium
 
+from helpers.postures import MARKERS, as_array, posture
 from motionreg import Motion
 from motionreg.analysis.backload import back_load
 from motionreg.body import load_body

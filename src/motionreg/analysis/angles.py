@@ -62,12 +62,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ShapeError, UnknownMarkerError
+from ..errors import ShapeError, SpecError, UnknownMarkerError
 from ..motion import Motion
 
 __all__ = [
@@ -241,19 +242,19 @@ def compile_angles(markers: Sequence[str], which: Sequence[str] | None = None
 # ------------------------------------------------------------------ numpy reference
 def _unit(v: FloatArray) -> FloatArray:
     with np.errstate(invalid="ignore", divide="ignore"):
-        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+        return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True))
 
 
 def _between(a: FloatArray, b: FloatArray) -> FloatArray:
     c = np.linalg.norm(np.cross(a, b), axis=-1)
-    return np.degrees(np.arctan2(c, np.sum(a * b, axis=-1)))
+    return np.asarray(np.degrees(np.arctan2(c, np.sum(a * b, axis=-1))))
 
 
 def _signed(v: FloatArray, ref: FloatArray, axis: FloatArray) -> FloatArray:
     n = _unit(axis)
     y = np.sum(n * np.cross(ref, v), axis=-1)
     x = np.sum(ref * v, axis=-1) - np.sum(ref * n, axis=-1) * np.sum(v * n, axis=-1)
-    return np.degrees(np.arctan2(y, x))
+    return np.asarray(np.degrees(np.arctan2(y, x)))
 
 
 def _angles_numpy(pos: FloatArray, prog: NDArray[np.int64], up: FloatArray) -> FloatArray:
@@ -262,7 +263,7 @@ def _angles_numpy(pos: FloatArray, prog: NDArray[np.int64], up: FloatArray) -> F
         op, p = int(row[0]), [int(i) for i in row[1:]]
 
         def vec(i: int, j: int) -> FloatArray:
-            return pos[..., j, :] - pos[..., i, :]  # noqa: B023
+            return pos[..., j, :] - pos[..., i, :]
 
         v = vec(p[0], p[1])
         if op == OP_BETWEEN:
@@ -284,20 +285,13 @@ def _angles_numpy(pos: FloatArray, prog: NDArray[np.int64], up: FloatArray) -> F
 
 
 # ------------------------------------------------------------------ compiled kernel
-try:  # pragma: no cover - exercised when numba is installed (a dependency)
-    import numba as _nb
-except ImportError:  # pragma: no cover
-    _nb = None
-
-_kernel = None
-
-
-def _get_kernel():  # type: ignore[no-untyped-def]
-    global _kernel
-    if _kernel is None and _nb is not None:
+def _get_kernel() -> Any:
+    """The compiled kernel, or None without numba (then numpy is used)."""
+    try:
         from ._kernels import angles_kernel
-        _kernel = angles_kernel
-    return _kernel
+    except ImportError:  # pragma: no cover
+        return None
+    return angles_kernel
 
 
 def angle_array(positions: ArrayLike, markers: Sequence[str], which: Sequence[str] | None = None,
@@ -350,9 +344,9 @@ def angle_array(positions: ArrayLike, markers: Sequence[str], which: Sequence[st
         raise ShapeError(f"out must be a C-contiguous float64 array of shape {shape}, got "
                          f"{out.dtype} {out.shape}")
     if backend not in ("auto", "numba", "numpy"):
-        raise ValueError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+        raise SpecError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
     n_frames = int(np.prod(pos.shape[:-2], dtype=np.int64))
-    kern = _get_kernel() if backend != "numpy" else None
+    kern: Any = _get_kernel() if backend != "numpy" else None
     use_kernel = kern is not None and (backend == "numba" or n_frames >= 4096)
     if use_kernel:
         flat = np.ascontiguousarray(pos).reshape(n_frames, len(markers), 3)

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -279,10 +280,11 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
         raise ShapeError(f"body_mass_kg {bm.shape} and load_kg {lk.shape} must broadcast to "
                          f"the frames {lead}") from None
     n = int(np.prod(lead, dtype=np.int64))
-    kern = None
+    kern: Any = None
     if backend != "numpy":
         try:
-            from ._kernels import backload_kernel as kern
+            from ._kernels import backload_kernel
+            kern = backload_kernel
         except ImportError:  # pragma: no cover
             kern = None
     if out is not None and (out.shape != (*lead, 7) or out.dtype != np.float64

@@ -83,8 +83,10 @@ def write_mot(path: str | os.PathLike[str], times: ArrayLike, names: Sequence[st
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "a.mot"
     >>> write_mot(p, [0.0, 0.1], ["elbow_flexion"], [[10.0], [12.5]])
-    >>> p.read_text().splitlines()[:7]
-    ['a', 'version=1', 'nRows=2', 'nColumns=2', 'inDegrees=yes', 'endheader', 'time\\telbow_flexion']
+    >>> p.read_text().splitlines()[:6]
+    ['a', 'version=1', 'nRows=2', 'nColumns=2', 'inDegrees=yes', 'endheader']
+    >>> p.read_text().splitlines()[6].split()
+    ['time', 'elbow_flexion']
     """
     p = os.fspath(path)
     tt = np.asarray(times, dtype=np.float64).reshape(-1)
