@@ -5,7 +5,7 @@ Every angle is one of a few geometric primitives on joint-centre vectors
 joint centres determine are given). Degrees throughout.
 
 Conventions (``up`` is the body's vertical, +Z in motionreg's frame; X is
-the subject's right, Y forward; the figure is ``docs/figures/angles.svg``)
+the subject's right, Y forward; the figure is ``docs/figures/analysis_angles.png``)
 --------------------------------------------------------------------------
 Trunk axis ``T`` = L5S1 -> C7T1; pelvis lateral axis ``l`` = LHIP -> RHIP;
 pelvis forward ``f`` = ``up x l`` (horizontal); shoulder line

@@ -85,7 +85,9 @@ def analyze(motion: Motion, out_dir: str | os.PathLike[str], *,
     curve : str, optional
         What the viewer plots under the figure: an angle name or
         ``"compression"`` (default: the compression when available, else the
-        first angle).
+        first angle). The viewer also draws the box between the grips on the
+        frames with a load, and the shelf under the target of a predicted
+        ``to_shelf`` phase.
     title : str, optional
     exports : bool, default True
         Also write ``angles.mot``, ``motion_yup.trc`` and (for a built-in
@@ -190,9 +192,16 @@ def analyze(motion: Motion, out_dir: str | os.PathLike[str], *,
                              f"{names}")
     body = _builtin_body(motion)
     links = list(load_body(body).draw_links) if body else []
+    held = np.broadcast_to(np.asarray(load_kg, dtype=np.float64), (motion.n_frames,)) > 0
+    box = ({"between": ("LGRIP", "RGRIP"), "frames": held}
+           if held.any() and "LGRIP" in motion and "RGRIP" in motion else None)
+    inputs = motion.metadata.get("inputs") or {}
+    shelves = None
+    if inputs.get("phase") == "to_shelf" and all(f"target_{a}" in inputs for a in "xyz"):
+        shelves = [tuple(float(inputs[f"target_{a}"]) for a in "xyz")]
     written["viewer"] = write_viewer(motion, out / "viewer.html", links=links, title=name,
                                      curve={"label": clabel, "times": motion.times,
-                                            "values": cvals})
+                                            "values": cvals}, box=box, shelves=shelves)
 
     written["report"] = out / "report.html"
     _report(written["report"], name, motion, ang, names, bl, ni, ni_warn, notes, written,
