@@ -201,7 +201,7 @@ def ue_adl_elbow_rms(path: object, subjects: list[str] | None = None) -> pd.Data
                      "elbow_mean_diff": float(np.mean(ours[:, 0])
                                               - ref["elbow flexion-extension"].mean()),
                      "shoulder_rms": _rms_normalised(
-                         ours[:, 1], ref["Shoulder flexion-extension"].abs().to_numpy())})
+                         ours[:, 1], ref["Shoulder flexion-extension"].to_numpy())})
     return pd.DataFrame(rows)
 
 
