@@ -224,3 +224,25 @@ def test_module_documents_every_angle() -> None:
     for name in BOX_ANGLES:
         base = name.removesuffix("_l").removesuffix("_r")
         assert f"``{base}" in doc, name
+
+
+# ---------------------------------------------------------------- real data: CMU lifts
+@pytest.mark.parametrize(("stoop", "squat"), [("115_02", "115_06"), ("115_10", "115_09")])
+def test_cmu_stoop_and_squat_lifts_differ_as_described(cmu_dir: object, stoop: str,
+                                                       squat: str) -> None:
+    """The CMU box pick-ups (subject 115; README of the data: 02 and 10 bend from the
+    waist, 06 and 09 bend the knees), read through the BVH joint-name aliases: the
+    stoop lifts reach far more trunk flexion and far less knee flexion."""
+    from pathlib import Path
+
+    from motionreg.io import read_motion
+
+    peaks = {}
+    for trial in (stoop, squat):
+        m = read_motion(Path(str(cmu_dir)) / f"{trial}.bvh", length_unit=0.05644,
+                        skip_frames=1)
+        names, a = angle_array(m.positions, m.markers)
+        assert names == BOX_ANGLES
+        peaks[trial] = dict(zip(names, np.nanmax(a, axis=0), strict=True))
+    assert peaks[stoop]["trunk_flexion"] > 80 > peaks[squat]["trunk_flexion"] + 20
+    assert peaks[squat]["knee_flexion_l"] > 100 > peaks[stoop]["knee_flexion_l"] + 40

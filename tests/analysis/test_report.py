@@ -119,3 +119,25 @@ def test_analyze_a_prediction(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     # no weight_kg input: the default body mass from the stature
     assert (out / "report.html").read_text().count("Body mass 63.0 kg") == 1
     assert len(bl) == 50 and (bl["compression_N"] > 0).all()
+
+
+def test_analyze_a_cmu_bvh_lift(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                cmu_dir: Path) -> None:
+    out = tmp_path / "cmu"
+    code, _, se = in_process(capsys, "analyze", str(cmu_dir / "115_02.bvh"), "--length-unit",
+                             "0.05644", "-o", str(out), "--body-mass", "70", "--load", "5")
+    assert code == 0, se
+    bl = pd.read_csv(out / "backload.csv")
+    assert bl["compression_N"].max() > 1000
+    assert "motion.bvh" not in {p.name for p in out.iterdir()}  # no built-in body skeleton
+    code, _, se = in_process(capsys, "analyze", str(cmu_dir / "115_02.bvh"), "-o",
+                             str(tmp_path / "x"))
+    assert code == 2 and "length" in se  # BVH without its unit: refused, as view does
+
+
+def test_no_angles_is_an_error(tmp_path: Path) -> None:
+    m = Motion(np.zeros((3, 2, 3)), ["A", "B"], rate=10.0)
+    from motionreg.errors import MotionRegError
+
+    with pytest.raises(MotionRegError, match="no joint angle"):
+        analyze(m, tmp_path / "r")

@@ -72,12 +72,14 @@ from ..errors import ShapeError, SpecError, UnknownMarkerError
 from ..motion import Motion
 
 __all__ = [
+    "ALIASES",
     "ANGLES",
     "AngleDef",
     "angle_array",
     "angle_names",
     "angles",
     "compile_angles",
+    "resolve",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -162,17 +164,37 @@ ANGLES: dict[str, AngleDef] = {a.name: a for a in [
              "angle between right upper arm and the downward vertical"),
 ]}
 
-#: Other marker names accepted for a role (first match wins).
+_CMU_SIDE = {"L": "Left", "R": "Right"}
+
+#: Other marker names accepted for a role (first match wins): the UE-ADL loader's
+#: joint centres, and the joints of the CMU database's BVH skeleton (Hips for L5S1,
+#: Neck for C7T1, Head for the tragion, LeftArm for the shoulder, LeftFingerBase for
+#: the grip, ...), so that its recorded lifts are analysed like predicted ones.
 ALIASES: dict[str, tuple[str, ...]] = {
-    **{f"{x}SHOULDER": (f"{x}SHOULDER", f"{x}SJC") for x in "LR"},
-    **{f"{x}ELBOW": (f"{x}ELBOW", f"{x}EJC") for x in "LR"},
-    **{f"{x}WRIST": (f"{x}WRIST", f"{x}WJC") for x in "LR"},
+    "L5S1": ("L5S1", "Hips"),
+    "C7T1": ("C7T1", "Neck"),
+    "TRAGION": ("TRAGION", "Head"),
+    **{f"{x}HIP": (f"{x}HIP", f"{_CMU_SIDE[x]}UpLeg") for x in "LR"},
+    **{f"{x}KNEE": (f"{x}KNEE", f"{_CMU_SIDE[x]}Leg") for x in "LR"},
+    **{f"{x}ANKLE": (f"{x}ANKLE", f"{_CMU_SIDE[x]}Foot") for x in "LR"},
+    **{f"{x}BALL": (f"{x}BALL", f"{_CMU_SIDE[x]}ToeBase") for x in "LR"},
+    **{f"{x}SHOULDER": (f"{x}SHOULDER", f"{x}SJC", f"{_CMU_SIDE[x]}Arm") for x in "LR"},
+    **{f"{x}ELBOW": (f"{x}ELBOW", f"{x}EJC", f"{_CMU_SIDE[x]}ForeArm") for x in "LR"},
+    **{f"{x}WRIST": (f"{x}WRIST", f"{x}WJC", f"{_CMU_SIDE[x]}Hand") for x in "LR"},
+    **{f"{x}GRIP": (f"{x}GRIP", f"{_CMU_SIDE[x]}FingerBase") for x in "LR"},
 }
 
 _SKIP_WHEN_TRUNK = {"shoulder_elevation_vertical_l", "shoulder_elevation_vertical_r"}
 
 
-def _resolve(role: str, index: dict[str, int]) -> int | None:
+def resolve(role: str, index: dict[str, int]) -> int | None:
+    """Column of the marker playing ``role`` (a box-lift-23 name) through :data:`ALIASES`.
+
+    Examples
+    --------
+    >>> resolve("RELBOW", {"REJC": 3}), resolve("L5S1", {"Hips": 0}), resolve("LKNEE", {})
+    (3, 0, None)
+    """
     for name in ALIASES.get(role, (role,)):
         if name in index:
             return index[name]
@@ -193,12 +215,12 @@ def angle_names(markers: Sequence[str]) -> list[str]:
     ['elbow_flexion_r', 'shoulder_elevation_vertical_r']
     """
     index = {m: i for i, m in enumerate(markers)}
-    has_trunk = "L5S1" in index and "C7T1" in index
+    has_trunk = resolve("L5S1", index) is not None and resolve("C7T1", index) is not None
     out = []
     for a in ANGLES.values():
         if has_trunk and a.name in _SKIP_WHEN_TRUNK:
             continue
-        if all(_resolve(r, index) is not None for r in a.roles):
+        if all(resolve(r, index) is not None for r in a.roles):
             out.append(a.name)
     return out
 
@@ -227,7 +249,7 @@ def compile_angles(markers: Sequence[str], which: Sequence[str] | None = None
         if n not in ANGLES:
             raise UnknownMarkerError(f"unknown angle {n!r}; known angles: {', '.join(ANGLES)}")
         a = ANGLES[n]
-        idx = [_resolve(r, index) for r in a.roles]
+        idx = [resolve(r, index) for r in a.roles]
         missing = [r for r, i in zip(a.roles, idx, strict=True) if i is None]
         if missing:
             alts = sorted({x for r in missing for x in ALIASES.get(r, (r,))})

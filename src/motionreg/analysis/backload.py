@@ -169,17 +169,22 @@ _POINTS = ("L5S1", "C7T1", "LHIP", "RHIP")
 
 def _program(markers: Sequence[str], sex: str
              ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.int64]]:
-    index = {m: i for i, m in enumerate(markers)}
+    from .angles import resolve
+
+    names = {m: i for i, m in enumerate(markers)}
     segs = upper_body_segments(sex)
     need = sorted({p for s in segs for p in (s.proximal, s.distal)} | set(_POINTS))
-    missing = [p for p in need if p not in index]
+    index = {p: resolve(p, names) for p in need}
+    missing = [p for p, i in index.items() if i is None]
     if missing:
         raise UnknownMarkerError(
             f"the back load needs the joint centres {missing} (the box-lift-23 body's "
-            f"trunk, head and arms); the motion has {list(markers)}")
-    seg = np.array([[index[s.proximal], index[s.distal]] for s in segs], dtype=np.int64)
+            f"trunk, head and arms, or their aliases in motionreg.analysis.angles.ALIASES); "
+            f"the motion has {list(markers)}")
+    idx = {p: int(i) for p, i in index.items() if i is not None}
+    seg = np.array([[idx[s.proximal], idx[s.distal]] for s in segs], dtype=np.int64)
     frac = np.array([[s.mass_fraction, s.com_fraction] for s in segs], dtype=np.float64)
-    pts = np.array([index[p] for p in _POINTS] + [index["LGRIP"], index["RGRIP"]],
+    pts = np.array([idx[p] for p in _POINTS] + [idx["LGRIP"], idx["RGRIP"]],
                    dtype=np.int64)
     return seg, frac, pts
 

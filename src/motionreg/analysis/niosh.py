@@ -346,15 +346,19 @@ def lift_geometry(motion: Motion, frame: int, *, floor_z: float = 0.0,
     >>> round(g["H"], 6), round(g["V"], 6), round(g["A"], 6)
     (40.0, 70.0, 0.0)
     """
+    from .angles import resolve
+
     need = ["LANKLE", "RANKLE", "LHIP", "RHIP", "LGRIP", "RGRIP"]
-    missing = [m for m in need if m not in motion]
+    names = {m: i for i, m in enumerate(motion.markers)}
+    cols = {m: resolve(m, names) for m in need}
+    missing = [m for m, i in cols.items() if i is None]
     if missing:
         raise UnknownMarkerError(f"the lifting equation's hand locations need {missing}; "
                                  f"the motion has {list(motion.markers)}")
     if not 0 <= frame < motion.n_frames:
         raise PredictorError(f"frame {frame} is out of range for {motion.n_frames} frames")
     u = np.asarray(up, dtype=float) / np.linalg.norm(up)
-    p = {m: motion.marker(m)[frame] for m in need}
+    p = {m: motion.positions[frame, int(i)] for m, i in cols.items() if i is not None}
     feet = 0.5 * (p["LANKLE"] + p["RANKLE"])
     hands = 0.5 * (p["LGRIP"] + p["RGRIP"])
     dv = hands - feet

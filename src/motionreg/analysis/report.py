@@ -119,6 +119,14 @@ def analyze(motion: Motion, out_dir: str | os.PathLike[str], *,
     notes: list[str] = []
     name = title or motion.name or "motion"
 
+    from .angles import ALIASES, angle_names
+
+    if not angle_names(motion.markers):
+        raise MotionRegError(
+            "no joint angle can be computed from the markers of this motion "
+            f"({', '.join(motion.markers[:12])}{', ...' if motion.n_markers > 12 else ''}); "
+            "expected joint centres named as in the box-lift-23 or upper-limb bodies "
+            f"(or their aliases, e.g. {', '.join(ALIASES['RELBOW'])})")
     ang = angle_table(motion)
     written["angles_csv"] = out / "angles.csv"
     _csv(written["angles_csv"], ang)
@@ -192,9 +200,17 @@ def analyze(motion: Motion, out_dir: str | os.PathLike[str], *,
                              f"{names}")
     body = _builtin_body(motion)
     links = list(load_body(body).draw_links) if body else []
+    parents = motion.metadata.get("parents")
+    if not links and isinstance(parents, dict):  # a BVH file: its hierarchy
+        links = [(str(c), str(p)) for c, p in parents.items()
+                 if p is not None and c in motion and p in motion]
     held = np.broadcast_to(np.asarray(load_kg, dtype=np.float64), (motion.n_frames,)) > 0
-    box = ({"between": ("LGRIP", "RGRIP"), "frames": held}
-           if held.any() and "LGRIP" in motion and "RGRIP" in motion else None)
+    from .angles import resolve
+
+    idx = {m: i for i, m in enumerate(motion.markers)}
+    grips = [resolve(g, idx) for g in ("LGRIP", "RGRIP")]
+    box = ({"between": tuple(motion.markers[int(g)] for g in grips if g is not None),
+            "frames": held} if held.any() and None not in grips else None)
     inputs = motion.metadata.get("inputs") or {}
     shelves = None
     if inputs.get("phase") == "to_shelf" and all(f"target_{a}" in inputs for a in "xyz"):
