@@ -56,7 +56,7 @@ def conventions(path: Path) -> None:
         mid = center + 1.25 * r * _unit(0.5 * (a_from + a_to))
         ax.text(*mid, label, fontsize=8, color=color, ha="center", va="center")
 
-    ax.plot(*zip(l5, l5 + [0, 0.35], strict=True), ":", color="#888")
+    ax.plot(*zip(l5, l5 + np.array([0.0, 0.35]), strict=True), ":", color="#888")
     arc(l5, 0.18, 0, trunk, "trunk_flexion")
     ax.plot(*zip(l5, l5 - 0.3 * _unit(trunk), strict=True), ":", color="#888")
     arc(l5, 0.12, 180 + trunk, 180 + trunk - hip_thigh, "hip_flexion\n(trunk-thigh)",
