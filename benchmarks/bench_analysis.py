@@ -8,7 +8,8 @@ thread; the kernels are serial):
 - every box-lift-23 angle (16 angles) of every frame, compiled kernel, into a reused
   array;
 - the back load (moment, compression, shear) of every frame, body mass per phase;
-- both together, the item's figure (target: at least 100,000 phases/s);
+- both together, in two passes and in one (:func:`motionreg.analysis.batch.analyse_batch`),
+  the item's figure (target: at least 100,000 phases/s);
 - the numpy reference of each on a 5,000-phase slice, as a ratio.
 
 Medians over ``--repeats`` runs of the CPU time of this process (time.process_time: the
@@ -28,6 +29,7 @@ import numpy as np
 
 from motionreg.analysis.angles import angle_array
 from motionreg.analysis.backload import back_load_array
+from motionreg.analysis.batch import analyse_batch
 from motionreg.errors import OutOfRangeWarning
 from motionreg.model import MotionModel
 from motionreg.synth import make_box_lifts
@@ -77,6 +79,11 @@ def main() -> None:
     bl_out = np.empty((n, 50, 7))
     t_back = _median(lambda: back_load_array(out, markers, body_mass_kg=mass, load_kg=load,
                                              backend="numba", out=bl_out), args.repeats)
+    analyse_batch(out[:10], markers, body_mass_kg=mass[:10], load_kg=load[:10],
+                  backend="numba")
+    t_one = _median(lambda: analyse_batch(out, markers, body_mass_kg=mass, load_kg=load,
+                                          backend="numba", out=(ang_out, bl_out)),
+                    args.repeats)
     k = min(n, 5000)
     t_ang_np = _median(lambda: angle_array(out[:k], markers, backend="numpy"), 3) * n / k
     t_back_np = _median(lambda: back_load_array(out[:k], markers, body_mass_kg=mass[:k],
@@ -86,16 +93,18 @@ def main() -> None:
         ("predict_positions (out=)", t_pred),
         (f"angles, {len(names)} per frame (numba)", t_ang),
         ("back load (numba)", t_back),
-        ("angles + back load (numba)", both),
+        ("angles + back load, two passes", both),
+        ("angles + back load, one pass (analyse_batch)", t_one),
         ("angles (numpy reference, scaled)", t_ang_np),
         ("back load (numpy reference, scaled)", t_back_np),
     ]
     print(f"{n} phases x 50 frames, one core; medians of {args.repeats}")
-    print(f"{'step':40s} {'seconds':>9s} {'phases/s':>12s} {'x prediction':>13s}")
+    print(f"{'step':46s} {'seconds':>9s} {'phases/s':>12s} {'x prediction':>13s}")
     for name, t in rows:
-        print(f"{name:40s} {t:9.3f} {n / t:12,.0f} {t / t_pred:13.2f}")
+        print(f"{name:46s} {t:9.3f} {n / t:12,.0f} {t / t_pred:13.2f}")
+    best = min(both, t_one)
     print(f"target: angles + back load >= 100,000 phases/s: "
-          f"{'met' if n / both >= 100_000 else 'NOT met'} ({n / both:,.0f})")
+          f"{'met' if n / best >= 100_000 else 'NOT met'} ({n / best:,.0f})")
 
 
 if __name__ == "__main__":

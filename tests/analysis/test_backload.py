@@ -137,3 +137,25 @@ def test_refusals() -> None:
         back_load(Motion(_points(0)[None], MARKERS, rate=1.0))
     with pytest.raises(PredictorError, match="stature"):
         default_body_mass(175.0)
+
+
+def test_one_pass_batch_equals_the_separate_functions() -> None:
+    from motionreg.analysis.angles import angle_array
+    from motionreg.analysis.batch import analyse_batch
+
+    rng = np.random.default_rng(5)
+    base = as_array(posture(trunk_flexion=30, elevation=80, elbow=70, knee=20))
+    batch = base + rng.normal(scale=0.04, size=(30, 200, len(MARKERS), 3))
+    masses = rng.uniform(50, 100, size=(30, 1))
+    load = rng.uniform(0, 15, size=(30, 200))
+    names, ang, back = analyse_batch(batch, MARKERS, body_mass_kg=masses, load_kg=load,
+                                     backend="numba")
+    ref_names, ref_ang = angle_array(batch, MARKERS, backend="numpy")
+    ref_back = back_load_array(batch, MARKERS, body_mass_kg=masses, load_kg=load,
+                               backend="numpy")
+    assert names == ref_names
+    np.testing.assert_allclose(ang, ref_ang, atol=1e-8)
+    np.testing.assert_allclose(back, ref_back, rtol=1e-9, atol=1e-7)
+    small = analyse_batch(batch[:1, :5], MARKERS, body_mass_kg=70.0)  # numpy path
+    np.testing.assert_allclose(small[2], back_load_array(batch[:1, :5], MARKERS,
+                                                         body_mass_kg=70.0))

@@ -10,7 +10,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-__all__ = ["angles_kernel", "backload_kernel"]
+__all__ = ["analysis_kernel", "angles_kernel", "backload_kernel"]
 
 _DEG = 180.0 / math.pi
 
@@ -155,6 +155,54 @@ def _op_out_of_plane(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a
 
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True)
+def _transpose(pos: Any, b0: int, m: int, S: Any) -> None:  # pragma: no cover
+    B = _BLOCK
+    for j in range(m):
+        for q in range(pos.shape[1]):
+            S[(3 * q) * B + j] = pos[b0 + j, q, 0]
+            S[(3 * q + 1) * B + j] = pos[b0 + j, q, 1]
+            S[(3 * q + 2) * B + j] = pos[b0 + j, q, 2]
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True)
+def _angles_block(S: Any, m: int, prog: Any, ux: float, uy: float, uz: float,
+                  O: Any) -> None:  # pragma: no cover
+    B = _BLOCK
+    for a in range(prog.shape[0]):
+        op = prog[a, 0]
+        res = O[a * B:(a + 1) * B]
+        p0 = 3 * B * prog[a, 1]
+        p1 = 3 * B * prog[a, 2]
+        a0x, a0y, a0z = S[p0:p0 + B], S[p0 + B:p0 + 2 * B], S[p0 + 2 * B:p0 + 3 * B]
+        a1x, a1y, a1z = S[p1:p1 + B], S[p1 + B:p1 + 2 * B], S[p1 + 2 * B:p1 + 3 * B]
+        if op == 2:
+            _op_from_down(m, a0x, a0y, a0z, a1x, a1y, a1z, ux, uy, uz, res)
+            continue
+        p2 = 3 * B * prog[a, 3]
+        p3 = 3 * B * prog[a, 4]
+        b0x, b0y, b0z = S[p2:p2 + B], S[p2 + B:p2 + 2 * B], S[p2 + 2 * B:p2 + 3 * B]
+        b1x, b1y, b1z = S[p3:p3 + B], S[p3 + B:p3 + 2 * B], S[p3 + 2 * B:p3 + 3 * B]
+        if op == 0:
+            _op_between(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
+                        0.0, 1.0, res)
+        elif op == 1:
+            _op_between(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
+                        90.0, -1.0, res)
+        elif op == 4:
+            _op_signed_up(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
+                          ux, uy, uz, res)
+        elif op == 5:
+            _op_out_of_plane(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y,
+                             b1z, ux, uy, uz, res)
+        else:
+            p4 = 3 * B * prog[a, 5]
+            p5 = 3 * B * prog[a, 6]
+            _op_signed(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
+                       S[p4:p4 + B], S[p4 + B:p4 + 2 * B], S[p4 + 2 * B:p4 + 3 * B],
+                       S[p5:p5 + B], S[p5 + B:p5 + 2 * B], S[p5 + 2 * B:p5 + 3 * B], res)
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True)
 def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no cover
     """Angles of every frame: ``pos`` (n, markers, 3), ``prog`` (k, 7), ``out`` (n, k).
 
@@ -163,54 +211,118 @@ def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no
     (one small function per primitive).
     """
     n = pos.shape[0]
-    nm = pos.shape[1]
     k = prog.shape[0]
-    ux, uy, uz = up[0], up[1], up[2]
     B = _BLOCK
-    S = np.empty(nm * 3 * B)
+    S = np.empty(pos.shape[1] * 3 * B)
     O = np.empty(k * B)
     for b0 in range(0, n, B):
         m = min(B, n - b0)
-        for j in range(m):
-            for q in range(nm):
-                S[(3 * q) * B + j] = pos[b0 + j, q, 0]
-                S[(3 * q + 1) * B + j] = pos[b0 + j, q, 1]
-                S[(3 * q + 2) * B + j] = pos[b0 + j, q, 2]
-        for a in range(k):
-            op = prog[a, 0]
-            res = O[a * B:(a + 1) * B]
-            p0 = 3 * B * prog[a, 1]
-            p1 = 3 * B * prog[a, 2]
-            a0x, a0y, a0z = S[p0:p0 + B], S[p0 + B:p0 + 2 * B], S[p0 + 2 * B:p0 + 3 * B]
-            a1x, a1y, a1z = S[p1:p1 + B], S[p1 + B:p1 + 2 * B], S[p1 + 2 * B:p1 + 3 * B]
-            if op == 2:
-                _op_from_down(m, a0x, a0y, a0z, a1x, a1y, a1z, ux, uy, uz, res)
-                continue
-            p2 = 3 * B * prog[a, 3]
-            p3 = 3 * B * prog[a, 4]
-            b0x, b0y, b0z = S[p2:p2 + B], S[p2 + B:p2 + 2 * B], S[p2 + 2 * B:p2 + 3 * B]
-            b1x, b1y, b1z = S[p3:p3 + B], S[p3 + B:p3 + 2 * B], S[p3 + 2 * B:p3 + 3 * B]
-            if op == 0:
-                _op_between(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
-                            0.0, 1.0, res)
-            elif op == 1:
-                _op_between(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
-                            90.0, -1.0, res)
-            elif op == 4:
-                _op_signed_up(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
-                              ux, uy, uz, res)
-            elif op == 5:
-                _op_out_of_plane(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y,
-                                 b1z, ux, uy, uz, res)
-            else:
-                p4 = 3 * B * prog[a, 5]
-                p5 = 3 * B * prog[a, 6]
-                _op_signed(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
-                           S[p4:p4 + B], S[p4 + B:p4 + 2 * B], S[p4 + 2 * B:p4 + 3 * B],
-                           S[p5:p5 + B], S[p5 + B:p5 + 2 * B], S[p5 + 2 * B:p5 + 3 * B], res)
+        _transpose(pos, b0, m, S)
+        _angles_block(S, m, prog, up[0], up[1], up[2], O)
         for j in range(m):
             for a in range(k):
                 out[b0 + j, a] = O[a * B + j]
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True)
+def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, load: Any,
+                    pts: Any, ux: float, uy: float, uz: float, g: float, arm: float,
+                    acc: Any, out: Any) -> None:  # pragma: no cover
+    B = _BLOCK
+    o = 3 * B * pts[0]
+    ox, oy, oz = S[o:o + B], S[o + B:o + 2 * B], S[o + 2 * B:o + 3 * B]
+    mx, my, mz, w = acc[0], acc[1], acc[2], acc[3]
+    for j in range(m):
+        mx[j] = 0.0
+        my[j] = 0.0
+        mz[j] = 0.0
+        w[j] = 0.0
+    bm = body[b0:b0 + m]
+    lm = load[b0:b0 + m]
+    for q in range(seg.shape[0]):
+        pa = 3 * B * seg[q, 0]
+        pb = 3 * B * seg[q, 1]
+        ax, ay, az = S[pa:pa + B], S[pa + B:pa + 2 * B], S[pa + 2 * B:pa + 3 * B]
+        bx, by, bz = S[pb:pb + B], S[pb + B:pb + 2 * B], S[pb + 2 * B:pb + 3 * B]
+        mf = frac[q, 0] * g
+        f = frac[q, 1]
+        for j in range(m):
+            cx = ax[j] + f * (bx[j] - ax[j]) - ox[j]
+            cy = ay[j] + f * (by[j] - ay[j]) - oy[j]
+            cz = az[j] + f * (bz[j] - az[j]) - oz[j]
+            fw = -mf * bm[j]
+            mx[j] += fw * (cy * uz - cz * uy)
+            my[j] += fw * (cz * ux - cx * uz)
+            mz[j] += fw * (cx * uy - cy * ux)
+            w[j] -= fw
+    ga = 3 * B * pts[4]
+    gb = 3 * B * pts[5]
+    gax, gay, gaz = S[ga:ga + B], S[ga + B:ga + 2 * B], S[ga + 2 * B:ga + 3 * B]
+    gbx, gby, gbz = S[gb:gb + B], S[gb + B:gb + 2 * B], S[gb + 2 * B:gb + 3 * B]
+    pl = 3 * B * pts[2]
+    pr = 3 * B * pts[3]
+    lx_, ly_, lz_ = S[pl:pl + B], S[pl + B:pl + 2 * B], S[pl + 2 * B:pl + 3 * B]
+    rx_, ry_, rz_ = S[pr:pr + B], S[pr + B:pr + 2 * B], S[pr + 2 * B:pr + 3 * B]
+    pc = 3 * B * pts[1]
+    cx_, cy_, cz_ = S[pc:pc + B], S[pc + B:pc + 2 * B], S[pc + 2 * B:pc + 3 * B]
+    for j in range(m):
+        cx = 0.5 * (gax[j] + gbx[j]) - ox[j]
+        cy = 0.5 * (gay[j] + gby[j]) - oy[j]
+        cz = 0.5 * (gaz[j] + gbz[j]) - oz[j]
+        fw = -lm[j] * g
+        tmx = mx[j] + fw * (cy * uz - cz * uy)
+        tmy = my[j] + fw * (cz * ux - cx * uz)
+        tmz = mz[j] + fw * (cx * uy - cy * ux)
+        tw = w[j] - fw
+        lx = lx_[j] - rx_[j]
+        ly = ly_[j] - ry_[j]
+        lz = lz_[j] - rz_[j]
+        d = lx * ux + ly * uy + lz * uz
+        lx -= d * ux
+        ly -= d * uy
+        lz -= d * uz
+        nl = 1.0 / math.sqrt(lx * lx + ly * ly + lz * lz)
+        sag = (tmx * lx + tmy * ly + tmz * lz) * nl
+        tx = cx_[j] - ox[j]
+        ty = cy_[j] - oy[j]
+        tz = cz_[j] - oz[j]
+        nt = math.sqrt(tx * tx + ty * ty + tz * tz)
+        cosb = (tx * ux + ty * uy + tz * uz) / nt
+        cosb = 1.0 if cosb > 1.0 else cosb
+        cosb = -1.0 if cosb < -1.0 else cosb
+        s2 = 1.0 - cosb * cosb
+        sinb = math.sqrt(s2 if s2 > 0.0 else 0.0)
+        muscle = sag / arm if sag > 0.0 else 0.0
+        r = out[b0 + j]
+        r[0] = tmx
+        r[1] = tmy
+        r[2] = tmz
+        r[3] = sag
+        r[4] = muscle + tw * cosb
+        r[5] = tw * sinb
+        r[6] = _atan2d(sinb, cosb)
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True)
+def analysis_kernel(pos: Any, prog: Any, up: Any, seg: Any, frac: Any, body: Any,
+                    load: Any, pts: Any, g: float, arm: float, out_angles: Any,
+                    out_back: Any) -> None:  # pragma: no cover
+    """Angles and back load in one pass over the positions (one read of the batch)."""
+    n = pos.shape[0]
+    k = prog.shape[0]
+    B = _BLOCK
+    S = np.empty(pos.shape[1] * 3 * B)
+    O = np.empty(k * B)
+    acc = np.empty((4, B))
+    for b0 in range(0, n, B):
+        m = min(B, n - b0)
+        _transpose(pos, b0, m, S)
+        _angles_block(S, m, prog, up[0], up[1], up[2], O)
+        for j in range(m):
+            for a in range(k):
+                out_angles[b0 + j, a] = O[a * B + j]
+        _backload_block(S, m, b0, seg, frac, body, load, pts, up[0], up[1], up[2], g, arm,
+                        acc, out_back)
 
 
 @nb.njit(cache=True, nogil=True)
