@@ -398,8 +398,8 @@ def angles(motion: Motion | Sequence[Motion] | FloatArray, markers: Sequence[str
         Angle names (default: every angle the markers determine; see
         :data:`ANGLES` and the module docstring for the conventions).
     times : array_like, shape (n_frames,) or (n_motions, n_frames), optional
-        Frame times (s) of an array batch (default: frame numbers / 1 Hz is not
-        assumed; the ``time_s`` column is then NaN).
+        Frame times (s) of an array batch; without them the ``time_s`` column
+        is NaN (the normalised time ``t`` is always given).
     up : array_like, shape (3,), default (0, 0, 1)
 
     Returns

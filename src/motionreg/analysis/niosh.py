@@ -266,7 +266,15 @@ class NioshResult:
     units: str
 
     def to_dict(self) -> dict[str, float | str]:
-        """A plain dict (a CSV row)."""
+        """A plain dict (a CSV row).
+
+        Examples
+        --------
+        >>> (o, _) = lifting_index(10, h=(25, 25), v=(75, 75), d=25, frequency=0.2,
+        ...                        duration="short", coupling="good")
+        >>> o.to_dict()["RWL"], o.to_dict()["where"]
+        (23.0, 'origin')
+        """
         return asdict(self)
 
 
