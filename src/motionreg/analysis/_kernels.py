@@ -27,7 +27,7 @@ _HALF_PI = 0.5 * math.pi
 _FM = {"contract", "arcp"}  # no "nnan": gaps (NaN) must stay NaN
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True, inline="always")
+@nb.njit(cache=True, fastmath=_FM, nogil=True, inline="always", error_model="numpy")
 def _atan2d(y: float, x: float) -> float:
     """atan2(y, x) in degrees, branch-free (polynomial); NaN in, NaN out."""
     ax = abs(x)
@@ -63,7 +63,7 @@ def _atan2d(y: float, x: float) -> float:
 _BLOCK = 256
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True, inline="always")
+@nb.njit(cache=True, fastmath=_FM, nogil=True, inline="always", error_model="numpy")
 def _signed(vx: float, vy: float, vz: float, rx: float, ry: float, rz: float,
             nx: float, ny: float, nz: float) -> float:
     """Signed angle (deg) from r to v about n, of their projections normal to n."""
@@ -80,7 +80,7 @@ def _signed(vx: float, vy: float, vz: float, rx: float, ry: float, rz: float,
     return _atan2d(y, x)
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _op_between(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: Any,
                 b0x: Any, b0y: Any, b0z: Any, b1x: Any, b1y: Any, b1z: Any, off: float,
                 sg: float, res: Any) -> None:  # pragma: no cover
@@ -98,7 +98,7 @@ def _op_between(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: A
                                     vx * wx + vy * wy + vz * wz)
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _op_signed(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: Any,
                b0x: Any, b0y: Any, b0z: Any, b1x: Any, b1y: Any, b1z: Any,
                c0x: Any, c0y: Any, c0z: Any, c1x: Any, c1y: Any, c1z: Any,
@@ -109,7 +109,7 @@ def _op_signed(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: An
                          c1x[j] - c0x[j], c1y[j] - c0y[j], c1z[j] - c0z[j])
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _op_signed_up(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: Any,
                   b0x: Any, b0y: Any, b0z: Any, b1x: Any, b1y: Any, b1z: Any,
                   ux: float, uy: float, uz: float, res: Any) -> None:  # pragma: no cover
@@ -118,7 +118,7 @@ def _op_signed_up(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z:
                          b1x[j] - b0x[j], b1y[j] - b0y[j], b1z[j] - b0z[j])
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _op_from_down(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: Any,
                   ux: float, uy: float, uz: float, res: Any) -> None:  # pragma: no cover
     for j in range(m):
@@ -131,7 +131,7 @@ def _op_from_down(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z:
         res[j] = _atan2d(math.sqrt(cx * cx + cy * cy + cz * cz), -(vx * ux + vy * uy + vz * uz))
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _op_out_of_plane(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a1z: Any,
                      b0x: Any, b0y: Any, b0z: Any, b1x: Any, b1y: Any, b1z: Any,
                      ux: float, uy: float, uz: float, res: Any) -> None:  # pragma: no cover
@@ -154,7 +154,7 @@ def _op_out_of_plane(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a
         res[j] = _atan2d(sn, math.sqrt(cs if cs > 0.0 else 0.0))
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _transpose(pos: Any, b0: int, m: int, S: Any) -> None:  # pragma: no cover
     B = _BLOCK
     for j in range(m):
@@ -164,7 +164,7 @@ def _transpose(pos: Any, b0: int, m: int, S: Any) -> None:  # pragma: no cover
             S[(3 * q + 2) * B + j] = pos[b0 + j, q, 2]
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _angles_block(S: Any, m: int, prog: Any, ux: float, uy: float, uz: float,
                   O: Any) -> None:  # pragma: no cover
     B = _BLOCK
@@ -202,7 +202,7 @@ def _angles_block(S: Any, m: int, prog: Any, ux: float, uy: float, uz: float,
                        S[p5:p5 + B], S[p5 + B:p5 + 2 * B], S[p5 + 2 * B:p5 + 3 * B], res)
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no cover
     """Angles of every frame: ``pos`` (n, markers, 3), ``prog`` (k, 7), ``out`` (n, k).
 
@@ -224,7 +224,7 @@ def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no
                 out[b0 + j, a] = O[a * B + j]
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, load: Any,
                     pts: Any, ux: float, uy: float, uz: float, g: float, arm: float,
                     acc: Any, out: Any) -> None:  # pragma: no cover
@@ -303,7 +303,7 @@ def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, loa
         r[6] = _atan2d(sinb, cosb)
 
 
-@nb.njit(cache=True, fastmath=_FM, nogil=True)
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def analysis_kernel(pos: Any, prog: Any, up: Any, seg: Any, frac: Any, body: Any,
                     load: Any, pts: Any, g: float, arm: float, out_angles: Any,
                     out_back: Any) -> None:  # pragma: no cover
@@ -325,7 +325,7 @@ def analysis_kernel(pos: Any, prog: Any, up: Any, seg: Any, frac: Any, body: Any
                         acc, out_back)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def backload_kernel(pos: Any, seg: Any, masses: Any, body: Any, load: Any, pts: Any,
                     up: Any, g: float, arm: float, out: Any) -> None:  # pragma: no cover
     """Static L5/S1 load per frame (see :func:`motionreg.analysis.backload.back_load`).
