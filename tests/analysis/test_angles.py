@@ -115,10 +115,15 @@ def test_kernel_matches_numpy() -> None:
     rng = np.random.default_rng(3)
     base = as_array(posture(trunk_flexion=40, elevation=70, elbow=60, knee=30))
     batch = base + rng.normal(scale=0.05, size=(60, 80, len(MARKERS), 3))
+    batch[3, 5:9, MARKERS.index("RKNEE")] = np.nan  # gaps stay gaps in the kernel
+    batch[7, :, MARKERS.index("LBALL"), 2] = np.nan
     names, ref = angle_array(batch, MARKERS, backend="numpy")
     names2, fast = angle_array(batch, MARKERS, backend="numba")
     assert names == names2
     np.testing.assert_allclose(fast, ref, atol=1e-9)
+    assert np.isnan(fast[3, 5:9, names.index("knee_flexion_r")]).all()
+    assert np.isnan(fast[7, :, names.index("ankle_dorsiflexion_l")]).all()
+    assert np.isfinite(fast[7, :, names.index("knee_flexion_l")]).all()
     out = np.empty_like(ref)
     _, again = angle_array(batch, MARKERS, backend="auto", out=out)
     assert again is out
