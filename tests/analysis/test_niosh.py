@@ -61,6 +61,13 @@ def test_us_horizontal_table_rows_match_the_formula(h: float, hm: float) -> None
     assert round(multipliers(h, 30, 10, 0, units="us")["HM"] + 1e-9, 2) == hm
 
 
+@pytest.mark.parametrize(("h", "hm"), [(25, 1.0), (28, .89), (30, .83), (36, .69), (38, .66),
+                                       (44, .57), (50, .50), (56, .45), (58, .43), (63, .40)])
+def test_metric_horizontal_table(h: float, hm: float) -> None:
+    """Table 1 (metric column) of the manual."""
+    assert round(multipliers(h, 75, 25, 0)["HM"] + 1e-9, 2) == hm
+
+
 @pytest.mark.parametrize(("v", "vm"), [(0, .78), (10, .81), (50, .93), (75, 1.0), (100, .93),
                                        (150, .78), (175, .70)])
 def test_metric_vertical_table(v: float, vm: float) -> None:
