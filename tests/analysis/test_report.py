@@ -119,6 +119,17 @@ def test_analyze_a_prediction(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     # no weight_kg input: the default body mass from the stature
     assert (out / "report.html").read_text().count("Body mass 63.0 kg") == 1
     assert len(bl) == 50 and (bl["compression_N"] > 0).all()
+    # the BVH of the predicted motion: joint centres back through our reader and an
+    # independent parser (the bvh package) within 1e-6 m of the motion written
+    from helpers.bvh_fk import fk_independent
+
+    trc = read_motion(out / "motion_yup.trc")  # file axes (Y, Z, X) of motionreg's
+    pred = trc.positions[:, :, [2, 0, 1]]
+    ours = read_motion(out / "motion.bvh")
+    indep = fk_independent(out / "motion.bvh")
+    for k, name in enumerate(trc.markers):
+        np.testing.assert_allclose(ours.marker(name), pred[:, k], atol=1e-6)
+        np.testing.assert_allclose(indep[name], pred[:, k], atol=1e-6)
 
 
 def test_analyze_a_cmu_bvh_lift(tmp_path: Path, capsys: pytest.CaptureFixture[str],

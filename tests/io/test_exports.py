@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
+from helpers.bvh_fk import fk_independent
 from helpers.postures import MARKERS, as_array, posture
 from motionreg import Motion
 from motionreg.analysis import angles
@@ -75,36 +75,6 @@ def test_trc_axes_read_by_opensim(tmp_path: Path, axes: str) -> None:
         write_motion(m, tmp_path / "bad.trc", axes="x-up")
 
 
-def _fk_independent(path: Path) -> dict[str, np.ndarray]:
-    """Joint positions (m, motionreg axes) from the ``bvh`` package's parse of the file
-    and forward kinematics written here (scipy rotations), not our reader."""
-    from bvh import Bvh
-
-    with open(path) as fh:
-        mocap = Bvh(fh.read())
-    names = mocap.get_joints_names()
-    n = mocap.nframes
-    out: dict[str, np.ndarray] = {}
-    glob: dict[str, Rotation] = {}
-    for j in names:
-        off = np.array(mocap.joint_offset(j), dtype=float)
-        chans = mocap.joint_channels(j)
-        vals = np.array(mocap.frames_joint_channels(j, chans), dtype=float)
-        rot_ch = [c for c in chans if c.endswith("rotation")]
-        rots = vals[:, [chans.index(c) for c in rot_ch]]
-        local = Rotation.from_euler("".join(c[0] for c in rot_ch), rots, degrees=True)
-        parent = mocap.joint_parent(j)
-        if parent is None:
-            pos_ch = [chans.index(c) for c in ("Xposition", "Yposition", "Zposition")]
-            out[j] = off + vals[:, pos_ch]
-            glob[j] = local
-        else:
-            pn = parent.name
-            out[j] = out[pn] + glob[pn].apply(np.tile(off, (n, 1)))
-            glob[j] = glob[pn] * local
-    return {k: np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=-1) for k, v in out.items()}
-
-
 def test_bvh_round_trip_through_two_parsers(tmp_path: Path) -> None:
     m = _lift()
     p = tmp_path / "lift.bvh"
@@ -112,7 +82,7 @@ def test_bvh_round_trip_through_two_parsers(tmp_path: Path) -> None:
     ours = read_motion(p)
     for k, name in enumerate(MARKERS):
         np.testing.assert_allclose(ours.marker(name), m.positions[:, k], atol=1e-6)
-    indep = _fk_independent(p)
+    indep = fk_independent(p)
     for k, name in enumerate(MARKERS):
         np.testing.assert_allclose(indep[name], m.positions[:, k], atol=1e-6)
     err = max(np.abs(indep[n] - m.positions[:, k]).max() for k, n in enumerate(MARKERS))
