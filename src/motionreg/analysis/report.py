@@ -35,16 +35,20 @@ def _figure(path: Path, times: np.ndarray, series: Mapping[str, np.ndarray], yla
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 4.2), dpi=100)
+    from matplotlib import colormaps
+
+    fig = Figure(figsize=(9.5, 4.2), dpi=100)
     ax = fig.add_subplot(111)
-    for name, vals in series.items():
-        ax.plot(times, vals, label=name, lw=1.4)
+    colours = colormaps["tab20"].colors
+    for i, (name, vals) in enumerate(series.items()):
+        ax.plot(times, vals, label=name, lw=1.4, color=colours[(2 * i) % 20 + (i // 10) % 2],
+                ls="-" if i < 10 else "--")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
     if len(series) > 1:
-        ax.legend(fontsize=7, ncol=2, loc="best")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
