@@ -159,3 +159,28 @@ def test_one_pass_batch_equals_the_separate_functions() -> None:
     small = analyse_batch(batch[:1, :5], MARKERS, body_mass_kg=70.0)  # numpy path
     np.testing.assert_allclose(small[2], back_load_array(batch[:1, :5], MARKERS,
                                                          body_mass_kg=70.0))
+
+
+def test_one_pass_batch_refusals_and_out_arrays() -> None:
+    from motionreg.analysis.batch import analyse_batch
+    from motionreg.errors import ShapeError
+
+    batch = np.tile(as_array(posture(trunk_flexion=20)), (2, 2100, 1, 1))  # kernel path
+    with pytest.raises(ShapeError, match="shape"):
+        analyse_batch(batch[..., :2], MARKERS, body_mass_kg=70)
+    with pytest.raises(PredictorError, match="body_mass_kg"):
+        analyse_batch(batch, MARKERS, body_mass_kg=-1)
+    with pytest.raises(PredictorError, match="load_kg"):
+        analyse_batch(batch, MARKERS, body_mass_kg=70, load_kg=500)
+    with pytest.raises(ShapeError, match="broadcast"):
+        analyse_batch(batch, MARKERS, body_mass_kg=np.full(3, 70.0))
+    with pytest.raises(ShapeError, match="up"):
+        analyse_batch(batch, MARKERS, body_mass_kg=70, up=(0, 0, 0))
+    with pytest.raises(ShapeError, match="out arrays"):
+        analyse_batch(batch, MARKERS, body_mass_kg=70,
+                      out=(np.empty((2, 2100, 3)), np.empty((2, 2100, 7))))
+    outs = (np.empty((2, 2100, 16)), np.empty((2, 2100, 7)))
+    names, a, b = analyse_batch(batch, MARKERS, body_mass_kg=70, out=outs)
+    assert a is outs[0] and b is outs[1] and len(names) == 16
+    np.testing.assert_allclose(b, back_load_array(batch, MARKERS, body_mass_kg=70.0,
+                                                  backend="numpy"), rtol=1e-9, atol=1e-7)
