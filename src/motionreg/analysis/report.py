@@ -33,13 +33,13 @@ def _figure(path: Path, times: np.ndarray, series: Mapping[str, np.ndarray], yla
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
     from matplotlib import colormaps
+    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9.5, 4.2), dpi=100)
     ax = fig.add_subplot(111)
-    colours = colormaps["tab20"].colors
+    cmap = colormaps["tab20"]
+    colours = [cmap(i / 19.0) for i in range(20)]
     for i, (name, vals) in enumerate(series.items()):
         ax.plot(times, vals, label=name, lw=1.4, color=colours[(2 * i) % 20 + (i // 10) % 2],
                 ls="-" if i < 10 else "--")
