@@ -19,6 +19,7 @@ from motionreg.io.bvh_write import skeleton_tree, write_bvh
 from motionreg.io.mot import angles_wide, write_mot
 
 opensim = pytest.importorskip("opensim")
+opensim.Logger.removeFileSink()  # no opensim.log in the working folder
 
 
 def _lift(n: int = 30) -> Motion:
