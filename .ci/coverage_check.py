@@ -3,7 +3,7 @@
 Reads the ``.coverage`` data that ``python -m pytest`` wrote (pytest-cov, the CLI
 subprocesses combined). Every module of motionreg must reach FLOOR percent of its
 lines; the compiled kernel modules (``kernels/chain.py``, ``path.py``,
-``program.py``, ``scalar.py``) are omitted by the configuration (numba-compiled,
+``program.py``, ``scalar.py``, ``analysis.py``) are omitted by the configuration (numba-compiled,
 invisible to coverage; their tests compare them with the numpy reference). Without the real data of
 ../shared/data the tests that read it skip, so the floor is only reported there.
 """
@@ -28,7 +28,7 @@ def main() -> int:
     rows = []
     for f in sorted(data.measured_files()):
         if "motionreg" not in f or any(f.endswith(f"kernels/{m}.py")
-                                       for m in ("chain", "path", "program", "scalar")):
+                                       for m in ("chain", "path", "program", "scalar", "analysis")):
             continue
         _, statements, _, missing, _ = cov.analysis2(f)
         if not statements:

@@ -62,12 +62,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from .. import kernels
+from ..backend import resolve as resolve_backend
 from ..errors import ShapeError, SpecError, UnknownMarkerError
 from ..motion import Motion
 
@@ -307,15 +308,6 @@ def _angles_numpy(pos: FloatArray, prog: NDArray[np.int64], up: FloatArray) -> F
 
 
 # ------------------------------------------------------------------ compiled kernel
-def _get_kernel() -> Any:
-    """The compiled kernel, or None without numba (then numpy is used)."""
-    try:
-        from ._kernels import angles_kernel
-    except ImportError:  # pragma: no cover
-        return None
-    return angles_kernel
-
-
 def angle_array(positions: ArrayLike, markers: Sequence[str], which: Sequence[str] | None = None,
                 *, up: ArrayLike = (0.0, 0.0, 1.0), backend: str = "auto",
                 out: FloatArray | None = None) -> tuple[list[str], FloatArray]:
@@ -368,12 +360,13 @@ def angle_array(positions: ArrayLike, markers: Sequence[str], which: Sequence[st
     if backend not in ("auto", "numba", "numpy"):
         raise SpecError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
     n_frames = int(np.prod(pos.shape[:-2], dtype=np.int64))
-    kern: Any = _get_kernel() if backend != "numpy" else None
-    use_kernel = kern is not None and (backend == "numba" or n_frames >= 4096)
-    if use_kernel:
+    compiled = resolve_backend(backend, module="analysis", function="angles_kernel",
+                               frames=n_frames) is not None
+    if compiled and (backend == "numba" or n_frames >= 4096):
         flat = np.ascontiguousarray(pos).reshape(n_frames, len(markers), 3)
         res = out if out is not None else np.empty(shape, dtype=np.float64)
-        kern(flat, prog, upv, res.reshape(n_frames, len(names)))
+        kernels.run("analysis", "angles_kernel", flat, prog, upv,
+                    res.reshape(n_frames, len(names)))
         return names, res
     res = _angles_numpy(pos, prog, upv)
     if out is not None:

@@ -53,12 +53,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from .. import kernels
+from ..backend import resolve as resolve_backend
 from ..errors import PredictorError, ShapeError, UnknownMarkerError
 from ..motion import Motion
 
@@ -114,7 +115,14 @@ class Segment:
     com_fraction: float
 
 
-def _sex(sex: str) -> str:
+def check_sex(sex: str) -> str:
+    """``"M"`` or ``"F"`` (de Leva's tables) from any spelling; else a PredictorError.
+
+    Examples
+    --------
+    >>> check_sex("female"), check_sex(" m ")
+    ('F', 'M')
+    """
     s = str(sex).strip().upper()[:1]
     if s not in ("M", "F"):
         raise PredictorError(f"sex must be 'M' or 'F' (de Leva's male or female table), "
@@ -133,7 +141,7 @@ def upper_body_segments(sex: str = "M") -> list[Segment]:
     >>> round(segs[1].com_fraction, 3)  # trunk CoM, fraction of the way from C7T1 to L5S1
     0.507
     """
-    x = _sex(sex)
+    x = check_sex(sex)
     t = DE_LEVA_1996
     mu, cu, lu = t["upper_trunk"][x]
     mm, cm, lm = t["middle_trunk"][x]
@@ -167,8 +175,22 @@ def default_body_mass(stature_m: float | ArrayLike) -> FloatArray:
 _POINTS = ("L5S1", "C7T1", "LHIP", "RHIP")
 
 
-def _program(markers: Sequence[str], sex: str
-             ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.int64]]:
+def segment_tables(markers: Sequence[str], sex: str
+                   ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.int64]]:
+    """The back-load tables of a marker list: segments, mass fractions, points.
+
+    Returns ``seg`` (n_segments, 2) proximal and distal marker columns, ``frac``
+    (n_segments, 2) mass and centre-of-mass fractions, and ``pts`` the columns
+    of L5/S1, the other reference points and the two grips; an
+    UnknownMarkerError names the joint centres that are missing.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> seg, frac, pts = segment_tables(load_body("box-lift-23").markers, "M")
+    >>> seg.shape[1], frac.shape == seg.shape, len(pts) >= 3
+    (2, True, True)
+    """
     from .angles import resolve
 
     names = {m: i for i, m in enumerate(markers)}
@@ -277,7 +299,7 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
                              f"{np.unique(lk)[:5].tolist()}")
     upv = np.asarray(up, dtype=np.float64).reshape(3)
     upv = upv / np.linalg.norm(upv)
-    seg, frac, pts = _program(markers, sex)
+    seg, frac, pts = segment_tables(markers, sex)
     try:
         bm_b = np.broadcast_to(bm, lead)
         lk_b = np.broadcast_to(lk, lead)
@@ -285,13 +307,8 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
         raise ShapeError(f"body_mass_kg {bm.shape} and load_kg {lk.shape} must broadcast to "
                          f"the frames {lead}") from None
     n = int(np.prod(lead, dtype=np.int64))
-    kern: Any = None
-    if backend != "numpy":
-        try:
-            from ._kernels import backload_kernel
-            kern = backload_kernel
-        except ImportError:  # pragma: no cover
-            kern = None
+    compiled = resolve_backend(backend, module="analysis", function="backload_kernel",
+                               frames=n) is not None
     if out is not None and (out.shape != (*lead, 7) or out.dtype != np.float64
                             or not out.flags.c_contiguous):
         raise ShapeError(f"out must be a C-contiguous float64 array of shape {(*lead, 7)}, "
@@ -299,9 +316,10 @@ def back_load_array(positions: ArrayLike, markers: Sequence[str], *,
     res = out if out is not None else np.empty((*lead, 7), dtype=np.float64)
     flat_bm = np.ascontiguousarray(bm_b, dtype=np.float64).reshape(n)
     flat_lk = np.ascontiguousarray(lk_b, dtype=np.float64).reshape(n)
-    if kern is not None and (backend == "numba" or n >= 4096):
-        kern(np.ascontiguousarray(pos).reshape(n, len(markers), 3), seg, frac, flat_bm, flat_lk,
-             pts, upv, GRAVITY, EXTENSOR_MOMENT_ARM_M, res.reshape(n, 7))
+    if compiled and (backend == "numba" or n >= 4096):
+        kernels.run("analysis", "backload_kernel",
+                    np.ascontiguousarray(pos).reshape(n, len(markers), 3), seg, frac, flat_bm,
+                    flat_lk, pts, upv, GRAVITY, EXTENSOR_MOMENT_ARM_M, res.reshape(n, 7))
         return res
     flat_pos = pos.reshape(n, len(markers), 3)
     flat_res = res.reshape(n, 7)
@@ -366,6 +384,6 @@ def back_load(motion: Motion, *, body_mass_kg: float | None = None,
     df.insert(0, "t", np.arange(n) / (n - 1) if n > 1 else 0.0)
     df.insert(0, "time_s", motion.times)
     df.insert(0, "frame", np.arange(n))
-    df.attrs.update(body_mass_kg=float(body_mass_kg), sex=_sex(sex),
+    df.attrs.update(body_mass_kg=float(body_mass_kg), sex=check_sex(sex),
                     model="static sagittal, de Leva 1996 segments, one extensor at 0.05 m")
     return df

@@ -8,14 +8,15 @@ once (the batch of 100,000 phases is 2.8 GB: reading it is a large part of the c
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import kernels
+from ..backend import resolve as resolve_backend
 from ..errors import PredictorError, ShapeError
 from .angles import angle_array, compile_angles
-from .backload import EXTENSOR_MOMENT_ARM_M, GRAVITY, _program, _sex, back_load_array
+from .backload import EXTENSOR_MOMENT_ARM_M, GRAVITY, back_load_array, check_sex, segment_tables
 
 __all__ = ["analyse_batch"]
 
@@ -66,14 +67,9 @@ def analyse_batch(positions: ArrayLike, markers: Sequence[str], *,
                          f"{len(markers)} markers, got {pos.shape}")
     lead = pos.shape[:-2]
     n = int(np.prod(lead, dtype=np.int64))
-    kern: Any = None
-    if backend != "numpy":
-        try:
-            from ._kernels import analysis_kernel
-            kern = analysis_kernel
-        except ImportError:  # pragma: no cover
-            kern = None
-    if kern is None or not (backend == "numba" or n >= 4096):
+    compiled = resolve_backend(backend, module="analysis", function="analysis_kernel",
+                               frames=n) is not None
+    if not compiled or not (backend == "numba" or n >= 4096):
         names, ang = angle_array(pos, markers, which, up=up, backend=backend,
                                  out=None if out is None else out[0])
         back = back_load_array(pos, markers, body_mass_kg=body_mass_kg, load_kg=load_kg,
@@ -81,7 +77,7 @@ def analyse_batch(positions: ArrayLike, markers: Sequence[str], *,
                                out=None if out is None else out[1])
         return names, ang, back
     names, prog = compile_angles(markers, which)
-    seg, frac, pts = _program(markers, _sex(sex))
+    seg, frac, pts = segment_tables(markers, check_sex(sex))
     bm = np.asarray(body_mass_kg, dtype=np.float64)
     lk = np.asarray(load_kg, dtype=np.float64)
     if not np.all(np.isfinite(bm)) or np.any(bm <= 0) or np.any(bm > 400):
@@ -109,7 +105,8 @@ def analyse_batch(positions: ArrayLike, markers: Sequence[str], *,
         ang, back = out
     else:
         ang, back = np.empty(shapes[0]), np.empty(shapes[1])
-    kern(np.ascontiguousarray(pos).reshape(n, len(markers), 3), prog, upv, seg, frac, flat_bm,
-         flat_lk, pts, GRAVITY, EXTENSOR_MOMENT_ARM_M, ang.reshape(n, len(names)),
-         back.reshape(n, 7))
+    flat = np.ascontiguousarray(pos).reshape(n, len(markers), 3)
+    kernels.run("analysis", "analysis_kernel", flat, prog, upv, seg, frac, flat_bm, flat_lk,
+                pts, GRAVITY, EXTENSOR_MOMENT_ARM_M, ang.reshape(n, len(names)),
+                back.reshape(n, 7))
     return names, ang, back

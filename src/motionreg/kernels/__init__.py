@@ -5,7 +5,9 @@
 - :mod:`.path`: one hand path from ``v, r, cos, sin`` (reference:
   :func:`motionreg.trajectory.decode`);
 - :mod:`.program`: a fitted model's whole-body decode program, and the fused
-  row kernel of batch prediction (reference: :mod:`motionreg.model.reference`).
+  row kernel of batch prediction (reference: :mod:`motionreg.model.reference`);
+- :mod:`.analysis`: joint angles and static back load of a batch (reference:
+  :mod:`motionreg.analysis.angles`, :mod:`motionreg.analysis.backload`).
 
 This package's ``__init__`` does not import numba: :func:`load` imports the
 kernel modules at the first compiled decode, and :func:`run` announces on one
@@ -44,12 +46,13 @@ class Kernels(NamedTuple):
     Examples
     --------
     >>> Kernels._fields
-    ('chain', 'path', 'program')
+    ('chain', 'path', 'program', 'analysis')
     """
 
     chain: ModuleType
     path: ModuleType
     program: ModuleType
+    analysis: ModuleType
 
 
 _loaded: Kernels | None = None
@@ -88,11 +91,11 @@ def load() -> Kernels | None:
     global _loaded, _error
     if _loaded is None and _error is None:
         try:
-            from . import chain, path, program
+            from . import analysis, chain, path, program
         except ImportError as exc:  # numba missing or incompatible with this numpy
             _error = f"{type(exc).__name__}: {exc}"
         else:
-            _loaded = Kernels(chain, path, program)
+            _loaded = Kernels(chain, path, program, analysis)
     return _loaded
 
 

@@ -1,6 +1,10 @@
-"""Compiled (numba) kernels of the analysis layer; the numpy code in
-:mod:`motionreg.analysis.angles` and :mod:`motionreg.analysis.backload` is the
-reference they are tested against (tests/analysis)."""
+"""Compiled (numba) kernels of the analysis layer: joint angles and static back load.
+
+The numpy code in :mod:`motionreg.analysis.angles` and
+:mod:`motionreg.analysis.backload` is the reference they are tested against
+(tests/analysis); they are loaded and chosen like the decoders
+(:func:`motionreg.kernels.load`, :func:`motionreg.backend.resolve`).
+"""
 
 from __future__ import annotations
 
