@@ -1,20 +1,24 @@
-"""The compiled whole-body decode paths equal the step-by-step numpy decoder.
+"""The compiled whole-body program (:mod:`motionreg.kernels.program`) equals the numpy reference.
 
-``MotionModel.predict_positions`` predicts whole tables with the fused row
-kernel (:func:`motionreg._kernels.predict_rows`: coefficients, curves and
-decoding of one row at a time) when numba is available; for models whose
-coefficients come from Python, chunk by chunk with curves in numpy and
-:func:`motionreg._kernels.decode_rows` (the same compiled row decoder). The
-step loop of ``MotionModel._decode_step`` is the reference. All are run on the
-same fitted models and inputs and must agree to 1e-12 (relative to the size of
-the positions), in durations and in the clamped-frame counts, for both
-built-in bodies, local models, rows of several groups mixed in one table,
-chunk boundaries, 2 and 50 frames, clamped chains and unreachable targets.
+``MotionModel.predict_positions`` has three paths (:mod:`motionreg.model.paths`):
+with ``backend="numba"`` and the regression's own coefficients, the fused row
+kernel :func:`~motionreg.kernels.program.predict_rows` (coefficients, curves and
+decoding of one row at a time); with ``backend="numba"`` and ``coefficients=``
+(a :class:`~motionreg.model.estimator.CoefficientSource`), curves in numpy by
+chunks, decoded by :func:`~motionreg.kernels.program.decode_rows`; with
+``backend="numpy"``, the step loop of the numpy reference
+(:func:`motionreg.model.reference.decode_steps`). Here the chunked compiled
+path is driven by a source that returns the fitted regression's own
+coefficients (:func:`regression_source`), so all three must give the same
+positions: to 1e-12 of the positions' size, the same durations and the same
+clamped-frame counts, for both built-in bodies, local models, rows of several
+groups mixed in one table, chunk boundaries, 2 and 50 frames, clamped chains
+and unreachable targets.
 
 The compiled row decoder has its own (shorter) arithmetic, equal to the
 reference's to rounding; where a chain is clamped to full stretch, the medial
-height is a square root of ~0 and rounding-level differences grow to ~1e-9 m,
-so clamped rows are compared with a tolerance of 1e-7 m there.
+height is a square root of ~0 (a rounding residual: ``sqrt(eps)`` of the
+chain, 1.5e-8 m per metre, per node), so clamped rows are compared to 1e-7 m.
 """
 
 from __future__ import annotations
@@ -22,27 +26,31 @@ from __future__ import annotations
 import dataclasses
 import re
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 import pytest
+from numpy.typing import NDArray
 
 from helpers.arm_data import make_arm_reaches
-from motionreg import MotionDataset, stretchpivot
-from motionreg import model as model_module
+from motionreg import MotionDataset, codes, kernels, stretchpivot
 from motionreg.body import load_body
 from motionreg.errors import OutOfRangeWarning, PredictorError, UnreachableTargetError
 from motionreg.model import KernelLocal, MotionModel, Partition
+from motionreg.model.estimator import CoefficientSource
+from motionreg.model.local import group_coefficients
 from motionreg.synth import make_box_lifts
 
-pytestmark = pytest.mark.skipif(not stretchpivot.numba_available(),
-                                reason="numba is not installed: no compiled program")
+K = kernels.load()
+pytestmark = pytest.mark.skipif(K is None, reason=f"numba cannot be used ({kernels.error()})")
 
 FORMULA = "stature_m + target_x + target_y + target_z"
 Result = tuple[np.ndarray, np.ndarray, dict[str, Any]]
+#: The prediction paths: fused kernel, chunks decoded by the compiled program, numpy.
+PATHS = ("fused", "chunked", "numpy")
 
 
 @pytest.fixture(autouse=True)
@@ -52,26 +60,44 @@ def _quiet() -> Iterator[None]:
         yield
 
 
-def _predict(model: MotionModel, table: pd.DataFrame, *, program: bool, backend: str = "auto",
-             fused: bool = True, **kw: Any) -> Result:
-    old = (model_module._USE_PROGRAM, model_module._USE_FUSED, stretchpivot.DECODE_BACKEND)
-    model_module._USE_PROGRAM = program
-    model_module._USE_FUSED = fused
-    stretchpivot.DECODE_BACKEND = backend  # type: ignore[assignment]
-    try:
-        return model.predict_positions(table, **kw)
-    finally:
-        (model_module._USE_PROGRAM, model_module._USE_FUSED,
-         stretchpivot.DECODE_BACKEND) = old
+def regression_source(model: MotionModel) -> CoefficientSource:
+    """A coefficient source that gives the fitted regression's own coefficients (global,
+    partition or kernel-weighted local fits), so that ``coefficients=`` takes the chunked
+    path without changing the answer."""
+
+    def source(group: str, inputs: Mapping[str, NDArray[Any]]
+               ) -> tuple[np.ndarray, np.ndarray]:
+        design = model.submodels_[group][0].reg.design_
+        n = len(next(iter(inputs.values())))
+        x = design.transform_rows({v: inputs[v] for v in design.variables}, n_rows=n)
+        return group_coefficients(model.submodels_[group], model.local, x, inputs,
+                                  model.centres_.get(group), model.bandwidth_.get(group, 0.0))
+
+    return source
 
 
-def _assert_same(got: Result, ref: Result, *, clamped_atol: float | None = None) -> None:
+def _predict(model: MotionModel, table: pd.DataFrame, path: str, **kw: Any) -> Result:
+    if path == "fused":
+        return model.predict_positions(table, backend="numba", **kw)
+    if path == "chunked":
+        return model.predict_positions(table, backend="numba",
+                                       coefficients=regression_source(model), **kw)
+    assert path == "numpy"
+    return model.predict_positions(table, backend="numpy", **kw)
+
+
+def _assert_same(got: Result, ref: Result, *, clamped_atol: float | None = None,
+                 every_row: bool = False) -> None:
+    """Same NaNs, clamp counts and durations; positions to 1e-12 of their size, except
+    rows with clamped frames (all rows if ``every_row``) to ``clamped_atol`` metres."""
     scale = float(np.nanmax(np.abs(ref[0])))
     assert np.array_equal(np.isnan(got[0]), np.isnan(ref[0]))
     np.testing.assert_array_equal(got[2]["n_clamped"], ref[2]["n_clamped"])
     free = ref[2]["n_clamped"] == 0
     if clamped_atol is None:
         free[:] = True
+    elif every_row:
+        free[:] = False
     np.testing.assert_allclose(got[0][free], ref[0][free], rtol=1e-12, atol=1e-12 * scale)
     if not free.all():
         assert clamped_atol is not None
@@ -79,29 +105,24 @@ def _assert_same(got: Result, ref: Result, *, clamped_atol: float | None = None)
     np.testing.assert_allclose(got[1], ref[1], rtol=1e-12)
 
 
-def _compare(model: MotionModel, table: pd.DataFrame, *, clamped_vs_numpy: bool = True,
+def _compare(model: MotionModel, table: pd.DataFrame, *, every_row: bool = False,
              **kw: Any) -> Result:
-    """Fused kernel and chunked program vs the step path (numba chain kernels) vs the
-    step path (pure numpy)."""
-    got = _predict(model, table, program=True, **kw)
-    chunked = _predict(model, table, program=True, fused=False, **kw)
-    step = _predict(model, table, program=False, **kw)
-    _assert_same(chunked, step, clamped_atol=1e-7)
-    _assert_same(got, step, clamped_atol=1e-7)
-    ref = _predict(model, table, program=False, backend="numpy", **kw)
-    if not clamped_vs_numpy:
-        # a chain clamped to full stretch is ill-conditioned (the medial height is a
-        # square root of ~0): the rounding-level difference between the numpy and the
-        # numba decoders (their arctan2, cos, sin come from different libraries) becomes
-        # ~1e-9 m there, between the two step paths alike
-        keep = ref[2]["n_clamped"] == 0
-        assert keep.any()
-        ref = (ref[0][keep], ref[1][keep], {"n_clamped": ref[2]["n_clamped"][keep]})
-        got = (got[0][keep], got[1][keep], {"n_clamped": got[2]["n_clamped"][keep]})
-        chunked = (chunked[0][keep], chunked[1][keep],
-                   {"n_clamped": chunked[2]["n_clamped"][keep]})
-    _assert_same(got, ref)
-    _assert_same(chunked, ref)
+    """The fused kernel and the compiled chunked path vs the numpy reference (and the
+    reference fed by the regression source: the source interface changes nothing).
+
+    ``every_row``: every row to the clamped rows' 1e-7 m (rows whose chains reach the end
+    of their range without being clamped are as ill-conditioned as clamped ones).
+    """
+    ref = _predict(model, table, "numpy", **kw)
+    fed = model.predict_positions(table, backend="numpy", coefficients=regression_source(model),
+                                  **kw)
+    # (near full stretch even this differs beyond 1e-12: the two numpy paths multiply
+    # design, coefficients and basis in another order)
+    _assert_same(fed, ref, clamped_atol=1e-7, every_row=every_row)
+    got = _predict(model, table, "fused", **kw)
+    chunked = _predict(model, table, "chunked", **kw)
+    _assert_same(got, ref, clamped_atol=1e-7, every_row=every_row)
+    _assert_same(chunked, ref, clamped_atol=1e-7, every_row=every_row)
     return got
 
 
@@ -115,7 +136,6 @@ def arms() -> MotionDataset:
                                    KernelLocal(n_centres=3)])
 def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any) -> None:
     model = MotionModel("upper-limb", formula=FORMULA, local=local).fit(arms, progress=False)
-    assert model._program.ok
     inputs = model.inputs_from_dataset(arms)
     for n_frames in (2, 50):
         for chunk in (64, 7):
@@ -133,19 +153,20 @@ def test_unreachable_target_same_error(arms: MotionDataset) -> None:
     inputs = model.inputs_from_dataset(arms).iloc[:9].copy()
     inputs.loc[inputs.index[5], "target_y"] = inputs["anchor_y"].iloc[5] + 3.0
     messages = []
-    for program, fused in ((True, True), (True, False), (False, False)):
+    for path in PATHS:
         with pytest.raises(UnreachableTargetError, match="FTP") as err:
-            _predict(model, inputs, program=program, fused=fused, chunk_size=4)
+            _predict(model, inputs, path, chunk_size=4)
         messages.append(str(err.value))
     assert messages[0] == messages[1] == messages[2]
-    assert "(row 5 of the prediction table)" in messages[0]  # the table's row, any chunk
+    # the table's row (numbered from 1, as every prediction error), in any chunk
+    assert "(row 6 of the prediction table)" in messages[0]
     # a start out of reach (frame 0) too
     near = model.inputs_from_dataset(arms).iloc[:3].copy()
     near["start_x"] = near["anchor_x"] - 2.0
     texts = []
-    for program, fused in ((True, True), (True, False), (False, False)):
+    for path in PATHS:
         with pytest.raises(UnreachableTargetError, match="start") as err:
-            _predict(model, near, program=program, fused=fused)
+            _predict(model, near, path)
         texts.append(str(err.value))
     assert texts[0] == texts[1] == texts[2]
 
@@ -172,7 +193,6 @@ def box_models(lifts: MotionDataset) -> dict[str, MotionModel]:
 def test_box_lift_program_equals_numpy(box_models: dict[str, MotionModel],
                                        lifts: MotionDataset, which: str) -> None:
     model = box_models[which]
-    assert model._program.ok
     inputs = model.inputs_from_dataset(lifts)
     # all four phases mixed in one table, in random order, cut by chunk boundaries
     mixed = inputs.sample(frac=1.0, random_state=1).reset_index(drop=True)
@@ -200,9 +220,9 @@ def test_box_lift_given_secondary_ends_and_clamping(box_models: dict[str, Motion
             inputs[col] = v
         far = inputs["LGRIP_target_x"].to_numpy()
         inputs["LGRIP_target_x"] = np.where(far_rows, far - 1.5, far)
-    got = _predict(model, inputs, program=True, n_frames=50, chunk_size=16)
+    # the far targets put the left arm at (clamped) or just inside full stretch
+    got = _compare(model, inputs, every_row=True, n_frames=50, chunk_size=16)
     assert got[2]["n_clamped"].sum() > 0
-    _compare(model, inputs, clamped_vs_numpy=False, n_frames=50, chunk_size=16)
     # given secondary starts are met exactly where they are finite
     secondary = inputs["phase"].isin(["release_return", "reach_back"]).to_numpy()
     j = model.body_.markers.index("LGRIP")
@@ -229,9 +249,9 @@ def test_missing_length_column_same_error(box_models: dict[str, MotionModel],
     model = box_models["global"]
     inputs = model.inputs_from_dataset(lifts).drop(columns=["box_width_m"])
     texts = []
-    for program, fused in ((True, True), (True, False), (False, False)):
+    for path in PATHS:
         with pytest.raises(PredictorError, match="box_width_m") as err:
-            _predict(model, inputs, program=program, fused=fused)
+            _predict(model, inputs, path)
         texts.append(str(err.value))
     assert texts[0] == texts[1] == texts[2]
     # rows of phases without the attachment do not need the column
@@ -239,40 +259,43 @@ def test_missing_length_column_same_error(box_models: dict[str, MotionModel],
     _compare(model, free, n_frames=2)
 
 
-def test_program_codes_match_the_kernel(box_models: dict[str, MotionModel]) -> None:
-    from motionreg import _kernels
-
-    assert model_module._OP == {
-        "anchor_fixed": _kernels.OP_ANCHOR_FIXED, "anchor_cartesian": _kernels.OP_ANCHOR_CARTESIAN,
-        "primary": _kernels.OP_PRIMARY, "trajectory": _kernels.OP_TRAJECTORY,
-        "cartesian": _kernels.OP_CARTESIAN, "attachment": _kernels.OP_ATTACHMENT,
-        "chain": _kernels.OP_CHAIN, "open": _kernels.OP_OPEN}
-    assert (model_module._OP_COL, model_module._PROG_STEP, model_module._PROG_MARKER,
-            model_module._PROG_C0, model_module._PROG_S0, model_module._PROG_EXTRA,
-            model_module._PROG_CHAIN, model_module._N_PROG) == (
-        _kernels.PROG_OP, _kernels.PROG_STEP, _kernels.PROG_MARKER, _kernels.PROG_C0,
-        _kernels.PROG_S0, _kernels.PROG_EXTRA, _kernels.PROG_CHAIN, _kernels.N_PROG)
+def test_program_codes_match_the_steps(box_models: dict[str, MotionModel]) -> None:
+    """Every row of the program is the operation of its step's kind (codes defined once,
+    in motionreg.codes), one row per step (an open chain: one per link), in order."""
     model = box_models["global"]
-    ops = model._program.ops
-    assert ops.shape[1] == _kernels.N_PROG
-    # one row per step (an open chain: one per link), chains in the body's order
-    kinds = [s.kind for s in model._order]
-    assert int((ops[:, _kernels.PROG_OP] == _kernels.OP_CHAIN).sum()) == kinds.count("chain")
-    n_open_links = sum(len(s.spec.links) for s in model._order if s.kind == "open")
-    assert int((ops[:, _kernels.PROG_OP] == _kernels.OP_OPEN).sum()) == n_open_links
-    assert np.all(np.diff(ops[:, _kernels.PROG_STEP]) >= 0)
+    ops = model.program_.tables.ops
+    order = model.layout_.order
+    assert ops.shape[1] == codes.N_PROG
+    assert set(codes.OP_CODES.values()) == set(range(len(codes.OP_CODES)))
+    allowed = {"anchor": {codes.OP_ANCHOR_FIXED, codes.OP_ANCHOR_CARTESIAN},
+               "trajectory": {codes.OP_PRIMARY, codes.OP_TRAJECTORY}}
+    for row in ops:
+        kind = order[row[codes.PROG_STEP]].kind
+        assert row[codes.PROG_OP] in allowed.get(kind, {codes.OP_CODES.get(kind)}), kind
+    kinds = [s.kind for s in order]
+    assert int((ops[:, codes.PROG_OP] == codes.OP_CHAIN).sum()) == kinds.count("chain")
+    n_open_links = sum(len(s.spec.links) for s in order if s.kind == "open")
+    assert int((ops[:, codes.PROG_OP] == codes.OP_OPEN).sum()) == n_open_links
+    assert np.all(np.diff(ops[:, codes.PROG_STEP]) >= 0)
+    assert set(ops[:, codes.PROG_STEP]) == set(range(len(order)))
+    # a chain row points at its chain's node table, which is that chain's own
+    tabs = model.program_.tables
+    for row in ops[ops[:, codes.PROG_OP] == codes.OP_CHAIN]:
+        c = row[codes.PROG_CHAIN]
+        spec = order[row[codes.PROG_STEP]].spec
+        nodes = tabs.chain_nodes[tabs.chain_node_off[c]:tabs.chain_node_off[c + 1]]
+        np.testing.assert_array_equal(nodes, model.chains_[spec.name].node_table)
 
 
 # ------------------------------------------------------------------ fused kernel parts
 def test_fused_expit_matches_reference() -> None:
-    from motionreg import _kernels
-
+    assert K is not None
     rng = np.random.default_rng(0)
     x = np.concatenate([np.linspace(-800.0, 800.0, 100_001), 5.0 * rng.standard_normal(10_000),
                         [0.0, -0.0, np.inf, -np.inf, np.nan, 1e-300, -1e-300,
                          707.9, -707.9, 708.1, -708.1, 36.7, -36.7]])
     got = x.copy()
-    _kernels._expit_inplace(got, np.empty_like(x), np.empty(x.size, dtype=np.int64))
+    K.program._expit_inplace(got, np.empty_like(x), np.empty(x.size, dtype=np.int64))
     ref = stretchpivot.expit(x)
     assert np.array_equal(np.isnan(got), np.isnan(ref))
     ok = ~np.isnan(ref)
@@ -316,35 +339,34 @@ def test_fused_clamped_rows_close(box_models: dict[str, MotionModel],
     model = box_models["global"]
     inputs = model.inputs_from_dataset(lifts).reset_index(drop=True)
     inputs["LGRIP_target_x"] = inputs["LGRIP_target_x"] - 1.5
-    got = _predict(model, inputs, program=True, n_frames=50)
-    step = _predict(model, inputs, program=False, n_frames=50)
+    got = _predict(model, inputs, "fused", n_frames=50)
+    step = _predict(model, inputs, "numpy", n_frames=50)
     clamped = step[2]["n_clamped"] > 0
     assert clamped.sum() > 10
     np.testing.assert_array_equal(got[2]["n_clamped"], step[2]["n_clamped"])
     assert float(np.abs(got[0] - step[0]).max()) < 1e-7
 
 
-@pytest.mark.parametrize("program,fused", [(True, True), (True, False), (False, False)])
+@pytest.mark.parametrize("path", PATHS)
 def test_out_array_is_filled_and_checked(box_models: dict[str, MotionModel],
-                                         lifts: MotionDataset, program: bool,
-                                         fused: bool) -> None:
+                                         lifts: MotionDataset, path: str) -> None:
     model = box_models["global"]
     inputs = model.inputs_from_dataset(lifts)
-    fresh = _predict(model, inputs, program=program, fused=fused, n_frames=20)
+    fresh = _predict(model, inputs, path, n_frames=20)
     out = np.full(fresh[0].shape, np.nan)
-    got = _predict(model, inputs, program=program, fused=fused, n_frames=20, out=out)
+    got = _predict(model, inputs, path, n_frames=20, out=out)
     assert got[0] is out
     np.testing.assert_array_equal(out, fresh[0])
     for bad, why in ((np.empty(fresh[0].shape, dtype=np.float32), "float32"),
                      (np.empty((len(inputs), 21, *fresh[0].shape[2:])), r", 21, "),
                      (np.empty(fresh[0].shape, order="F"), "not C-contiguous")):
         with pytest.raises(PredictorError, match=r"out must be a writeable C-contiguous") as err:
-            _predict(model, inputs, program=program, fused=fused, n_frames=20, out=bad)
+            _predict(model, inputs, path, n_frames=20, out=bad)
         assert re.search(why, str(err.value))
     # an odd offset (8 but not 16-byte aligned data) is written correctly too
     buf = np.full(out.size + 1, np.nan)
     shifted = buf[1:].reshape(out.shape)
-    _predict(model, inputs, program=program, fused=fused, n_frames=20, out=shifted)
+    _predict(model, inputs, path, n_frames=20, out=shifted)
     np.testing.assert_array_equal(shifted, fresh[0])
     assert np.isnan(buf[0])
 
@@ -359,14 +381,13 @@ def test_chunked_path_with_threads_equals_one_thread(box_models: dict[str, Motio
     model = box_models["kernel"]
     inputs = model.inputs_from_dataset(lifts).sample(frac=1.0, random_state=5)
     inputs = pd.concat([inputs] * 2, ignore_index=True)
-    one = _predict(model, inputs, program=True, fused=False, n_frames=20, chunk_size=7)
+    one = _predict(model, inputs, "chunked", n_frames=20, chunk_size=7)
     for n_jobs in (2, 3, -1):
-        many = _predict(model, inputs, program=True, fused=False, n_frames=20, chunk_size=7,
-                        n_jobs=n_jobs)
+        many = _predict(model, inputs, "chunked", n_frames=20, chunk_size=7, n_jobs=n_jobs)
         np.testing.assert_array_equal(many[0], one[0])
         np.testing.assert_array_equal(many[1], one[1])
         np.testing.assert_array_equal(many[2]["n_clamped"], one[2]["n_clamped"])
-    step = _predict(model, inputs, program=False, n_frames=20)
+    step = _predict(model, inputs, "numpy", n_frames=20)
     _assert_same(one, step, clamped_atol=1e-7)
     # an unreachable target in a chunk of the second thread
     far = inputs.copy()
@@ -374,11 +395,10 @@ def test_chunked_path_with_threads_equals_one_thread(box_models: dict[str, Motio
     messages = []
     for n_jobs in (1, 2):
         with pytest.raises(UnreachableTargetError) as err:
-            _predict(model, far, program=True, fused=False, n_frames=20, chunk_size=7,
-                     n_jobs=n_jobs)
+            _predict(model, far, "chunked", n_frames=20, chunk_size=7, n_jobs=n_jobs)
         messages.append(str(err.value))
     assert messages[0] == messages[1]
-    assert f"(row {len(far) - 3} of the prediction table)" in messages[0]
+    assert f"(row {len(far) - 2} of the prediction table)" in messages[0]  # from 1
 
 
 @pytest.mark.parametrize("which", ["kernel", "partition"])
@@ -391,9 +411,9 @@ def test_local_model_saved_and_loaded_predicts_the_same(
     loaded = MotionModel.load(model.save(tmp_path / f"{which}.model"))
     assert loaded.local == model.local
     inputs = model.inputs_from_dataset(lifts)
-    for fused in (True, False):
-        a = _predict(model, inputs, program=True, fused=fused, n_frames=15)
-        b = _predict(loaded, inputs, program=True, fused=fused, n_frames=15)
+    for path in PATHS:
+        a = _predict(model, inputs, path, n_frames=15)
+        b = _predict(loaded, inputs, path, n_frames=15)
         for x, y in zip(a[:2], b[:2], strict=True):
             np.testing.assert_array_equal(x, y)
     # and the regions matter: the same rows through a global model differ
