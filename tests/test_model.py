@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import warnings
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,6 +24,7 @@ from motionreg.errors import (
     UnreachableTargetError,
 )
 from motionreg.model import KernelLocal, MotionModel, Partition
+from motionreg.model.local import group_coefficients
 
 FORMULA = "stature_m + target_x + target_y + target_z"
 
@@ -231,13 +234,34 @@ def test_shrinkage_limit_is_the_mean_shape_model(arms: MotionDataset) -> None:
     mean = MotionModel("upper-limb", formula="1", robust=None, hand_curves="polar").fit(
         arms, progress=False)
     inputs = big.inputs_from_dataset(arms).iloc[:5]
-    gk = big.groups_[0]
-    cb, sb = big._group_coefficients("|".join(gk), {c: inputs[c].to_numpy()
-                                                    for c in inputs.columns})
-    cm, sm = mean._group_coefficients("|".join(gk), {c: inputs[c].to_numpy()
-                                                     for c in inputs.columns})
+    gk = "|".join(big.groups_[0])
+    # the rows' predictors as prediction derives them: what a coefficient source receives
+    seen: dict[str, Any] = {}
+
+    def spy(group: str, cols: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        seen[group] = cols
+        return coefficients(big, group, cols)
+
+    big.predict_positions(inputs, n_frames=2, backend="numpy", coefficients=spy)
+    assert set(seen) == {gk}
+    cb, sb = coefficients(big, gk, seen[gk])
+    cm, sm = coefficients(mean, gk, seen[gk])
     np.testing.assert_allclose(cb, cm, rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(sb, sm, rtol=1e-6, atol=1e-8)
+    # and the slopes matter without the shrinkage (the test can fail)
+    free = MotionModel("upper-limb", formula=FORMULA, shrinkage=0.0, robust=None,
+                       hand_curves="polar").fit(arms, progress=False)
+    assert np.abs(coefficients(free, gk, seen[gk])[0] - cm).max() > 1e-3
+
+
+def coefficients(model: MotionModel, group: str, cols: Mapping[str, np.ndarray]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The fitted regression's B-spline coefficients and scalars of prediction rows."""
+    design = model.submodels_[group][0].reg.design_
+    n = len(next(iter(cols.values())))
+    x = design.transform_rows({v: cols[v] for v in design.variables}, n_rows=n)
+    return group_coefficients(model.submodels_[group], model.local, x, cols,
+                              model.centres_.get(group), model.bandwidth_.get(group, 0.0))
 
 
 def test_shrinkage_cv_chooses_from_the_grid(arms: MotionDataset, tmp_path: Path) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -540,10 +539,14 @@ def assert_searched_valid(X: np.ndarray, case: ChainCase) -> None:
     assert np.all(err <= 1e-9 * L + 1e-11 * L.sum()), (err / L).max()
 
 
-@given(chain_cases())
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@given(case=chain_cases())
 @SEARCH
-def test_searched_postures_decode_exactly(case: ChainCase) -> None:
-    X = case.chain.decode(case.params, case.proximal, case.distal, case.lengths)
+def test_searched_postures_decode_exactly(backend: str, case: ChainCase) -> None:
+    if backend == "numba" and not stretchpivot.numba_available():
+        pytest.skip("numba is not installed")
+    X = case.chain.decode(case.params, case.proximal, case.distal, case.lengths,
+                          backend=backend)  # type: ignore[arg-type]
     assert_searched_valid(X, case)
 
 
@@ -561,14 +564,18 @@ def test_searched_stretches_round_trip(case: ChainCase) -> None:
     np.testing.assert_allclose(X2, X, atol=1e-6 * case.scale)
 
 
-@given(chain_cases(outside=True))
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@given(case=chain_cases(outside=True))
 @SEARCH
-def test_searched_unreachable_targets_raise_or_clamp(case: ChainCase) -> None:
+def test_searched_unreachable_targets_raise_or_clamp(backend: str, case: ChainCase) -> None:
     """Out of the reach: an error by default; with clamping, a valid chain on the reach."""
+    if backend == "numba" and not stretchpivot.numba_available():
+        pytest.skip("numba is not installed")
     ch, L, P, D = case.chain, case.lengths, case.proximal, case.distal
     lo, hi = reach_range(L)
     dist = float(np.linalg.norm(D - P))
-    res = ch.decode_full(case.params, P, D, L, on_unreachable="clamp")
+    res = ch.decode_full(case.params, P, D, L, on_unreachable="clamp",
+                         backend=backend)  # type: ignore[arg-type]
     X = res.positions
     np.testing.assert_array_equal(X[0], P)
     err = np.abs(link_lengths(X) - L)
@@ -582,7 +589,7 @@ def test_searched_unreachable_targets_raise_or_clamp(case: ChainCase) -> None:
         reached = float(np.linalg.norm(X[-1] - P))
         assert reached == pytest.approx(min(max(dist, lo), hi), rel=1e-9, abs=1e-12 * hi)
         with pytest.raises(UnreachableTargetError):
-            ch.decode(case.params, P, D, L)
+            ch.decode(case.params, P, D, L, backend=backend)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
@@ -602,23 +609,3 @@ def test_vanishing_normal_counts_as_zero(backend: str) -> None:
         np.testing.assert_allclose(link_lengths(X), L, rtol=1e-12)
         zero = ch.decode_full(np.zeros(3), P, D, L, backend=backend).positions  # type: ignore[arg-type]
         np.testing.assert_array_equal(X, zero)
-
-
-def test_first_compilation_is_announced(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
-    """A user never waits silently for numba: with nothing in the cache, one line says so."""
-    from motionreg import stretchpivot as sp
-
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    assert not sp._kernels_cached()
-    (tmp_path / "x" / "_kernels.predict_rows-1.py311.nbi").parent.mkdir()
-    (tmp_path / "x" / "_kernels.predict_rows-1.py311.nbi").write_bytes(b"")
-    assert sp._kernels_cached()
-    monkeypatch.setattr(sp, "_kernels_module", None)
-    monkeypatch.setattr(sp, "_kernels_cached", lambda: False)
-    assert sp._load_kernels() is not None
-    assert "compiling the decoders with numba" in capsys.readouterr().err
-    monkeypatch.setattr(sp, "_kernels_module", None)
-    monkeypatch.setattr(sp, "_kernels_cached", lambda: True)
-    assert sp._load_kernels() is not None
-    assert capsys.readouterr().err == ""

@@ -1,4 +1,4 @@
-"""motionreg.modelfile: the container and header checks, case by case.
+"""motionreg.model.fileformat: the container and header checks, case by case.
 
 Each case starts from a real model file (a small fitted model) and changes one
 thing in it; `read_model_file` must refuse it with a ModelFileError that names
