@@ -166,6 +166,29 @@ def test_kernel_is_exact_on_any_chain(case: ChainCase) -> None:
     assert_exact(X, bad, ref, P, D, case.lengths)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_medial_distances_stay_exact_near_a_fold(backend: str) -> None:
+    """Found by the search (issue 15): the distal 1e-7 m from the proximal of a 200 m
+    chain whose minimum reach is 1e-7 m. The first medial's ``a`` (along the axis) is
+    ``(l_p^2 - l_d^2 + m^2) / 2m`` with ``m = 1e-7``: its rounding error (~1e-6 m) is
+    not matched by the height ``h``, so ``|PM|`` is not ``l_p`` unless the placement
+    rescales by ``l_p / hypot(a, h)`` (as the reference's ``_place`` does). An error in
+    a link's length then moves the next, fully stretched node's medial by 1.5 cm."""
+    chain = Chain(["M0", "M1", "M2", "M3"])
+    lengths = np.array([49.99999995, 100.0, 49.99999995])
+    Q = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    P, D = np.zeros(3), np.array([0.0, 0.0, 1.00000022e-07])
+    res = chain.decode_full(Q, P, D, lengths, backend=backend)  # type: ignore[arg-type]
+    assert res.n_clamped == 0
+    X = res.positions
+    np.testing.assert_array_equal(X[[0, -1]], [P, D])
+    err = np.abs(link_lengths_of(X) - lengths)
+    assert np.all(err <= 1e-9 * lengths + 1e-11 * lengths.sum()), err
+    ref = reference(chain, Q[None], P[None], D[None], lengths).positions[0]
+    tol = DEGENERATE_RTOL * 200.0 * len(chain._nodes)
+    np.testing.assert_allclose(X, ref, rtol=0, atol=tol)
+
+
 @given(chain_cases(corners=False, margin=0.02))
 @SEARCH
 def test_kernel_equals_reference_when_well_conditioned(case: ChainCase) -> None:
