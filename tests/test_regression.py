@@ -154,7 +154,8 @@ def test_fit_predict_and_end_constraints(robust: str | None) -> None:
     # the coefficient residual covariance is the covariance of the residual vectors
     x = m.design_.transform(table)
     from motionreg.regression import FunctionalRegression as FR
-    y = FR("stature", robust=None, drop_ends=[True, False]).curve_coefficients(curves, t, len(table))[0]
+    y = FR("stature", robust=None, drop_ends=[True, False]).curve_coefficients(
+        curves, t, len(table))[0]
     e = y - x @ m.coef_
     np.testing.assert_allclose(m.residual_cov_, e.T @ e / (len(table) - 4), rtol=1e-10)
 

@@ -246,9 +246,12 @@ def _place_fast(
     treatment (zero or axis-parallel normal).
 
     ``m_pd`` is finite and positive here (other frames are redone), so plain
-    ``max``/``min`` do. ``a**2 + h**2 = l_p**2`` to rounding for every ``m_pd``
-    (``a`` is clipped to ``[-l_p, l_p]`` where ``h`` is 0), so ``|PM| = l_p``
-    without the reference's renormalisation by ``r = hypot(a, h)``.
+    ``max``/``min`` do. As in the reference, ``a`` and ``h`` are scaled by
+    ``l_p / hypot(a, h)`` so that ``|PM| = l_p`` to rounding: without it, when
+    ``m_pd`` is much shorter than ``l_p`` the rounding of ``a``, divided by
+    ``2 m_pd``, leaves ``a**2 + h**2`` visibly off ``l_p**2`` (found by the
+    searched tests of tests/kernels/test_chain.py: links 1e-6 m too long near a
+    fold), and a fully stretched node after it magnifies that through a root.
     """
     a = (l_p * l_p - l_d * l_d + m_pd * m_pd) * inv2m
     a = _fmn(_fmx(a, -l_p), l_p)
@@ -262,7 +265,10 @@ def _place_fast(
     w1 = n1 - dne * e1
     w2 = n2 - dne * e2
     npn2 = w0 * w0 + w1 * w1 + w2 * w2
-    ch = np.sqrt(h2 / npn2)
+    r = np.sqrt(a * a + h2)
+    rs = l_p / (r if r > 1e-300 else 1e-300)
+    a = a * rs
+    ch = np.sqrt(h2 / npn2) * rs
     xm[0, j] = xp[0, j] + a * e0 + ch * (e1 * w2 - e2 * w1)
     xm[1, j] = xp[1, j] + a * e1 + ch * (e2 * w0 - e0 * w2)
     xm[2, j] = xp[2, j] + a * e2 + ch * (e0 * w1 - e1 * w0)
