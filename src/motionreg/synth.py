@@ -158,10 +158,11 @@ LINKS: tuple[tuple[str, str], ...] = (
     ("LGRIP", "LHANDBACK"), ("RWRIST", "RHANDBACK"), ("RGRIP", "RHANDBACK"),
     ("C7T1", "TRAGION"), ("TRAGION", "NASION"),
 )
-#: Pairs of joint centres at constant distance in the noise-free truth.
-RIGID_PAIRS: tuple[tuple[str, str], ...] = (
-    *LINKS, ("C7T1", "RSHOULDER"), ("C7T1", "LSHOULDER"), ("LSHOULDER", "RSHOULDER"),
-)
+#: Pairs of joint centres at constant distance in the noise-free truth: the
+#: links, and L5/S1 to the suprasternale (one rigid trunk). The shoulders
+#: move relative to C7/T1 and to each other (the clavicles turn about the
+#: suprasternale, see ``r_protraction`` in :data:`ANGLE_NAMES`).
+RIGID_PAIRS: tuple[tuple[str, str], ...] = (*LINKS, ("L5S1", "SUPERSTERNALE"))
 
 PHASES: tuple[str, ...] = ("to_shelf", "release_return", "reach_back", "return_with_box")
 _CARRY = {"to_shelf": True, "release_return": False, "reach_back": False, "return_with_box": True}
@@ -174,19 +175,30 @@ ANGLE_NAMES: tuple[str, ...] = (
     "l_shoulder_flex", "l_shoulder_abd", "l_shoulder_rot", "l_elbow_flex", "l_wrist_flex",
     "l_wrist_dev",
     "neck_flex", "neck_yaw", "rfoot_x", "rfoot_y", "rfoot_yaw",
+    "r_protraction", "l_protraction",
 )
 _A = {n: i for i, n in enumerate(ANGLE_NAMES)}
 _NQ = len(ANGLE_NAMES)
+#: Largest protraction of the shoulder girdle (radians): the clavicle turned
+#: forward about the sternoclavicular joint by up to 20 deg, within its
+#: protraction range (about 30 deg forward of the resting position; Inman,
+#: Saunders & Abbott 1944, J. Bone Joint Surg. 26:1-30; Ludewig et al. 2009,
+#: J. Bone Joint Surg. Am. 91:378-389): the shoulder joint centre comes about
+#: 0.04 statures forward, which is how people reach the floor with a less
+#: flexed trunk.
+_PROTRACT_MAX = 0.35
 # Bounds (radians; metres for rfoot_x / rfoot_y). Knee and elbow flexion >= 0:
 # no hyperextension.
 _LO = np.array([0.0, -0.3, -0.2, 0.0, -0.3, -0.3, -0.5, -0.3, -0.4, -0.5,
                 -0.6, -0.3, -0.8, 0.0, -0.9, -0.4,
                 -0.6, -0.3, -0.8, 0.0, -0.9, -0.4,
-                -0.6, -0.9, 0.12, -0.35, -0.3])
+                -0.6, -0.9, 0.12, -0.35, -0.3,
+                -0.2, -0.2])
 _HI = np.array([0.45, 0.85, 0.2, 2.3, 1.9, 0.3, 0.7, 1.2, 0.4, 0.7,
                 3.0, 1.6, 1.3, 2.5, 0.9, 0.4,
                 3.0, 1.6, 1.3, 2.5, 0.9, 0.4,
-                0.9, 0.9, 0.75, 0.45, 0.9])
+                0.9, 0.9, 0.75, 0.45, 0.9,
+                _PROTRACT_MAX, _PROTRACT_MAX])
 
 #: Segment columns of the truth subject table (metres).
 SEGMENT_COLUMNS: tuple[str, ...] = (
@@ -198,6 +210,7 @@ _FRACTIONS = np.array([0.076, 0.039, 0.246, 0.245, 0.0955, 0.28,
 (_BALL, _ANKH, _SHANK, _THIGH, _HIPW, _TRUNK, _SHW, _UARM, _FARM, _HAND, _NECK,
  _HEAD) = range(12)
 _STAT = 12  # column of stature in the body-parameter array
+_VERTICAL = np.array([_ANKH, _SHANK, _THIGH, _TRUNK, _NECK])  # stacked from floor to tragion
 
 
 # ------------------------------------------------------------------ rotations
@@ -271,8 +284,13 @@ def _fk(q: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]:
     R_tr = _post(_post(_post(R_pel, 0, -g((..., 7))), 1, g((..., 8))), 2, -g((..., 9)))
     c7 = l5 + _ap(R_tr, _vec(zero, zero, P[..., _TRUNK]))
     sst = c7 + _ap(R_tr, _vec(zero, 0.075 * H, -0.03 * H))
-    rsh = c7 + _ap(R_tr, _vec(0.5 * P[..., _SHW], 0.03 * H, -0.035 * H))
-    lsh = c7 + _ap(R_tr, _vec(-0.5 * P[..., _SHW], 0.03 * H, -0.035 * H))
+    # the clavicles (suprasternal notch to shoulder joint centre) turn forward
+    # about the sternoclavicular joint by the protraction angles
+    cx, cy = 0.5 * P[..., _SHW], -0.045 * H
+    cr, sr = np.cos(g((..., 27))), np.sin(g((..., 27)))
+    cl_, sl_ = np.cos(g((..., 28))), np.sin(g((..., 28)))
+    rsh = sst + _ap(R_tr, _vec(cx * cr - cy * sr, cx * sr + cy * cr, -0.005 * H))
+    lsh = sst + _ap(R_tr, _vec(-cx * cl_ + cy * sl_, cx * sl_ + cy * cl_, -0.005 * H))
     relb, rwr, rgr, rhb = _arm(R_tr, rsh, q[..., 10:16], P, 1.0)
     lelb, lwr, lgr, lhb = _arm(R_tr, lsh, q[..., 16:22], P, -1.0)
     R_hd = _post(_post(R_tr, 0, -g((..., 22))), 2, -g((..., 23)))
@@ -600,6 +618,45 @@ def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
                           axis=-1)
 
 
+def _costs(q: FloatArray, pb: _Problem) -> FloatArray:
+    """Solver costs (N,) of postures q (N, NQ) of the problems."""
+    r = _residuals(q[:, None], pb)[:, 0]
+    return np.asarray(np.sum(r * r, axis=-1))
+
+
+def _subset(pb: _Problem, idx: NDArray[np.int_]) -> _Problem:
+    """The problems ``idx`` of ``pb``."""
+    return _Problem(**{f: getattr(pb, f)[idx] for f in pb.__dataclass_fields__
+                       if f != "balance"}, balance=pb.balance)
+
+
+def _restart(pb: _Problem, q: FloatArray, shelf: NDArray[np.bool_], target: NDArray[np.int_],
+             strat: NDArray[np.int_], ratio: float = 3.0) -> FloatArray:
+    """Solve again the shelf postures whose cost is more than ``ratio`` times the
+    median (plus 0.5) of the postures of the same shelf and strategy, starting
+    from the lowest-cost one of those; keep the better. Returns postures (N, NQ)."""
+    cost = _costs(q, pb)
+    key = np.where(shelf, target * len(STRATEGIES) + strat, -1)
+    redo, start = [], []
+    for k in np.unique(key[key >= 0]):
+        rows = np.flatnonzero(key == k)
+        med = np.median(cost[rows])
+        bad = rows[cost[rows] > ratio * med + 0.5]
+        if bad.size and bad.size < rows.size:
+            redo.append(bad)
+            start.append(np.full(bad.size, rows[np.argmin(cost[rows])]))
+    if not redo:
+        return q
+    ri, si = np.concatenate(redo), np.concatenate(start)
+    sub = _subset(pb, ri)
+    q2 = _solve(replace(sub, balance=False), q[si], n_iter=15, progress=False)
+    q2 = _solve(sub, q2, n_iter=20, progress=False)
+    better = _costs(q2, sub) < cost[ri]
+    q = q.copy()
+    q[ri[better]] = q2[better]
+    return q
+
+
 def _margins(q: FloatArray, pb: _Problem) -> FloatArray:
     """Balance margins (N,) of postures q (N, NQ) of the problems, metres."""
     X = _fk(q, pb.P)[0]
@@ -734,7 +791,7 @@ def _fix_body(
     left arm and the right foot (minimum-norm Gauss-Newton). For the few
     postures where the arm alone cannot reach."""
     q = q.copy()
-    dofs = np.r_[0:16, 22:24]
+    dofs = np.r_[0:16, 22:24, 27]
     eps = 1e-7
     steps = np.zeros((dofs.size + 1, _NQ))
     steps[np.arange(1, dofs.size + 1), dofs] = eps
@@ -761,7 +818,7 @@ def _fix_balance(
     posture solver leaves off balance. Returns the postures and their margins.
     """
     q = q.copy()
-    dofs = np.r_[0:16, 22:26]
+    dofs = np.r_[0:16, 22:26, 27]
     eps = 1e-6
     steps = np.zeros((dofs.size + 1, _NQ))
     steps[np.arange(1, dofs.size + 1), dofs] = eps
@@ -800,7 +857,12 @@ def _subjects(n: int, rng: np.random.Generator) -> tuple[pd.DataFrame, FloatArra
     age = rng.uniform(20.0, 60.0, n).round(0)
     bmi = rng.normal(24.5, 3.0, n).clip(18.5, 34.0)
     weight = (bmi * stature**2).round(1)
-    seg = stature[:, None] * _FRACTIONS[None] * (1.0 + 0.03 * rng.standard_normal((n, 12)))
+    fac = 1.0 + 0.03 * rng.standard_normal((n, 12))
+    # the segments stacked from the floor to the neck add up to the same share
+    # of stature for everybody (proportions vary, stature is the stature)
+    fac[:, _VERTICAL] *= (_FRACTIONS[_VERTICAL].sum()
+                          / (fac[:, _VERTICAL] @ _FRACTIONS[_VERTICAL]))[:, None]
+    seg = stature[:, None] * _FRACTIONS[None] * fac
     P = np.hstack([seg, stature[:, None]])
     table = pd.DataFrame({
         "subject": [f"S{i + 1:02d}" for i in range(n)],
@@ -853,7 +915,7 @@ for _names, _ab in (
       "rfoot_x", "rfoot_y", "rfoot_yaw"), (0.0, 0.12)),
     (("lumbar_flex", "lumbar_lateral", "lumbar_twist"), (0.03, 0.08)),
     (("r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "l_shoulder_flex",
-      "l_shoulder_abd", "l_shoulder_rot"), (0.06, 0.04)),
+      "l_shoulder_abd", "l_shoulder_rot", "r_protraction", "l_protraction"), (0.06, 0.04)),
     (("r_elbow_flex", "l_elbow_flex"), (0.10, 0.0)),
     (("r_wrist_flex", "r_wrist_dev", "l_wrist_flex", "l_wrist_dev"), (0.12, 0.0)),
 ):
@@ -867,6 +929,7 @@ _BUMP_SD[16:19] = 0.12
 _BUMP_SD[[13, 19]] = 0.15
 _BUMP_SD[[14, 15, 20, 21]] = 0.08
 _BUMP_SD[[22, 23]] = 0.08
+_BUMP_SD[[27, 28]] = 0.03
 # ---- variation: every standard deviation below was calibrated (issue 19; the
 #      figures and the command are in the module docstring and docs/results.md)
 #: Per-repeat perturbation of the end postures (radians; metres for the right
@@ -879,6 +942,7 @@ _PERTURB_SD[10:22] = 0.05
 _PERTURB_SD[22:24] = 0.08
 _PERTURB_SD[24:26] = 0.01
 _PERTURB_SD[26] = 0.04
+_PERTURB_SD[27:29] = 0.02
 #: Per-person offsets of the comfortable posture (radians): knees, hips, spine,
 #: arms and head only; the ankles are left to balance.
 _STYLE_SD = np.zeros(_NQ)
@@ -886,9 +950,11 @@ _STYLE_SD[[_A[n] for n in ("knee_flex", "hip_flex", "lumbar_flex")]] = 0.05
 _STYLE_SD[[_A[n] for n in ("hip_yaw", "lumbar_twist", "lumbar_lateral")]] = 0.02
 _STYLE_SD[10:22] = 0.05
 _STYLE_SD[22:24] = 0.05
+_STYLE_SD[27:29] = 0.05
 #: Where the per-person offsets apply at the rest postures (arms and head).
 _REST_STYLE = np.zeros(_NQ)
 _REST_STYLE[10:24] = 1.0
+_REST_STYLE[27:29] = 1.0
 _REPEAT = 0.75  # per-repeat noise: times _PERTURB_SD (end postures) and _BUMP_SD (excursion)
 _INTERACT = 2.7  # per person and shelf, shared by the repeats: times _PERTURB_SD ...
 _INTERACT_BUMP = 1.3  # ... and times _BUMP_SD
@@ -901,7 +967,7 @@ _SPEED_SD = 0.15  # log-sd of the per-person speed factor
 _DUR_A, _DUR_B, _DUR_SD = 0.35, 0.22, 0.07  # duration law (s) and its per-repeat log-sd
 _LAG_SD = 0.025  # per-repeat sd of the joint lags (normalised time)
 _SHELF_LAG = 0.0  # lags at the shelf end of a phase, relative to a rest end
-_REST_EXP, _SHELF_EXP = 2.0, 1.0  # velocity-profile exponents at rest and shelf ends
+_REST_EXP, _SHELF_EXP = 2.0, 0.7  # velocity-profile exponents at rest and shelf ends
 #: Balance: the solver keeps the centre of mass _MARGIN_SOLVE inside the base of
 #: support; a repeat's posture is rejected below _MARGIN_MIN, and motion frames
 #: below _MARGIN_MIN are leaned back by the ankles.
@@ -1045,6 +1111,100 @@ def _rebalance(q: FloatArray, P: FloatArray, male: NDArray[np.bool_], box: Float
     return q_all
 
 
+@dataclass
+class _Motions:
+    """What the frames of each motion (m,) are made from."""
+    q0: FloatArray  # (m, NQ) start posture
+    q1: FloatArray  # (m, NQ) end posture
+    lag: FloatArray  # (m, NQ, 2) joint lags at the start and the end (normalised time)
+    alpha: FloatArray  # (m,) velocity-profile exponent at the start
+    beta: FloatArray  # (m,) ... at the end
+    bump: FloatArray  # (m, NQ) mid-motion excursion
+    nf: NDArray[np.int_]  # (m,) frames
+    carry: NDArray[np.bool_]  # (m,) box held
+    P: FloatArray  # (m, 13) body
+    male: NDArray[np.bool_]  # (m,)
+    box: FloatArray  # (m,) box mass / body mass
+    width: float  # box width, metres
+
+
+def _frames(mo: _Motions, idx: NDArray[np.int_]) -> FloatArray:
+    """Joint angles of every frame of the motions ``idx``, one after the other
+    (sum of their frames, NQ): the profile interpolation, the box-width
+    correction of the arms and the ankle rebalancing."""
+    nf = mo.nf[idx]
+    mi = np.repeat(idx, nf)
+    first = np.concatenate([[0], np.cumsum(nf)[:-1]])
+    k_in = np.arange(mi.size) - np.repeat(first, nf)
+    nfm = mo.nf[mi]
+    tt = k_in / (nfm - 1.0)
+    a, b = mo.lag[mi, :, 0], mo.lag[mi, :, 1]
+    tau = np.clip((tt[:, None] - a) / (1.0 - a - b), 0.0, 1.0)
+    prof = betainc(mo.alpha[mi, None] + 1.0, mo.beta[mi, None] + 1.0, tau)
+    # the excursion leaves and reaches both ends tangentially, so that at the
+    # shelf the joints arrive (or leave) together along the main profile and the
+    # hand does not creep there while joint motions cancel at it
+    shape = 16.0 * tau**2 * (1.0 - tau) ** 2
+    qf = mo.q0[mi] + (mo.q1[mi] - mo.q0[mi]) * prof + mo.bump[mi] * shape
+    qf = np.clip(qf, _LO, _HI)
+    Pf = mo.P[mi]
+    # box held: both arms corrected (minimum norm) so the grips are exactly one
+    # box width apart (already exact at the ends)
+    bf = mo.carry[mi]
+    if np.any(bf):
+        # minimum-norm correction of both arms per frame; then the correction is
+        # smoothed over time (ends kept) and the frames re-corrected from it,
+        # which removes most frame-to-frame jumps between solution branches
+        q_int = qf[bf]
+        qb, _ = _fix_width(q_int, Pf[bf], mo.width, both=True, active_set=False)
+        for _ in range(2):
+            delta = np.zeros_like(qf)
+            delta[bf] = qb - q_int
+            inner = (k_in > 0) & (k_in < nfm - 1) & bf
+            sm_d = delta.copy()
+            ii = np.flatnonzero(inner)
+            sm_d[ii] = 0.25 * delta[ii - 1] + 0.5 * delta[ii] + 0.25 * delta[ii + 1]
+            qb, _ = _fix_width(q_int + sm_d[bf], Pf[bf], mo.width, both=True,
+                               active_set=False)
+        qf[bf] = qb
+    # balance at every frame: the ankles lean the body back over the feet where
+    # the interpolated posture would put the centre of mass outside them
+    fr_box = np.where(bf, mo.box[mi], 0.0)
+    return _rebalance(qf, Pf, mo.male[mi], fr_box, k_in, nfm)
+
+
+#: Longest time the hand may stay slow (under 5 % of its peak speed) where it
+#: passes the shelf, seconds (real pick-ups: under 0.07 s, issue 19).
+_PAUSE_MAX_S = 0.07
+
+
+def _pause(X: FloatArray, first: NDArray[np.int_], nf: NDArray[np.int_],
+           into: NDArray[np.int_], rate: float) -> FloatArray:
+    """Time the hand spends at the shelf between motion ``m`` and ``m + 1`` for
+    each ``m`` of ``into`` (p,), seconds: the run of frame intervals next to the
+    shelf frame in which the hand moves slower than 5 % of its peak speed over
+    the two motions, speeds per interval. The larger of the right grip's and
+    the two grips' midpoint's runs. ``X``: every frame (n, 23, 3)."""
+    out = np.zeros(into.size)
+    for hand in ([_I["RGRIP"]], [_I["RGRIP"], _I["LGRIP"]]):
+        h = X[:, hand].mean(axis=1)
+        v = np.linalg.norm(np.diff(h, axis=0), axis=1) * rate  # v[f]: frame f to f + 1
+        ends = first + nf - 1  # the last frame of each motion: no interval to the next
+        peak = np.maximum.reduceat(np.where(np.isin(np.arange(v.size), ends), 0.0, v),
+                                   first)[: nf.size] if v.size else np.zeros(nf.size)
+        for j, m in enumerate(into):
+            top = max(peak[m], peak[m + 1])
+            run = 0
+            f = first[m] + nf[m] - 2  # back from the last interval of motion m
+            while f >= first[m] and v[f] < 0.05 * top:
+                run, f = run + 1, f - 1
+            f = first[m + 1]  # on from the first interval of motion m + 1
+            while f < first[m + 1] + nf[m + 1] - 1 and v[f] < 0.05 * top:
+                run, f = run + 1, f + 1
+            out[j] = max(out[j], run / rate)
+    return out
+
+
 def make_box_lifts(
     n_subjects: int = 20,
     n_targets: int = 30,
@@ -1180,6 +1340,11 @@ def make_box_lifts(
     c[:, _A["rfoot_yaw"]] = 0.15 + 0.3 * turn
     # style: the rest postures stand upright, so only the arms and head carry it there
     c += np.where(shelf[:, None], 1.0, _REST_STYLE[None]) * style[s_i]
+    # a person's own way with each shelf, the same in every repeat (subject x
+    # target interaction): an offset of that shelf's comfortable posture, so
+    # that the solver still balances it against the reach and the balance
+    inter = _INTERACT * _PERTURB_SD * rng.standard_normal((ns, nt, _NQ))
+    c[shelf] += inter[s_i[shelf], t_i[shelf]]
     c = np.clip(c, _LO, _HI)
     w *= wstyle[s_i]
     gaze = np.where(shelf[:, None], tgt, rest + 0.5 * box_width_m * u)
@@ -1190,6 +1355,10 @@ def make_box_lifts(
     qs = _solve(replace(pb, balance=False, wh=0.05 * pb.wh), c, n_iter=10, progress=progress)
     qs = _solve(replace(pb, balance=False), qs, n_iter=20, progress=progress)
     qs = _solve(pb, qs, n_iter=15, progress=progress)
+    # the few shelf postures whose cost stays far above that of the other people
+    # at the same shelf with the same strategy (a local minimum of the solver,
+    # such as a lunge) are solved again from the best of those people's postures
+    qs = _restart(pb, qs, shelf, t_i, strat)
     # the few postures left off balance: solved again from a start with the hips
     # back (knees and hips more bent, shank upright), the better one kept
     bal = _margins(qs, pb)
@@ -1199,8 +1368,7 @@ def make_box_lifts(
         start[:, _A["shank_lean"]] = 0.0
         start[:, _A["knee_flex"]] += 0.3
         start[:, _A["hip_flex"]] += 0.3
-        sub = _Problem(**{f: getattr(pb, f)[redo] for f in pb.__dataclass_fields__
-                          if f != "balance"})
+        sub = _subset(pb, redo)
         q2 = _solve(replace(sub, balance=False), np.clip(start, _LO, _HI), n_iter=25,
                     progress=False)
         q2 = _solve(sub, q2, n_iter=25, progress=False)
@@ -1219,12 +1387,8 @@ def make_box_lifts(
     ps, pt, pk = S_.ravel(), T_.ravel(), K_.ravel()
     src = np.where((pk == 1) | (pk == 3), ps * nt + pt,
                    np.where(pk == 2, ns * nt + ns + ps, ns * nt + ps))
-    # a person's own way with each shelf, the same in every repeat (subject x
-    # target interaction), then each repeat's own perturbation
-    inter = _INTERACT * _PERTURB_SD * rng.standard_normal((ns, nt, _NQ))
-    on_shelf = (pk == 1) | (pk == 3)
-    q = qs[src] + np.where(on_shelf[:, None], inter[ps, pt], 0.0) + (
-        _REPEAT * _PERTURB_SD * rng.standard_normal((src.size, _NQ)))
+    # each repeat's own perturbation
+    q = qs[src] + _REPEAT * _PERTURB_SD * rng.standard_normal((src.size, _NQ))
     q = np.clip(q, _LO, _HI)
     pbox = pk != 2
     q_tr = tr[src] + np.where((pk == 1) | (pk == 3), 0.0, 1.0)[:, None] * (
@@ -1308,6 +1472,7 @@ def make_box_lifts(
     bump[:, [13, 19]] = np.abs(bump[:, [13, 19]])  # elbows flex more mid-motion, never less
     # the two arms of a two-handed lift are coupled: same timing and excursions
     lag[:, 16:22] = lag[:, 10:16]
+    lag[:, 28] = lag[:, 27]
     low = np.array([row["strategy"] != "stoop" for row in trial_rows])
     bump[low, 10] += 0.15  # keep the hands in front of the knees when the knees bend
     # rising from a squat: the legs extend with the arms, not ahead of them
@@ -1317,47 +1482,32 @@ def make_box_lifts(
     lag[np.ix_(ri, legs_a)] = lag[np.ix_(ri, np.array([10]))] + 0.02
     lag[ri[:, None], legs_a[None], 0] = np.minimum(lag[ri[:, None], legs_a[None], 0], 0.04)
     bump[:, 16:22] = bump[:, 10:16]
+    bump[:, 28] = bump[:, 27]
     bump[outl, 10] += rng.uniform(0.5, 0.8, n_out)  # wide detour forward/up ...
     bump[outl, 11] += rng.uniform(0.3, 0.5, n_out)  # ... and outward
     bump[outl, 7] -= rng.uniform(0.1, 0.2, n_out)
-    # flat frame arrays
-    mi = np.repeat(np.arange(nm), nf)
+    # the frames of every motion; then the passages through the shelf where the
+    # hand would stay slow for more than _PAUSE_MAX_S are made steeper there
+    # (the shelf-end exponents of both phases lowered) and generated again
+    mo = _Motions(q0=q0, q1=q1, lag=lag, alpha=alpha, beta=beta, bump=bump, nf=nf, carry=cm,
+                  P=Ps[sm], male=male[sm], box=box_ratio[sm], width=box_width_m)
     first = np.concatenate([[0], np.cumsum(nf)[:-1]])
+    qf = _frames(mo, np.arange(nm))
+    Xf = _fk(qf, Ps[sm[np.repeat(np.arange(nm), nf)]])[0]
+    into = np.flatnonzero(shelf_end)  # a motion ending at the shelf; the next leaves it
+    for _ in range(4):
+        slow = into[_pause(Xf, first, nf, into, rate) > _PAUSE_MAX_S]
+        if slow.size == 0:
+            break
+        mo.beta[slow] *= 0.6
+        mo.alpha[slow + 1] *= 0.6
+        redo = np.sort(np.concatenate([slow, slow + 1]))
+        q_new = _frames(mo, redo)
+        rows = np.concatenate([first[m] + np.arange(nf[m]) for m in redo])
+        qf[rows] = q_new
+        Xf[rows] = _fk(q_new, Ps[sm[np.repeat(redo, nf[redo])]])[0]
+    mi = np.repeat(np.arange(nm), nf)
     k_in = np.arange(mi.size) - first[mi]
-    tt = k_in / (nf[mi] - 1.0)
-    a, b = lag[mi, :, 0], lag[mi, :, 1]
-    tau = np.clip((tt[:, None] - a) / (1.0 - a - b), 0.0, 1.0)
-    prof = betainc(alpha[mi, None] + 1.0, beta[mi, None] + 1.0, tau)
-    # the excursion leaves a rest end tangentially and a shelf end steeply too
-    ea, eb = np.where(shelf_end, 2.0, 1.0)[mi, None], np.where(shelf_end, 1.0, 2.0)[mi, None]
-    shape = tau**ea * (1.0 - tau) ** eb / ((ea / (ea + eb)) ** ea * (eb / (ea + eb)) ** eb)
-    qf = q0[mi] + (q1[mi] - q0[mi]) * prof + bump[mi] * shape
-    qf = np.clip(qf, _LO, _HI)
-    Pf = Ps[sm[mi]]
-    # box held: both arms corrected (minimum norm) so the grips are exactly one
-    # box width apart (already exact at the ends)
-    bf = cm[mi]
-    if np.any(bf):
-        # minimum-norm correction of both arms per frame; then the correction is
-        # smoothed over time (ends kept) and the frames re-corrected from it,
-        # which removes most frame-to-frame jumps between solution branches
-        q_int = qf[bf]
-        qb, _ = _fix_width(q_int, Pf[bf], box_width_m, both=True, active_set=False)
-        for _ in range(2):
-            delta = np.zeros_like(qf)
-            delta[bf] = qb - q_int
-            inner = (k_in > 0) & (k_in < nf[mi] - 1) & bf
-            sm_d = delta.copy()
-            ii = np.flatnonzero(inner)
-            sm_d[ii] = 0.25 * delta[ii - 1] + 0.5 * delta[ii] + 0.25 * delta[ii + 1]
-            qb, _ = _fix_width(q_int + sm_d[bf], Pf[bf], box_width_m, both=True,
-                               active_set=False)
-        qf[bf] = qb
-    # balance at every frame: the ankles lean the body back over the feet where
-    # the interpolated posture would put the centre of mass outside them
-    fr_box = np.where(bf, box_ratio[sm[mi]], 0.0)
-    qf = _rebalance(qf, Pf, male[sm[mi]], fr_box, k_in, nf[mi])
-    Xf, _ = _fk(qf, Pf)
     # ---- observation
     times = k_in / rate
     noise = noise_m * rng.standard_normal(Xf.shape) if noise_m > 0 else np.zeros_like(Xf)
