@@ -212,11 +212,11 @@ def test_floor_pickups_include_real_stoops_and_squats(
         strat = tab["strategy"].iloc[i]
         t, k, hip = trunk.max(), knee.max(), mid_z.min() / mid_z[0]
         if strat == "stoop":  # real stoops: trunk 80-100 deg, knees 10-40 deg
-            assert 80.0 <= t <= 105.0 and 10.0 <= k <= 45.0 and hip > 0.85
-            found[strat].append(80.0 <= t <= 100.0 and 10.0 <= k <= 40.0)
+            assert 80.0 <= t <= 100.0 and 10.0 <= k <= 40.0 and hip > 0.85, (t, k, hip)
+            found[strat].append(True)
         elif strat == "squat":  # real squats: knees 100-130 deg, hips to 0.55
-            assert 100.0 <= k <= 135.0 and hip < 0.6 and 40.0 <= t <= 65.0
-            found[strat].append(100.0 <= k <= 130.0 and hip < 0.58)
+            assert 100.0 <= k <= 130.0 and hip < 0.6 and 35.0 <= t <= 65.0, (t, k, hip)
+            found[strat].append(hip < 0.58)
         else:  # in between
             assert 50.0 < k < 100.0 and 0.6 < hip < 0.9
             found[strat].append(True)
@@ -354,39 +354,67 @@ def test_durations_fitts_like(data: tuple[MotionDataset, MotionDataset]) -> None
     assert np.corrcoef(dur, np.log1p(dist / 0.08))[0, 1] > 0.3
 
 
-def test_timing_about_one_second_no_stop_at_the_shelf(
-    floor: tuple[MotionDataset, MotionDataset],
-) -> None:
+def _pause_run(path: np.ndarray, k: int, rate: float) -> float:
+    """Seconds of frame intervals next to frame ``k`` of ``path`` (frames, 3)
+    in which it moves slower than 5 % of its peak speed (per-interval speeds),
+    the measure of examples/synth_vs_real.py."""
+    v = np.linalg.norm(np.diff(path, axis=0), axis=1) * rate
+    slow = v < 0.05 * v.max()
+    run = 0
+    j = k - 1
+    while j >= 0 and slow[j]:
+        run, j = run + 1, j - 1
+    j = k
+    while j < len(slow) and slow[j]:
+        run, j = run + 1, j + 1
+    return run / rate
+
+
+def test_timing_about_one_second_asymmetric(floor: tuple[MotionDataset, MotionDataset]) -> None:
     truth = floor[1]
     tab = truth.table()
     dur = np.array([m.duration for m in truth])
     assert 0.85 < dur.mean() < 1.15  # the paper: about 1 s a phase
     per_person = pd.Series(dur).groupby(tab["subject"]).mean()
     assert per_person.std() / per_person.mean() > 0.08  # people differ in speed
-    peak_at, pauses = [], []
-    for (_s, _t, _r), g in tab.groupby(["subject", "target", "repeat"]):
-        for first, second in (("to_shelf", "release_return"), ("reach_back", "return_with_box")):
-            a = truth[int(g.index[g["phase"] == first][0])]["RGRIP"]
-            b = truth[int(g.index[g["phase"] == second][0])]["RGRIP"]
-            v = np.linalg.norm(np.diff(np.concatenate([a, b[1:]]), axis=0), axis=1) * 20.0
-            k = len(a) - 1  # the shelf frame: intervals k - 1 and k touch it
-            slow = v < 0.05 * v.max()
-            run = 0
-            j = k - 1
-            while j >= 0 and slow[j]:
-                run, j = run + 1, j - 1
-            j = k
-            while j < len(slow) and slow[j]:
-                run, j = run + 1, j + 1
-            pauses.append(run / 20.0)
-            va = v[: len(a) - 1]
-            peak_at.append((np.argmax(va) + 0.5) / len(va))
-    # no stop at the shelf: at 20 Hz at most one slow frame interval (0.05 s);
-    # where joint motions cancel at the hand it can be three (rare)
-    pauses_a = np.array(pauses)
-    assert np.mean(pauses_a > 0.07) < 0.01 and pauses_a.max() <= 0.15
+    peak_at = []
+    for i in np.flatnonzero(tab["phase"].isin(["to_shelf", "reach_back"])):
+        a = truth[int(i)]["RGRIP"]
+        va = np.linalg.norm(np.diff(a, axis=0), axis=1)
+        peak_at.append((np.argmax(va) + 0.5) / len(va))
     # asymmetric speed profiles: the peak is often well off the middle
     assert np.mean(np.abs(np.array(peak_at) - 0.5) > 0.1) > 0.3
+
+
+@pytest.mark.parametrize("which", ["data", "floor"])
+def test_no_stop_at_the_shelf(which: str, request: pytest.FixtureRequest) -> None:
+    """Every passage through the shelf (the grasp, the release) of every lift:
+    the hand slower than 5 % of its peak speed for at most 0.07 s (real
+    pick-ups), the right grip and the grips' midpoint (the measure of
+    docs/synth_vs_real.md), outlier motions included."""
+    truth = request.getfixturevalue(which)[1]
+    tab = truth.table()
+    pauses = []
+    for (_s, _t, _r), g in tab.groupby(["subject", "target", "repeat"]):
+        for first, second in (("to_shelf", "release_return"), ("reach_back", "return_with_box")):
+            a = truth[int(g.index[g["phase"] == first][0])]
+            b = truth[int(g.index[g["phase"] == second][0])]
+            for hand in (["RGRIP"], ["RGRIP", "LGRIP"]):
+                pa = np.mean([a[m] for m in hand], axis=0)
+                pb = np.mean([b[m] for m in hand], axis=0)
+                pauses.append(_pause_run(np.concatenate([pa, pb[1:]]), len(pa) - 1, a.rate))
+    assert len(pauses) == 2 * 2 * len(tab) // 4
+    assert max(pauses) <= 0.07
+
+
+def test_pause_measure_counts_slow_intervals() -> None:
+    """The pause measure itself: a reversal through the shelf has none; a hand
+    that waits three frame intervals there has 0.15 s."""
+    t = np.linspace(-1.0, 1.0, 41)
+    through = np.column_stack([t, np.zeros(41), np.abs(t)])
+    assert _pause_run(through, 20, 20.0) == 0.0
+    wait = np.concatenate([through[:21], np.repeat(through[20:21], 3, axis=0), through[21:]])
+    assert _pause_run(wait, 21, 20.0) == pytest.approx(0.15)
 
 
 def test_observation_noise_and_gaps(data: tuple[MotionDataset, MotionDataset]) -> None:

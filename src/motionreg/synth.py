@@ -575,6 +575,7 @@ class _Problem:
     gaze: FloatArray  # (N, 3) gaze target
     male: NDArray[np.bool_]  # (N,) segment table
     box: FloatArray  # (N,) box mass / body mass (0: no box held)
+    upright: FloatArray  # (N,) weight of the trunk's lean from the vertical (standing)
     balance: bool = True  # include the balance residuals
 
 
@@ -604,6 +605,10 @@ def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
     want = want / np.linalg.norm(want, axis=-1, keepdims=True)
     # the face looks about 0.3 rad above the gaze line (eyes look down)
     r_gaze = 0.6 * (look - want - np.array([0.0, 0.0, 0.3]))
+    # standing, people hold the trunk (mid-hip to C7/T1) upright whatever the
+    # lean of the legs
+    tv = X[..., _I["C7T1"], :] - 0.5 * (X[..., _I["LHIP"], :] + X[..., _I["RHIP"], :])
+    r_up = pb.upright[:, None, None] * tv[..., :2] / np.linalg.norm(tv, axis=-1, keepdims=True)
     # balance: the centre of mass over the feet (soft), and at
     # least _MARGIN_SOLVE inside the base of support (hard)
     if pb.balance:
@@ -614,7 +619,8 @@ def _residuals(q: FloatArray, pb: _Problem) -> FloatArray:
             axis=-1)
     else:
         r_bal = np.zeros((*q.shape[:-1], 0))
-    return np.concatenate([r_hand, r_comf, r_floor, r_clear, r_leg[..., None], r_gaze, r_bal],
+    return np.concatenate([r_hand, r_comf, r_floor, r_clear, r_leg[..., None], r_gaze, r_up,
+                           r_bal],
                           axis=-1)
 
 
@@ -972,6 +978,7 @@ _REST_EXP, _SHELF_EXP = 2.0, 0.7  # velocity-profile exponents at rest and shelf
 #: support; a repeat's posture is rejected below _MARGIN_MIN, and motion frames
 #: below _MARGIN_MIN are leaned back by the ankles.
 _MARGIN_SOLVE, _MARGIN_MIN, _BALANCE_W = 0.03, 0.01, 4.0
+_UPRIGHT_W = 3.0  # weight of the trunk's lean in standing postures (per radian, about)
 
 #: Lifting strategies, in the order of the knee-bending score.
 STRATEGIES: tuple[str, ...] = ("stoop", "semi-squat", "squat")
@@ -1164,8 +1171,12 @@ def _frames(mo: _Motions, idx: NDArray[np.int_]) -> FloatArray:
             sm_d = delta.copy()
             ii = np.flatnonzero(inner)
             sm_d[ii] = 0.25 * delta[ii - 1] + 0.5 * delta[ii] + 0.25 * delta[ii + 1]
-            qb, _ = _fix_width(q_int + sm_d[bf], Pf[bf], mo.width, both=True,
-                               active_set=False)
+            qb, err = _fix_width(q_int + sm_d[bf], Pf[bf], mo.width, both=True,
+                                 active_set=False)
+        # the rare frames left off (an arm at a bound): again, bounds respected
+        off = np.flatnonzero(err > 1e-10)
+        if off.size:
+            qb[off], _ = _fix_width(qb[off], Pf[bf][off], mo.width, both=True, n_iter=30)
         qf[bf] = qb
     # balance at every frame: the ankles lean the body back over the feet where
     # the interpolated posture would put the centre of mass outside them
@@ -1349,7 +1360,8 @@ def make_box_lifts(
     w *= wstyle[s_i]
     gaze = np.where(shelf[:, None], tgt, rest + 0.5 * box_width_m * u)
     pb = _Problem(P=Ps[s_i], tr=tr, tl=tl, wh=wh, c=c, w=w, gaze=gaze, male=male[s_i],
-                  box=np.where(k_i == 2, 0.0, box_ratio[s_i]))
+                  box=np.where(k_i == 2, 0.0, box_ratio[s_i]),
+                  upright=np.where(shelf, 0.0, _UPRIGHT_W))
     # first without the balance terms (cheap), then with them
     # (the hands pulled gently first, so that the cheap joints take the reach)
     qs = _solve(replace(pb, balance=False, wh=0.05 * pb.wh), c, n_iter=10, progress=progress)
@@ -1387,8 +1399,14 @@ def make_box_lifts(
     ps, pt, pk = S_.ravel(), T_.ravel(), K_.ravel()
     src = np.where((pk == 1) | (pk == 3), ps * nt + pt,
                    np.where(pk == 2, ns * nt + ns + ps, ns * nt + ps))
-    # each repeat's own perturbation
-    q = qs[src] + _REPEAT * _PERTURB_SD * rng.standard_normal((src.size, _NQ))
+    # each repeat's own perturbation; standing (the rest postures), the hips
+    # take up the legs' part so that the trunk stays upright
+    dq = _REPEAT * _PERTURB_SD * rng.standard_normal((src.size, _NQ))
+    stand = (pk == 0) | (pk == 2) | (pk == 4)
+    hip, knee, shank = _A["hip_flex"], _A["knee_flex"], _A["shank_lean"]
+    dq[stand, hip] = dq[stand, knee] - dq[stand, shank] + 0.3 * dq[stand, hip]
+    dq[stand, _A["lumbar_flex"]] *= 0.3
+    q = qs[src] + dq
     q = np.clip(q, _LO, _HI)
     pbox = pk != 2
     q_tr = tr[src] + np.where((pk == 1) | (pk == 3), 0.0, 1.0)[:, None] * (
