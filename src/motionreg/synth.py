@@ -7,8 +7,9 @@ generates a reproducible imitation of it with a known ground truth.
 
 Mechanism
 ---------
-A 3D skeleton of rigid segments driven by 27 joint angles (and the right
-foot's floor placement). Nothing here uses stretch pivot coordinates.
+A 3D skeleton of rigid segments driven by 27 joint angles (the shoulder
+girdles' protraction included) and the right foot's floor placement.
+Nothing here uses stretch pivot coordinates.
 
 1. **Subjects.** Stature, age, sex and weight are drawn; segment lengths are
    fractions of stature from Drillis & Contini (1966), as tabulated in
@@ -332,9 +333,11 @@ def forward_kinematics(angles: FloatArray, body: FloatArray) -> FloatArray:
 
     Parameters
     ----------
-    angles : ndarray, shape (..., 27)
-        Joint angles in radians in the order of :data:`ANGLE_NAMES` (the
-        last three: right ball of foot x, y in metres, right foot yaw).
+    angles : ndarray, shape (..., 29)
+        Joint angles in radians in the order of :data:`ANGLE_NAMES`
+        (``rfoot_x``, ``rfoot_y``: the right ball of foot on the floor, in
+        metres; ``r_protraction``, ``l_protraction``: the clavicles turned
+        forward about the suprasternale).
     body : ndarray, shape (..., 13)
         Segment lengths in the order of :data:`SEGMENT_COLUMNS` followed by
         stature, metres.
@@ -343,6 +346,32 @@ def forward_kinematics(angles: FloatArray, body: FloatArray) -> FloatArray:
     -------
     ndarray, shape (..., 23, 3)
         Joint centres in :data:`MARKERS` order, metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import ANGLE_NAMES, MARKERS, forward_kinematics
+    >>> body = np.array([0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326,
+    ...                  0.256, 0.076, 0.131, 0.096, 1.75])  # a 1.75 m person
+    >>> q = np.zeros(len(ANGLE_NAMES))
+    >>> for name, value in (("shank_lean", 0.03), ("knee_flex", 0.05), ("rfoot_x", 0.18)):
+    ...     q[ANGLE_NAMES.index(name)] = value
+    >>> X = forward_kinematics(q, body)  # standing
+    >>> X.shape
+    (23, 3)
+    >>> X[MARKERS.index("C7T1")].round(3).tolist()
+    [0.084, -0.175, 1.512]
+
+    Protraction brings the shoulder forward (the clavicle turns about the
+    suprasternale, whose distance to the shoulder does not change):
+
+    >>> q[ANGLE_NAMES.index("r_protraction")] = 0.35
+    >>> Xp = forward_kinematics(q, body)
+    >>> sh, sst = MARKERS.index("RSHOULDER"), MARKERS.index("SUPERSTERNALE")
+    >>> round(float(Xp[sh, 1] - X[sh, 1]), 3)
+    0.067
+    >>> bool(np.isclose(np.linalg.norm(Xp[sh] - Xp[sst]), np.linalg.norm(X[sh] - X[sst])))
+    True
     """
     q = np.asarray(angles, dtype=np.float64)
     P = np.asarray(body, dtype=np.float64)
@@ -380,6 +409,20 @@ def clearances(positions: FloatArray) -> dict[str, FloatArray]:
         L5S1-C7T1 segment; ``grip_thigh`` (..., 2): smallest distance of each
         grip to either thigh (hip-knee segment); ``min_z`` (...,): lowest
         joint centre height. Metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import ANGLE_NAMES, clearances, forward_kinematics
+    >>> body = np.array([0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326,
+    ...                  0.256, 0.076, 0.131, 0.096, 1.75])  # a 1.75 m person
+    >>> q = np.zeros(len(ANGLE_NAMES))
+    >>> for name, value in (("shank_lean", 0.03), ("knee_flex", 0.05), ("rfoot_x", 0.18)):
+    ...     q[ANGLE_NAMES.index(name)] = value
+    >>> X = forward_kinematics(q, body)  # standing
+    >>> cl = clearances(X)  # the hands hang beside the thighs
+    >>> cl["grip_spine"].round(3).tolist(), float(cl["min_z"])
+    ([0.297, 0.297], 0.0)
     """
     X = positions
     grips = X[..., [_I["RGRIP"], _I["LGRIP"]], :]
@@ -455,6 +498,21 @@ def centre_of_mass(
     -------
     ndarray, shape (..., 3)
         Centre of mass, metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import ANGLE_NAMES, centre_of_mass, forward_kinematics
+    >>> body = np.array([0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326,
+    ...                  0.256, 0.076, 0.131, 0.096, 1.75])  # a 1.75 m person
+    >>> q = np.zeros(len(ANGLE_NAMES))
+    >>> for name, value in (("shank_lean", 0.03), ("knee_flex", 0.05), ("rfoot_x", 0.18)):
+    ...     q[ANGLE_NAMES.index(name)] = value
+    >>> X = forward_kinematics(q, body)  # standing
+    >>> centre_of_mass(X, male=True).round(3).tolist()  # about 0.58 statures up
+    [0.084, -0.137, 1.009]
+    >>> centre_of_mass(X, male=True, box_mass_ratio=0.03).round(3).tolist()  # a box at the hands
+    [0.084, -0.136, 1.002]
     """
     X = np.asarray(positions, dtype=np.float64)
     pts = {m: X[..., i, :] for m, i in _I.items()}
@@ -490,6 +548,22 @@ def support_polygon(positions: FloatArray, lift_m: float = 0.01) -> FloatArray:
     -------
     ndarray, shape (..., 8, 2)
         Floor (x, y) of the corners, metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import ANGLE_NAMES, forward_kinematics, support_polygon
+    >>> body = np.array([0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326,
+    ...                  0.256, 0.076, 0.131, 0.096, 1.75])  # a 1.75 m person
+    >>> q = np.zeros(len(ANGLE_NAMES))
+    >>> for name, value in (("shank_lean", 0.03), ("knee_flex", 0.05), ("rfoot_x", 0.18)):
+    ...     q[ANGLE_NAMES.index(name)] = value
+    >>> X = forward_kinematics(q, body)  # standing
+    >>> V = support_polygon(X)
+    >>> V.shape
+    (8, 2)
+    >>> V[:2].round(3).tolist()  # the left heel's corners, behind the ankle
+    [[-0.048, -0.2], [0.048, -0.2]]
     """
     X = np.asarray(positions, dtype=np.float64)
     out: list[FloatArray] = []
@@ -548,6 +622,23 @@ def support_margin(positions: FloatArray, com: FloatArray, lift_m: float = 0.01)
     Returns
     -------
     ndarray, shape (...)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import (ANGLE_NAMES, centre_of_mass, forward_kinematics,
+    ...                              support_margin)
+    >>> body = np.array([0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326,
+    ...                  0.256, 0.076, 0.131, 0.096, 1.75])  # a 1.75 m person
+    >>> q = np.zeros(len(ANGLE_NAMES))
+    >>> for name, value in (("shank_lean", 0.03), ("knee_flex", 0.05), ("rfoot_x", 0.18)):
+    ...     q[ANGLE_NAMES.index(name)] = value
+    >>> X = forward_kinematics(q, body)  # standing
+    >>> com = centre_of_mass(X)
+    >>> round(float(support_margin(X, com)), 3)  # 6 cm inside the feet
+    0.063
+    >>> round(float(support_margin(X, com + [0.0, 0.5, 0.0])), 3)  # half a metre ahead: outside
+    -0.29
     """
     V = support_polygon(positions, lift_m)  # (..., 8, 2)
     e = V[..., _PAIRS[:, 1], :] - V[..., _PAIRS[:, 0], :]  # (..., 28, 2)
@@ -790,26 +881,38 @@ def _fix_width(
     return q, err
 
 
+def _gauss_newton(
+    q: FloatArray, P: FloatArray, dofs: NDArray[np.int_], residual: Any, *, eps: float,
+    n_iter: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Minimum-norm Gauss-Newton on the angles ``dofs`` of postures ``q`` (M, NQ)
+    toward ``residual(X) = 0``, ``X`` (M, k, 23, 3) the joint centres of k
+    postures of each (``residual`` returns (M, k, E)); forward-difference
+    Jacobian with step ``eps``, bounds respected. Returns the postures and
+    their joint centres (M, 23, 3)."""
+    q = q.copy()
+    steps = np.zeros((dofs.size + 1, _NQ))
+    steps[np.arange(1, dofs.size + 1), dofs] = eps
+    Pb = np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1, P.shape[1]))
+    for _ in range(n_iter):
+        r = residual(_fk(q[:, None] + steps[None], Pb)[0])
+        J = np.swapaxes((r[:, 1:] - r[:, :1]) / eps, 1, 2)  # (M, E, D)
+        dq = _min_norm_step(J, r[:, 0], q[:, dofs], _LO[dofs], _HI[dofs])
+        q[:, dofs] = np.clip(q[:, dofs] + dq, _LO[dofs], _HI[dofs])
+    return q, _fk(q, P)[0]
+
+
 def _fix_body(
     q: FloatArray, P: FloatArray, target: FloatArray, n_iter: int = 25
 ) -> tuple[FloatArray, FloatArray]:
     """Put the right grip on ``target`` (M, 3) using every body angle but the
     left arm and the right foot (minimum-norm Gauss-Newton). For the few
-    postures where the arm alone cannot reach."""
-    q = q.copy()
-    dofs = np.r_[0:16, 22:24, 27]
-    eps = 1e-7
-    steps = np.zeros((dofs.size + 1, _NQ))
-    steps[np.arange(1, dofs.size + 1), dofs] = eps
-    for _ in range(n_iter):
-        X = _fk(q[:, None] + steps[None], np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1,
-                                                                        P.shape[1])))[0]
-        g = X[:, :, _I["RGRIP"]]
-        r = g[:, 0] - target
-        J = np.swapaxes((g[:, 1:] - g[:, :1]) / eps, 1, 2)  # (M, 3, D)
-        dq = _min_norm_step(J, r, q[:, dofs], _LO[dofs], _HI[dofs])
-        q[:, dofs] = np.clip(q[:, dofs] + dq, _LO[dofs], _HI[dofs])
-    X = _fk(q, P)[0]
+    postures where the arm alone cannot reach. Returns the postures and the
+    grip errors (M,), metres."""
+    def residual(X: FloatArray) -> FloatArray:
+        return np.asarray(X[:, :, _I["RGRIP"]] - target[:, None])
+
+    q, X = _gauss_newton(q, P, np.r_[0:16, 22:24, 27], residual, eps=1e-7, n_iter=n_iter)
     return q, np.linalg.norm(X[:, _I["RGRIP"]] - target, axis=-1)
 
 
@@ -823,22 +926,12 @@ def _fix_balance(
     foot's floor position included (a step). For the few solved postures the
     posture solver leaves off balance. Returns the postures and their margins.
     """
-    q = q.copy()
-    dofs = np.r_[0:16, 22:26, 27]
-    eps = 1e-6
-    steps = np.zeros((dofs.size + 1, _NQ))
-    steps[np.arange(1, dofs.size + 1), dofs] = eps
-    for _ in range(n_iter):
-        Pb = np.broadcast_to(P[:, None], (P.shape[0], dofs.size + 1, P.shape[1]))
-        X = _fk(q[:, None] + steps[None], Pb)[0]
-        com = centre_of_mass(X, male[:, None], box_mass_ratio=box[:, None])
-        mg = support_margin(X, com)
-        r = np.concatenate([X[:, :, _I["RGRIP"]] - target[:, None],
-                            np.minimum(mg - _MARGIN_SOLVE - 0.005, 0.0)[..., None]], axis=-1)
-        J = np.swapaxes((r[:, 1:] - r[:, :1]) / eps, 1, 2)  # (M, 4, D)
-        dq = _min_norm_step(J, r[:, 0], q[:, dofs], _LO[dofs], _HI[dofs])
-        q[:, dofs] = np.clip(q[:, dofs] + dq, _LO[dofs], _HI[dofs])
-    X = _fk(q, P)[0]
+    def residual(X: FloatArray) -> FloatArray:
+        mg = support_margin(X, centre_of_mass(X, male[:, None], box_mass_ratio=box[:, None]))
+        return np.concatenate([X[:, :, _I["RGRIP"]] - target[:, None],
+                               np.minimum(mg - _MARGIN_SOLVE - 0.005, 0.0)[..., None]], axis=-1)
+
+    q, X = _gauss_newton(q, P, np.r_[0:16, 22:26, 27], residual, eps=1e-6, n_iter=n_iter)
     return q, support_margin(X, centre_of_mass(X, male, box_mass_ratio=box))
 
 
@@ -891,6 +984,12 @@ def nominal_targets(n_targets: int = 30) -> FloatArray:
     -------
     ndarray, shape (n_targets, 3)
         Right-grip positions (x right, y forward, z up), metres.
+
+    Examples
+    --------
+    >>> from motionreg.synth import nominal_targets
+    >>> nominal_targets(3).round(3).tolist()
+    [[0.182, 0.448, 0.393], [0.472, 0.35, 1.101], [0.236, 0.525, 1.563]]
     """
     if n_targets < 1:
         raise SpecError(f"n_targets must be a positive integer, got {n_targets}")
@@ -1022,6 +1121,16 @@ def strategy_of(preference: FloatArray, shelf_z_over_stature: FloatArray,
     Returns
     -------
     ndarray of int, shape (n,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from motionreg.synth import STRATEGIES, strategy_of
+    >>> pref = np.array([-1.0, 0.0, 1.0])  # three people, knee-bending preference
+    >>> [STRATEGIES[k] for k in strategy_of(pref, np.full(3, 0.05), 0.3)]  # at the floor
+    ['stoop', 'semi-squat', 'squat']
+    >>> [STRATEGIES[k] for k in strategy_of(pref, np.full(3, 0.6), 0.3)]  # above the knees
+    ['stoop', 'stoop', 'stoop']
     """
     lam = _lowness(np.asarray(shelf_z_over_stature))
     score = np.asarray(preference) + 2.0 * lam - (np.asarray(box_width_m) - 0.3) / 0.3
@@ -1269,11 +1378,22 @@ def make_box_lifts(
         ``duration_s``. Subject table: ``subject, stature_m, age, sex,
         weight_kg``. The truth has the same trials (plus ``outlier``,
         ``strategy``) with noise-free motions, whose metadata holds the
-        generating ``joint_angles`` (n_frames, 27); its subject table adds
+        generating ``joint_angles`` (n_frames, 29); its subject table adds
         the true segment lengths (:data:`SEGMENT_COLUMNS`),
         ``knee_preference`` (the strategy preference, see
         :func:`strategy_of`) and ``speed_factor``; ``strategy`` is one of
         :data:`STRATEGIES`.
+
+    Examples
+    --------
+    >>> from motionreg.synth import make_box_lifts
+    >>> lifts, truth = make_box_lifts(1, 1, seed=0, progress=False, return_truth=True)
+    >>> len(lifts), lifts.trials["phase"].tolist()  # one lift: four phases
+    (4, ['to_shelf', 'release_return', 'reach_back', 'return_with_box'])
+    >>> lifts[0].markers[:4], lifts[0].rate
+    (('LBALL', 'LANKLE', 'LKNEE', 'LHIP'), 20.0)
+    >>> truth[0].metadata["joint_angles"].shape[1]
+    29
     """
     for name, val in (("n_subjects", n_subjects), ("n_targets", n_targets),
                       ("n_repeats", n_repeats)):
@@ -1568,7 +1688,31 @@ def make_box_lifts(
 
 
 def body_parameters(subjects: pd.DataFrame) -> FloatArray:
-    """Body-parameter rows (n, 13) for :func:`forward_kinematics` from a truth subject table."""
+    """Body-parameter rows (n, 13) for :func:`forward_kinematics` from a truth subject table.
+
+    Parameters
+    ----------
+    subjects : DataFrame
+        Subject table with the columns :data:`SEGMENT_COLUMNS` and
+        ``stature_m`` (metres), such as the truth subject table of
+        :func:`make_box_lifts`.
+
+    Returns
+    -------
+    ndarray, shape (n, 13)
+        Segment lengths and stature, metres.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from motionreg.synth import SEGMENT_COLUMNS, body_parameters
+    >>> lengths = [0.133, 0.068, 0.43, 0.429, 0.167, 0.49, 0.362, 0.326, 0.256, 0.076,
+    ...            0.131, 0.096]
+    >>> subjects = pd.DataFrame({"subject": ["S01"], "stature_m": [1.75],
+    ...                          **{c: [v] for c, v in zip(SEGMENT_COLUMNS, lengths)}})
+    >>> body_parameters(subjects).shape
+    (1, 13)
+    """
     cols = [*SEGMENT_COLUMNS, "stature_m"]
     missing = [c for c in cols if c not in subjects.columns]
     if missing:
@@ -1597,6 +1741,18 @@ def write_box_lifts(
     -------
     Path
         The folder written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from motionreg import load_dataset
+    >>> from motionreg.synth import write_box_lifts
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = write_box_lifts(Path(tmp) / "lifts", n_subjects=1, n_targets=1,
+    ...                           progress=False)
+    ...     print(out.name, len(load_dataset(out, progress=False)))
+    lifts 4
     """
     from .datasets import save_dataset
     from .datasets.folder import check_dataset_target
