@@ -215,7 +215,7 @@ def test_floor_pickups_include_real_stoops_and_squats(
             assert 80.0 <= t <= 100.0 and 10.0 <= k <= 40.0 and hip > 0.85, (t, k, hip)
             found[strat].append(True)
         elif strat == "squat":  # real squats: knees 100-130 deg, hips to 0.55
-            assert 100.0 <= k <= 130.0 and hip < 0.6 and 35.0 <= t <= 65.0, (t, k, hip)
+            assert 100.0 <= k <= 130.0 and hip < 0.6 and 40.0 <= t <= 65.0, (t, k, hip)
             found[strat].append(hip < 0.58)
         else:  # in between
             assert 50.0 < k < 100.0 and 0.6 < hip < 0.9

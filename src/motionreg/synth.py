@@ -23,7 +23,13 @@ Nothing here uses stretch pivot coordinates.
    taken as 0.28 H). Offsets that figure does not give (L5/S1 above the hip
    joints, supersternale, tragion, nasion, back of hand) are this module's
    own approximations. Each length gets an individual factor, normal with a
-   3 % standard deviation.
+   3 % standard deviation; the factors of the segments stacked from the
+   floor to the neck (ankle height, shank, thigh, trunk, neck) are then
+   scaled together so that they add up to the same share of stature for
+   everybody (proportions vary, the stature is the stature). The shoulder
+   joint centres hang on clavicles that turn forward about the
+   suprasternale (protraction, up to 20 deg: ``_PROTRACT_MAX``), which is
+   how people reach the floor without folding the trunk further.
 2. **End postures.** For every subject x target x repeat, five postures
    (rest with box, box on shelf, rest after release, grasping on shelf, rest
    with box) are solved at once by a batched, bound-projected
@@ -34,7 +40,11 @@ Nothing here uses stretch pivot coordinates.
    centre of mass (segment masses and centres of de Leva 1996,
    :data:`SEGMENT_INERTIA`; the box, ``box_mass_kg``, at the grips' midpoint
    while held) is pulled over the feet and kept at least 3 cm inside the
-   base of support (:func:`support_margin`). The few postures left off
+   base of support (:func:`support_margin`); standing, the trunk (mid-hip
+   to C7/T1) is held upright. Shelf postures whose cost stays far above
+   that of the other people at the same shelf with the same strategy (a
+   local minimum of the solver: a lunge, a step) are solved again from the
+   best of those postures. The few postures left off
    balance are solved again from a start with the hips back, and if still
    off, corrected by a minimum-norm step that may move the right foot (a
    step). Repeats whose perturbed posture falls below 1 cm are replaced by
@@ -52,17 +62,22 @@ Nothing here uses stretch pivot coordinates.
    reach (stoop: knees 0.6 rad, trunk flexed at the hips and spine;
    semi-squat; squat: knees 2.2 rad, heels up, trunk inclined about 50 deg)
    interpolated toward standing as the shelf rises. Standing postures are
-   upright: at the rest postures only the arms and head carry personal
-   offsets.
+   upright: at the rest postures only the arms, head and shoulder girdles
+   carry personal offsets, and a repeat's perturbation of the knees and
+   ankles is taken up at the hips.
 3. **Motions.** Joint angles move between the phase's start and end
    postures with a velocity profile ``tau^a (1 - tau)^b`` (``a = b = 2``
    is minimum jerk): at a rest end the exponent is about 2 (each motion its
    own, so profiles are asymmetric), at the shelf end (the grasp, the
-   release) about 1.2, a steep arrival with no stop (real pick-ups pass the
-   grasp in under 0.07 s); joint-specific lags (proximal joints lead,
-   distal joints follow, less at the shelf end; the head makes a quick
-   glance) and a smooth mid-motion excursion, so hand paths curve as a
-   consequence of the joint interpolation. The right leg is closed onto the
+   release) about 0.7, a steep arrival with no stop; joint-specific lags
+   (proximal joints lead, distal joints follow, none at the shelf end; the
+   head makes a quick glance) and a smooth mid-motion excursion (tangent to
+   both ends), so hand paths curve as a consequence of the joint
+   interpolation. Real pick-ups pass the grasp without stopping (under
+   0.07 s slower than 5 % of the peak hand speed): every passage through
+   the shelf is measured so (the right grip and the grips' midpoint), and
+   the few slower ones are made steeper at the shelf (both phases'
+   shelf-end exponents times 0.6, up to four times) and generated again. The right leg is closed onto the
    right foot analytically. While the box is held, both arms' angles are
    corrected (minimum-norm Gauss-Newton) so that the grips are exactly
    ``box_width_m`` apart. Frames whose centre of mass comes within 1 cm of
@@ -88,7 +103,9 @@ commands in docs/results.md:
   arms and head (sd ``_STYLE_SD``), comfort weights, the mid-motion
   excursion, the rest hand position, and the speed factor;
 - per person and shelf, shared by the repeats (``_INTERACT``,
-  ``_INTERACT_BUMP``): a person's own way with a particular shelf;
+  ``_INTERACT_BUMP``): a person's own way with a particular shelf, an
+  offset of that shelf's comfortable posture (which the solver still
+  balances against the reach and the balance) and of the excursion;
 - per repeat (``_REPEAT``): end-posture perturbation (little at the ankles,
   the root of the foot-anchored chain), excursion, lags, duration;
 - the strategy preference, which only the shelf height and box modulate.
@@ -1062,7 +1079,7 @@ _REST_STYLE[10:24] = 1.0
 _REST_STYLE[27:29] = 1.0
 _REPEAT = 0.75  # per-repeat noise: times _PERTURB_SD (end postures) and _BUMP_SD (excursion)
 _INTERACT = 2.7  # per person and shelf, shared by the repeats: times _PERTURB_SD ...
-_INTERACT_BUMP = 1.3  # ... and times _BUMP_SD
+_INTERACT_BUMP = 1.6  # ... and times _BUMP_SD
 _STYLE = 0.5  # scale of the per-person style (_STYLE_SD, _WSTYLE_SD, _BUMP_STYLE)
 _WSTYLE_SD = 0.2  # log-sd of the per-person comfort weights
 _BUMP_STYLE = 0.5  # per-person share of the mid-motion excursion, times _BUMP_SD
