@@ -77,10 +77,10 @@ Nothing here uses stretch pivot coordinates.
    0.07 s slower than 5 % of the peak hand speed): every passage through
    the shelf is measured so (the right grip and the grips' midpoint), and
    the few slower ones are made steeper at the shelf (both phases'
-   shelf-end exponents times 0.6, up to four times) and generated again. The right leg is closed onto the
-   right foot analytically. While the box is held, both arms' angles are
-   corrected (minimum-norm Gauss-Newton) so that the grips are exactly
-   ``box_width_m`` apart. Frames whose centre of mass comes within 1 cm of
+   shelf-end exponents times 0.6, up to four times) and generated again.
+   The right leg is closed onto the right foot analytically. While the box
+   is held, both arms' angles are corrected (minimum-norm Gauss-Newton) so
+   that the grips are exactly ``box_width_m`` apart. Frames whose centre of mass comes within 1 cm of
    the edge of the base of support are leaned back with the ankles
    (smoothly; the end postures are kept). Durations follow a Fitts-like
    law in the hand's travel, ``0.35 + 0.22 log2(1 + d / 0.08 m)`` s, times
