@@ -65,28 +65,28 @@ Nothing here uses stretch pivot coordinates.
    upright: at the rest postures only the arms, head and shoulder girdles
    carry personal offsets, and a repeat's perturbation of the knees and
    ankles is taken up at the hips.
-3. **Motions.** Joint angles move between the phase's start and end
-   postures with a velocity profile ``tau^a (1 - tau)^b`` (``a = b = 2``
-   is minimum jerk): at a rest end the exponent is about 2 (each motion its
-   own, so profiles are asymmetric), at the shelf end (the grasp, the
-   release) about 0.7, a steep arrival with no stop; joint-specific lags
-   (proximal joints lead, distal joints follow, none at the shelf end; the
-   head makes a quick glance) and a smooth mid-motion excursion (tangent to
-   both ends), so hand paths curve as a consequence of the joint
-   interpolation. Real pick-ups pass the grasp without stopping (under
-   0.07 s slower than 5 % of the peak hand speed): every passage through
-   the shelf is measured so (the right grip and the grips' midpoint), and
-   the few slower ones are made steeper at the shelf (both phases'
-   shelf-end exponents times 0.6, up to four times) and generated again.
-   The right leg is closed onto the right foot analytically. While the box
-   is held, both arms' angles are corrected (minimum-norm Gauss-Newton) so
-   that the grips are exactly ``box_width_m`` apart. Frames whose centre of mass comes within 1 cm of
-   the edge of the base of support are leaned back with the ankles
-   (smoothly; the end postures are kept). Durations follow a Fitts-like
-   law in the hand's travel, ``0.35 + 0.22 log2(1 + d / 0.08 m)`` s, times
-   a personal speed factor (log-sd 0.15) and trial noise (log-sd 0.07): the
-   paper's about 1 s a phase, with floor phases a little longer than mid
-   shelves (see docs/results.md for why they are not made faster).
+3. **Motions.** Joint angles move between the phase's start and end postures
+   with a velocity profile ``tau^a (1 - tau)^b`` (``a = b = 2`` is minimum
+   jerk): at a rest end the exponent is about 2 (each motion its own, so
+   profiles are asymmetric), at the shelf end (the grasp, the release) about
+   0.7, a steep arrival with no stop; joint-specific lags (proximal joints
+   lead, distal joints follow, none at the shelf end; the head makes a quick
+   glance) and a smooth mid-motion excursion (tangent to both ends), so hand
+   paths curve as a consequence of the joint interpolation. Real pick-ups
+   pass the grasp without stopping (under 0.07 s slower than 5 % of the peak
+   hand speed): every passage through the shelf is measured so (the right
+   grip and the grips' midpoint), and the few slower ones are made steeper
+   at the shelf (both phases' shelf-end exponents times 0.6, up to four
+   times) and generated again. The right leg is closed onto the right foot
+   analytically. While the box is held, both arms' angles are corrected
+   (minimum-norm Gauss-Newton) so that the grips are exactly ``box_width_m``
+   apart. Frames whose centre of mass comes within 1 cm of the edge of the
+   base of support are leaned back with the ankles (smoothly; the end
+   postures are kept). Durations follow a Fitts-like law in the hand's
+   travel, ``0.35 + 0.22 log2(1 + d / 0.08 m)`` s, times a personal speed
+   factor (log-sd 0.15) and trial noise (log-sd 0.07): the paper's about 1 s
+   a phase, with floor phases a little longer than mid shelves (see
+   docs/results.md for why they are not made faster).
 4. **Observation.** White marker noise, gaps (NaN runs, mostly short,
    some too long to fill) and a few outlier motions (a wide, slow detour).
 
