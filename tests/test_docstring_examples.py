@@ -17,13 +17,10 @@ import pytest
 
 import motionreg
 
-# TODO(issue 15): the model package is being rewritten (items 1-7 of issue 15); its modules
-# get their Examples with the rewrite. The lead removes this list when that lands: after
-# that every public module is checked.
-BEING_REWRITTEN = {
-    "motionreg.synth",
-}
-BEING_REWRITTEN_PACKAGES = ("motionreg.analysis",)
+# Modules still allowed without Examples (none: every public module is checked). A module
+# may be listed here only while it is being rewritten, with the issue that rewrites it.
+BEING_REWRITTEN: set[str] = set()
+BEING_REWRITTEN_PACKAGES: tuple[str, ...] = ()
 
 _SECTION = re.compile(r"^Examples\n-{8,}\n(?P<body>.*?)(?=^\S[^\n]*\n-{3,}\n|\Z)", re.M | re.S)
 
