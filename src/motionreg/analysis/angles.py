@@ -106,6 +106,12 @@ class AngleDef:
     roles : tuple of str
         The points, by role name (resolved to marker names by aliases).
     description : str
+
+    Examples
+    --------
+    >>> a = ANGLES["elbow_flexion_r"]
+    >>> a.op == OP_BETWEEN, a.roles  # between (elbow - shoulder) and (wrist - elbow)
+    (True, ('RSHOULDER', 'RELBOW', 'RELBOW', 'RWRIST'))
     """
 
     name: str

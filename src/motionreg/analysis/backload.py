@@ -106,7 +106,14 @@ BACKLOAD_COLUMNS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class Segment:
-    """A segment's mass point: ``proximal + com_fraction * (distal - proximal)``."""
+    """A segment's mass point: ``proximal + com_fraction * (distal - proximal)``.
+
+    Examples
+    --------
+    >>> s = Segment("forearm_r", "REJC", "RWJC", 0.0162, 0.457)
+    >>> round(s.mass_fraction * 70.0, 3)  # kg of a 70 kg person's forearm
+    1.134
+    """
 
     name: str
     proximal: str

@@ -68,7 +68,18 @@ Units = Literal["metric", "us"]
 
 
 class NioshDomainWarning(UserWarning):
-    """A lifting-equation input outside the equation's domain: its multiplier is 0."""
+    """A lifting-equation input outside the equation's domain: its multiplier is 0.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     (o, _) = lifting_index(10, h=(70, 25), v=(75, 75), d=25, frequency=0.2,
+    ...                            duration="short", coupling="good")
+    >>> o.HM, issubclass(w[0].category, NioshDomainWarning)  # H over 63 cm: multiplier 0
+    (0.0, True)
+    """
 
 
 #: Table 5 of the manual: frequency (lifts/min) -> FM for work durations
@@ -247,7 +258,15 @@ def multipliers(h: float, v: float, d: float, a: float, *, units: Units = "metri
 
 @dataclass(frozen=True)
 class NioshResult:
-    """RWL and LI at one end of a lift, with every multiplier and input."""
+    """RWL and LI at one end of a lift, with every multiplier and input.
+
+    Examples
+    --------
+    >>> (o, d) = lifting_index(10, h=(25, 25), v=(75, 75), d=25, frequency=0.2,
+    ...                        duration="short", coupling="good")
+    >>> o.where, o.RWL, o.LI  # the ideal lift: RWL is the load constant, 23 kg
+    ('origin', 23.0, 0.43)
+    """
 
     where: str
     H: float
