@@ -2,14 +2,18 @@
 
 Run once against the code before the change (commit e121e46) with::
 
-    PYTHONPATH=<old>/src:<old>/tests python tests/model/make_engine_fixture.py OUT.npz
+    PYTHONPATH=<old>/src:<old>/tests python tests/model/make_engine_fixture.py OUT.npz [V2]
+
+and, with a second argument, also save the default arm model there (format version 2).
 
 It stores the inputs it fitted on (the arm reaches of tests/helpers and a small
-synthetic box-lift set, whose generator has changed since), every prediction
-table and the positions, durations and clamp counts of every path the old code
-had (the compiled program, with the fused row kernel where it applied, and the
-numpy step loop), plus the
-texts of the errors a few bad inputs raised. ``test_engine_fixture.py`` refits
+synthetic box-lift set, whose generator has changed since; positions rounded to
+float32 before fitting, so that storing them as float32 is exact and the file
+stays small), every prediction
+table and the positions, durations and clamp counts of the old code's default
+path (the compiled program, with the fused row kernel where it applied; its numpy
+step loop agreed with it to rounding), plus the texts of the errors a few bad
+inputs raised. ``test_engine_fixture.py`` refits
 the same models with the current code and compares.
 """
 
@@ -33,13 +37,22 @@ from motionreg.synth import make_box_lifts
 FORMULA = "stature_m + target_x + target_y + target_z"
 
 
+def as_float32(ds: Any) -> Any:
+    """The dataset with its positions rounded to float32 (and back): what the fixture stores."""
+    from motionreg import Motion, MotionDataset
+
+    motions = [Motion(m.positions.astype(np.float32).astype(np.float64), list(m.markers),
+                      times=m.times, name=m.name) for m in ds.motions]
+    return MotionDataset(motions, ds.trials, ds.subjects)
+
+
 def dataset_arrays(ds: Any, prefix: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     meta = {"subjects": ds.subjects.to_dict("list"), "trials": ds.trials.to_dict("list"),
             "names": [m.name for m in ds.motions], "markers": [list(m.markers) for m in ds.motions]}
     out[prefix + "meta"] = np.frombuffer(json.dumps(meta, default=str).encode(), np.uint8)
     for i, m in enumerate(ds.motions):
-        out[f"{prefix}pos{i}"] = m.positions
+        out[f"{prefix}pos{i}"] = m.positions.astype(np.float32)  # exact: rounded before fitting
         out[f"{prefix}t{i}"] = m.times
     return out
 
@@ -70,8 +83,8 @@ def main(out_path: str) -> None:
     warnings.simplefilter("ignore")
     arrays: dict[str, Any] = {}
     cases: dict[str, Any] = {}
-    arms = make_arm_reaches(8, 5, 2, seed=3, noise=0.002)
-    lifts = make_box_lifts(n_subjects=4, n_targets=5, seed=11, progress=False)
+    arms = as_float32(make_arm_reaches(8, 5, 2, seed=3, noise=0.002))
+    lifts = as_float32(make_box_lifts(n_subjects=4, n_targets=5, seed=11, progress=False))
     assert isinstance(lifts, type(arms))
     arrays.update(dataset_arrays(arms, "arms_"))
     arrays.update(dataset_arrays(lifts, "lifts_"))
@@ -102,7 +115,7 @@ def main(out_path: str) -> None:
                                 "local": local_spec, "table": table.to_dict("list"),
                                 "chosen": {"shrinkage": model.shrinkage_,
                                            "hand_curves": model.hand_curves_}}
-        for n_frames, paths in ((2, ("fused",)), (23, ("fused", "numpy"))):
+        for n_frames, paths in ((2, ("fused",)), (23, ("fused",))):
             for path in paths:
                 program, fused, backend = {"fused": (True, True, "auto"),
                                            "numpy": (False, False, "numpy")}[path]
@@ -123,6 +136,8 @@ def main(out_path: str) -> None:
         case["errors"] = errors
         cases[name] = case
     arrays["cases"] = np.frombuffer(json.dumps(cases, default=str).encode(), np.uint8)
+    if len(sys.argv) > 2:
+        MotionModel("upper-limb").fit(arms, progress=False).save(sys.argv[2])
     np.savez_compressed(out_path, **arrays)
 
 

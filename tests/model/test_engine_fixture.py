@@ -1,12 +1,13 @@
 """Predictions equal those of the engine before the redesign (issue 15), to 1e-12.
 
 ``engine_fixture.npz`` was written by ``make_engine_fixture.py`` with the code
-of commit e121e46: the same data (stored in the fixture), the same model
-options, every prediction path that code had (the compiled program with the
-fused row kernel where it applied, and the numpy step loop) and the texts of
-the errors of a few bad inputs. Here the same models are refitted with the
-current code and every backend must give the old positions, durations and
-clamp counts to 1e-12 relative to the positions' size, and the same errors.
+of commit e121e46: the same data (stored in the fixture, positions rounded to
+float32 before that code fitted them), the same model options, the predictions
+of that code's default path (the compiled program with the fused row kernel
+where it applied) and the texts of the errors of a few bad inputs. Here the
+same models are refitted with the current code and every backend must give
+the old positions, durations and clamp counts to 1e-12 relative to the
+positions' size, and the same errors.
 The one deliberate change: the unreachable-target error now numbers rows from
 1, as every other prediction error does (it said "row 3" for the fourth row).
 """
@@ -34,7 +35,8 @@ FIXTURE = Path(__file__).with_name("engine_fixture.npz")
 
 def _dataset(z: Any, prefix: str) -> MotionDataset:
     meta = json.loads(z[prefix + "meta"].tobytes())
-    motions = [Motion(z[f"{prefix}pos{i}"], meta["markers"][i], times=z[f"{prefix}t{i}"],
+    motions = [Motion(z[f"{prefix}pos{i}"].astype(np.float64), meta["markers"][i],
+                      times=z[f"{prefix}t{i}"],
                       name=name) for i, name in enumerate(meta["names"])]
     return MotionDataset(motions, pd.DataFrame(meta["trials"]), pd.DataFrame(meta["subjects"]))
 
@@ -64,7 +66,7 @@ def test_predictions_equal_the_old_engine(fixture: dict[str, Any], name: str) ->
     assert model.hand_curves_ == case["chosen"]["hand_curves"]
     assert model.shrinkage_ == case["chosen"]["shrinkage"]  # the grid's values, exactly
     table = pd.DataFrame(case["table"])
-    for n_frames, old_paths in ((2, ("fused",)), (23, ("fused", "numpy"))):
+    for n_frames, old_paths in ((2, ("fused",)), (23, ("fused",))):
         for old in old_paths:
             key = f"{name}_{old}_{n_frames}"
             ref_pos, ref_dur, ref_ncl = (z[key + "_pos"], z[key + "_dur"], z[key + "_ncl"])
