@@ -210,7 +210,6 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
     n, n_t = inp.n, t.size
     tables = model.prediction_cache_.curve_tables(n_t)
     groups, gidx, derived = inp.groups, inp.gidx, inp.derived
-    gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
     q = tables.coef.shape[1]
     if model.local is None and model.layout_.shared_design:
         z = np.ascontiguousarray(_design_rows(model, groups[0], derived))  # every row
@@ -222,14 +221,9 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
             zg = local_design(model.submodels_[gk], model.local, _design_rows(model, gk, sub),
                               sub, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))[0]
             z[sel, :zg.shape[1]] = zg
-    lengths = np.ascontiguousarray(_predicted_lengths(model, derived, n))
-    used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
-    extra, given = given_extra(prog, model.layout_, inp.cols, n, used)
-    rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]), lengths=lengths,
-                        anchor=np.ascontiguousarray(inp.anchor),
-                        start=np.ascontiguousarray(inp.start),
-                        target=np.ascontiguousarray(inp.target), given=given, extra=extra,
-                        tau=trajectory.time_grid(t, n_t))
+    rows_in = _row_inputs(model, groups, gidx, _predicted_lengths(model, derived, n), inp.cols,
+                          inp.anchor, inp.start, inp.target, t)
+    lengths = rows_in.lengths
     pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
     odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
     duration = np.empty(n)
@@ -334,6 +328,22 @@ def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos:
                  n_clamped, row0)
 
 
+def _row_inputs(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
+                lengths: FloatArray, cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
+                start: FloatArray, target: FloatArray, t: FloatArray) -> RowInputs:
+    """The kernels' row inputs: each row's group in the program, its lengths and ends,
+    the given attachment lengths and secondary ends (a missing needed column is an error)."""
+    prog = model.program_
+    gmap = np.array([prog.group_pos[gk] for gk in groups], dtype=np.int64)
+    used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
+    extra, given = given_extra(prog, model.layout_, cols, len(gidx), used)
+    return RowInputs(gidx=np.ascontiguousarray(gmap[gidx]),
+                     lengths=np.ascontiguousarray(lengths, dtype=np.float64),
+                     anchor=np.ascontiguousarray(anchor), start=np.ascontiguousarray(start),
+                     target=np.ascontiguousarray(target), given=given, extra=extra,
+                     tau=trajectory.time_grid(t, t.size))
+
+
 def _decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
                      c_all: FloatArray, s_all: FloatArray, lengths: FloatArray,
                      cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
@@ -342,18 +352,9 @@ def _decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np
     """Decode a chunk from its curves by :func:`motionreg.kernels.program.decode_rows`."""
     prog = model.program_
     n = len(gidx)
-    gpos = {gk: j for j, gk in enumerate(prog.group_names)}
-    gmap = np.array([gpos.get(gk, 0) for gk in groups], dtype=np.int64)
-    used = np.asarray(prog.tables.group_live[gmap].any(axis=0), dtype=np.bool_)
-    extra, given = given_extra(prog, model.layout_, cols, n, used)
+    rows_in = _row_inputs(model, groups, gidx, lengths, cols, anchor, start, target, t)
     if prog.stretch_slots.size:
         c_all[:, prog.stretch_slots] = expit(c_all[:, prog.stretch_slots])
-    rows_in = RowInputs(gidx=np.ascontiguousarray(gmap[gidx]),
-                        lengths=np.ascontiguousarray(lengths, dtype=np.float64),
-                        anchor=np.ascontiguousarray(anchor),
-                        start=np.ascontiguousarray(start),
-                        target=np.ascontiguousarray(target), given=given, extra=extra,
-                        tau=trajectory.time_grid(t, t.size))
     out = pos if pos.flags.c_contiguous else np.empty_like(pos)
     counts = np.zeros(n, dtype=np.int64)
     bad_row, bad_op = kernels.run("program", "decode_rows", prog.tables, rows_in,
