@@ -23,8 +23,9 @@ where fewer than 3 of a cluster's 4 markers are seen give NaN, then filled
 like any gap):
 
 - ``STRN``: the sternum marker, as recorded.
-- ``xSJC`` (shoulder): the greater-tuberosity marker xGTH carried by the
-  shoulder cluster xSHO1-4 (default ``shoulder_cluster="shoulder"``),
+- ``xSJC`` (shoulder), ``shoulder_centre="marker"`` (default): the
+  greater-tuberosity marker xGTH carried by the shoulder cluster xSHO1-4
+  (default ``shoulder_cluster="shoulder"``),
   optionally moved medially by ``shoulder_offset`` metres (default 0: no
   offset) along the static-trial line from xGTH to the other side's GTH.
   The glenohumeral centre is fixed relative to the scapula, which the
@@ -35,6 +36,17 @@ like any gap):
   roughly doubles it (4.8, 5.0 mm), and ``shoulder_cluster="upper_arm"``
   makes SJC-EJC exactly rigid but raises the SD of STRN-SJC from 2.2-2.9
   to 3.6-4.4 mm.
+  With ``shoulder_centre="functional"`` the shoulder point is instead the
+  glenohumeral centre of rotation of the upper-arm cluster relative to the
+  shoulder cluster (SCoRE, Ehrig et al. 2006, J Biomech 39:2798: the point
+  fixed in both clusters, least squares over every frame of the subject's
+  reach files in the folder, each side on its own), expressed in the static
+  trial and carried like xGTH. The ISB recommendation (Wu et al. 2005)
+  asks for a glenohumeral centre estimated by regression or functionally;
+  xGTH is a skin marker on the humeral head's lateral surface. On the real
+  data the functional centre lies 3-10 cm inferior and medial of xGTH (fit
+  residual 3-8 mm). It depends on which reaches the folder holds, so a
+  folder with fewer reach files gives slightly different centres.
 - ``xEJC`` (elbow): midpoint of the epicondyles xLEP and xMEP carried by the
   **upper-arm** cluster xUAR1-4 (default ``elbow_cluster="upper_arm"``).
   The epicondyles are humeral landmarks, so the upper-arm cluster is their
@@ -86,7 +98,14 @@ from .._progress import track
 from ..errors import DatasetError, InsufficientDataError, SpecError
 from ..io import vicon
 from ..motion import Motion, MotionDataset
-from ..preprocess import carry_landmarks, fill_gaps, joint_centre, motion_bounds, static_reference
+from ..preprocess import (
+    carry_landmarks,
+    fill_gaps,
+    joint_centre,
+    kabsch,
+    motion_bounds,
+    static_reference,
+)
 
 __all__ = ["ARM_MARKERS", "JOINT_CENTRES", "load_ue_adl", "moving_arm"]
 
@@ -169,20 +188,59 @@ def _reach_files(subject: str, folder: Path) -> list[tuple[Path, str, str, int]]
     return found
 
 
+def _functional_centre(static: Motion, reaches: Sequence[Motion], proximal: list[str],
+                       distal: list[str]) -> np.ndarray | None:
+    """Centre of rotation of ``distal`` relative to ``proximal`` in the static trial's frame.
+
+    SCoRE (Ehrig et al. 2006): with ``x = R t_static + t`` per cluster and frame,
+    solve ``R_p c_p + t_p = R_d c_d + t_d`` for ``c_p, c_d`` (metres, static-trial
+    coordinates) by least squares over every frame where both clusters are seen;
+    returns ``c_p``, or None with fewer than 50 such frames or a rank-deficient system.
+    """
+    ref_p, ref_d = static_reference(static, proximal), static_reference(static, distal)
+    rows, rhs = [], []
+    for m in reaches:
+        rp, tp = kabsch(ref_p, m.positions[:, m.indices(proximal)])
+        rd, td = kabsch(ref_d, m.positions[:, m.indices(distal)])
+        ok = np.isfinite(rp).all(axis=(1, 2)) & np.isfinite(rd).all(axis=(1, 2))
+        rows.append(np.concatenate([rp[ok], -rd[ok]], axis=2).reshape(-1, 6))
+        rhs.append((td[ok] - tp[ok]).reshape(-1))
+    a, b = np.concatenate(rows), np.concatenate(rhs)
+    if len(a) < 150:
+        return None
+    sol, _, rank, sv = np.linalg.lstsq(a, b, rcond=None)
+    if rank < 6 or sv[-1] < 1e-3 * sv[0]:
+        return None
+    return np.asarray(sol[:3])
+
+
 class _Static:
     """Reference positions of one subject's static trial."""
 
     def __init__(
-        self, static: Motion, shoulder_offset: float, elbow_cluster: str, shoulder_cluster: str
+        self, static: Motion, shoulder_offset: float, elbow_cluster: str, shoulder_cluster: str,
+        reaches: Sequence[Motion] = (),
     ) -> None:
+        """``reaches`` (the subject's raw reach recordings) give a functional shoulder centre."""
         self.source = static.metadata.get("source")
         self.refs: dict[str, tuple[list[str], np.ndarray, np.ndarray]] = {}
+        self.shoulder_centre: dict[str, str] = {}
         for side in "RL":
             other = "L" if side == "R" else "R"
             sho, uar, lar = (_cluster(side, s) for s in ("SHO", "UAR", "LAR"))
             gth = static_reference(static, [f"{side}GTH", f"{other}GTH"])
             medial = gth[1] - gth[0]
-            sjc = gth[0] + shoulder_offset * medial / np.linalg.norm(medial)
+            centre = gth[0]
+            self.shoulder_centre[side] = "marker"
+            if reaches:
+                found = _functional_centre(static, reaches, sho, uar)
+                if found is None:
+                    logger.warning("%s: too little shoulder motion for a functional %s shoulder "
+                                   "centre; using the %sGTH marker", self.source, side, side)
+                else:
+                    centre = found
+                    self.shoulder_centre[side] = "functional"
+            sjc = centre + shoulder_offset * medial / np.linalg.norm(medial)
             carrier = sho if shoulder_cluster == "shoulder" else uar
             self.refs[f"{side}SJC"] = (
                 carrier, static_reference(static, carrier), np.stack([sjc, sjc]),
@@ -242,6 +300,7 @@ def load_ue_adl(
     elbow_cluster: Literal["upper_arm", "forearm", "mean"] = ...,
     shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
     shoulder_offset: float = ...,
+    shoulder_centre: Literal["marker", "functional"] = ...,
     progress: bool = ...,
     return_dropped: Literal[False] = ...,
 ) -> MotionDataset: ...
@@ -258,6 +317,7 @@ def load_ue_adl(
     elbow_cluster: Literal["upper_arm", "forearm", "mean"] = ...,
     shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
     shoulder_offset: float = ...,
+    shoulder_centre: Literal["marker", "functional"] = ...,
     progress: bool = ...,
     return_dropped: Literal[True],
 ) -> tuple[MotionDataset, list[tuple[str, str]]]: ...
@@ -273,6 +333,7 @@ def load_ue_adl(
     elbow_cluster: Literal["upper_arm", "forearm", "mean"] = "upper_arm",
     shoulder_cluster: Literal["shoulder", "upper_arm"] = "shoulder",
     shoulder_offset: float = 0.0,
+    shoulder_centre: Literal["marker", "functional"] = "marker",
     progress: bool = True,
     return_dropped: bool = False,
 ) -> MotionDataset | tuple[MotionDataset, list[tuple[str, str]]]:
@@ -297,6 +358,9 @@ def load_ue_adl(
         Cluster carrying the greater tuberosity.
     shoulder_offset : float, default 0.0
         Medial shift (m) of the shoulder centre from the greater tuberosity.
+    shoulder_centre : {"marker", "functional"}, default "marker"
+        The shoulder point: the xGTH marker, or the functional glenohumeral
+        centre fitted on the subject's reaches (see the module docstring).
     progress : bool, default True
         Show a progress bar (on a terminal).
     return_dropped : bool, default False
@@ -343,6 +407,10 @@ def load_ue_adl(
         raise SpecError(
             f"shoulder_cluster must be 'shoulder' or 'upper_arm', got {shoulder_cluster!r}"
         )
+    if shoulder_centre not in ("marker", "functional"):
+        raise SpecError(
+            f"shoulder_centre must be 'marker' or 'functional', got {shoulder_centre!r}"
+        )
     if elbow_cluster not in ("upper_arm", "forearm", "mean"):
         raise SpecError(
             f"elbow_cluster must be 'upper_arm', 'forearm' or 'mean', got {elbow_cluster!r}"
@@ -378,6 +446,7 @@ def load_ue_adl(
         raise DatasetError("no reach files ({subject}{F|A}{L|R}{n}.csv) found", path=root)
 
     statics: dict[str, _Static] = {}
+    raws: dict[Path, Motion] = {}
     motions: list[Motion] = []
     rows: list[dict[str, Any]] = []
     dropped: list[tuple[str, str]] = []
@@ -385,11 +454,15 @@ def load_ue_adl(
         jobs, "Loading UE-ADL reaches", enabled=progress
     ):
         if name not in statics:
+            raws.clear()
+            if shoulder_centre == "functional":  # every reach of the subject, read once
+                raws.update((f, vicon.read(f)) for f, *_ in _reach_files(name, static_file.parent))
             statics[name] = _Static(
-                vicon.read(static_file), shoulder_offset, elbow_cluster, shoulder_cluster
+                vicon.read(static_file), shoulder_offset, elbow_cluster, shoulder_cluster,
+                list(raws.values()),
             )
         trial = file.stem
-        raw = vicon.read(file)
+        raw = raws[file] if file in raws else vicon.read(file)
         try:
             start, stop = motion_bounds(raw, f"{hand}FTP", threshold=threshold, smooth=smooth)
             cut = raw.slice_frames(start, stop)
