@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -171,57 +170,49 @@ def test_nan_points_give_nan_not_numbers() -> None:
 
 
 # ---------------------------------------------------------------- real data: UE-ADL
-def _rms_normalised(a: np.ndarray, b: np.ndarray, n: int = 101) -> float:
-    t = np.linspace(0, 1, n)
-    ia = np.interp(t, np.linspace(0, 1, len(a)), a)
-    ib = np.interp(t, np.linspace(0, 1, len(b)), b)
-    return float(np.sqrt(np.mean((ia - ib) ** 2)))
-
-
-def ue_adl_elbow_rms(path: object, subjects: list[str] | None = None) -> pd.DataFrame:
-    """Per reach: RMS (deg) over normalised time between our elbow flexion (from joint
-    centres) and the database's processed elbow angle (onset to offset)."""
+def _ue_adl_example() -> object:
+    """examples/ue_adl_angles.py, the command that makes the docs' table."""
+    import importlib.util
     from pathlib import Path
 
-    from motionreg.datasets import load_ue_adl
-
-    root = Path(str(path))
-    ds = load_ue_adl(root, subjects=subjects, progress=False)
-    rows = []
-    for (_, row), m in zip(ds.trials.iterrows(), ds.motions, strict=True):
-        ref_file = root / row["subject"] / f"{row['trial']}angles.csv"
-        if not ref_file.exists():
-            continue
-        ref = pd.read_csv(ref_file)
-        s = row["hand"].lower()
-        _, ours = angle_array(m.positions, m.markers,
-                                  [f"elbow_flexion_{s}", f"shoulder_elevation_vertical_{s}"])
-        t = np.linspace(0, 1, 101)
-        ref_e = ref["elbow flexion-extension"].to_numpy()
-        corr = float(np.corrcoef(np.interp(t, np.linspace(0, 1, len(ours)), ours[:, 0]),
-                                 np.interp(t, np.linspace(0, 1, len(ref_e)), ref_e))[0, 1])
-        rows.append({"subject": row["subject"], "trial": row["trial"], "elbow_corr": corr,
-                     "elbow_rms": _rms_normalised(ours[:, 0],
-                                                  ref["elbow flexion-extension"].to_numpy()),
-                     "elbow_mean_diff": float(np.mean(ours[:, 0])
-                                              - ref["elbow flexion-extension"].mean()),
-                     "shoulder_rms": _rms_normalised(
-                         ours[:, 1], ref["Shoulder flexion-extension"].to_numpy())})
-    return pd.DataFrame(rows)
+    path = Path(__file__).resolve().parents[2] / "examples" / "ue_adl_angles.py"
+    spec = importlib.util.spec_from_file_location("ue_adl_angles_example", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def test_ue_adl_elbow_flexion_follows_the_database(ue_adl_dir: object) -> None:
-    """Our elbow angle (3D angle between the joint-centre segments) follows the
-    database's (a flexion angle in anatomical frames, Freitas and Scholz 2009) in shape,
-    r > 0.99 in the median reach, but reads 20 to 30 degrees more: the joint-centre angle
-    holds the carrying angle and the offset of the greater-tuberosity shoulder point, and
-    the database's zero is its anatomical posture. The issue's 5 degree RMS target is
-    not met (docs/analysis.md); this test pins what is true, so a change shows."""
-    res = ue_adl_elbow_rms(ue_adl_dir, subjects=["ADL001", "ADL002"])
-    assert len(res) >= 20
-    med = res.groupby("subject")[["elbow_corr", "elbow_rms", "elbow_mean_diff"]].median()
-    assert (med["elbow_corr"] > 0.99).all(), med.to_dict()
-    assert ((med["elbow_mean_diff"] > 10) & (med["elbow_mean_diff"] < 35)).all(), med.to_dict()
+def test_ue_adl_angles_against_the_database(ue_adl_dir: object) -> None:
+    """Our angles against UE-ADL's processed angles (docs/analysis.md, section 1), on two
+    subjects (the docs give all 12, from the same code):
+
+    - the database's angles are rotations of marker clusters from the static
+      calibration trial: recomputed that way from the raw clusters they agree to
+      about 1 degree (shoulder) and 2-3 degrees (elbow) RMS, so the comparison's
+      timing, files and signs are right;
+    - our elbow flexion from joint centres (0 = straight) follows the database's in
+      shape (r > 0.99) but reads 15 to 30 degrees more: the database's zero is the
+      static posture, in which the joint centres give a flexed elbow;
+    - with the functional glenohumeral centre the offset drops, and with the static
+      posture's angle (from the static trial's joint centres, not fitted) as zero the
+      RMS is 5 to 13 degrees: the issue's 5 degree target is not met from joint centres
+      (what remains is the database's use of static-trial lab axes as segment axes,
+      which joint centres cannot see). The bounds pin these facts so a change shows.
+    """
+    from pathlib import Path
+
+    ex = _ue_adl_example()
+    res = ex.compare(Path(str(ue_adl_dir)), subjects=["ADL001", "ADL002"])  # type: ignore[attr-defined]
+    assert res.trial.nunique() >= 38
+    med = res.groupby(["angle", "variant", "subject"])[["rms", "mean_diff", "corr"]].median()
+    e, s = med.loc["elbow"], med.loc["shoulder"]
+    assert (e.loc["clusters", "rms"] < 3.5).all() and (s.loc["clusters", "rms"] < 1.5).all()
+    assert (e.loc["anat_marker", "corr"] > 0.99).all()
+    assert e.loc["anat_marker", "mean_diff"].between(15, 30).all()
+    assert (e.loc["anat_func", "mean_diff"] < e.loc["anat_marker", "mean_diff"] - 3).all()
+    assert e.loc["static_zero", "rms"].between(4, 13).all()
+    assert (e.loc["static_zero", "rms"] < e.loc["anat_func", "rms"] - 4).all()
 
 
 def test_module_documents_every_angle() -> None:
@@ -251,3 +242,21 @@ def test_cmu_stoop_and_squat_lifts_differ_as_described(cmu_dir: object, stoop: s
         peaks[trial] = dict(zip(names, np.nanmax(a, axis=0), strict=True))
     assert peaks[stoop]["trunk_flexion"] > 80 > peaks[squat]["trunk_flexion"] + 20
     assert peaks[squat]["knee_flexion_l"] > 100 > peaks[stoop]["knee_flexion_l"] + 40
+
+
+def test_kernel_matches_numpy_on_degenerate_axes() -> None:
+    """A zero-length axis (hips at one point, shoulders at one point) gives NaN in the
+    compiled kernel as in the numpy reference, in the signed primitives too; the padded
+    scratch rows of the kernel (blocks of 256 frames) are exercised by a partial block."""
+    rng = np.random.default_rng(11)
+    base = as_array(posture(trunk_flexion=20, elevation=40, elbow=30, knee=10))
+    batch = base + rng.normal(scale=0.03, size=(1, 300, len(MARKERS), 3))
+    batch[0, 10:20, MARKERS.index("LHIP")] = batch[0, 10:20, MARKERS.index("RHIP")]
+    batch[0, 30:40, MARKERS.index("LSHOULDER")] = batch[0, 30:40, MARKERS.index("RSHOULDER")]
+    names, ref = angle_array(batch, MARKERS, backend="numpy")
+    _, fast = angle_array(batch, MARKERS, backend="numba")
+    np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
+    assert np.isnan(ref[0, 10:20, names.index("trunk_flexion")]).all()
+    assert np.isnan(ref[0, 30:40, names.index("neck_flexion")]).all()
+    ok = np.isfinite(ref)
+    np.testing.assert_allclose(fast[ok], ref[ok], atol=1e-9)

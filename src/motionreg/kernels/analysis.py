@@ -65,22 +65,29 @@ def _atan2d(y: float, x: float) -> float:
 
 
 _BLOCK = 256
+# row stride of the scratch arrays: rows _BLOCK doubles (2 KiB) apart would all fall in
+# the same few L1 sets (4 KiB aliasing), so the transposition would thrash; 8 more
+# doubles of padding spread them
+_LD = _BLOCK + 8
 
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True, inline="always", error_model="numpy")
 def _signed(vx: float, vy: float, vz: float, rx: float, ry: float, rz: float,
             nx: float, ny: float, nz: float) -> float:
-    """Signed angle (deg) from r to v about n, of their projections normal to n."""
-    nn = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
-    nx *= nn
-    ny *= nn
-    nz *= nn
+    """Signed angle (deg) from r to v about n, of their projections normal to n.
+
+    With the unit axis ``e = n / |n|``: ``atan2(e . (r x v), r . v - (r . e)(v . e))``;
+    both arguments are multiplied by ``|n|^2`` (atan2 is unchanged by a positive
+    scale), which saves a division. A zero axis gives NaN, as in the reference.
+    """
+    q = nx * nx + ny * ny + nz * nz
     cx = ry * vz - rz * vy
     cy = rz * vx - rx * vz
     cz = rx * vy - ry * vx
-    y = nx * cx + ny * cy + nz * cz
-    x = (rx * vx + ry * vy + rz * vz) - (rx * nx + ry * ny + rz * nz) * (
+    y = math.sqrt(q) * (nx * cx + ny * cy + nz * cz)
+    x = q * (rx * vx + ry * vy + rz * vz) - (rx * nx + ry * ny + rz * nz) * (
         vx * nx + vy * ny + vz * nz)
+    y = y if q > 0.0 else math.nan
     return _atan2d(y, x)
 
 
@@ -160,32 +167,33 @@ def _op_out_of_plane(m: int, a0x: Any, a0y: Any, a0z: Any, a1x: Any, a1y: Any, a
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _transpose(pos: Any, b0: int, m: int, S: Any) -> None:  # pragma: no cover
-    B = _BLOCK
+    L = _LD
     for j in range(m):
         for q in range(pos.shape[1]):
-            S[(3 * q) * B + j] = pos[b0 + j, q, 0]
-            S[(3 * q + 1) * B + j] = pos[b0 + j, q, 1]
-            S[(3 * q + 2) * B + j] = pos[b0 + j, q, 2]
+            S[(3 * q) * L + j] = pos[b0 + j, q, 0]
+            S[(3 * q + 1) * L + j] = pos[b0 + j, q, 1]
+            S[(3 * q + 2) * L + j] = pos[b0 + j, q, 2]
 
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
 def _angles_block(S: Any, m: int, prog: Any, ux: float, uy: float, uz: float,
                   O: Any) -> None:  # pragma: no cover
     B = _BLOCK
+    L = _LD
     for a in range(prog.shape[0]):
         op = prog[a, 0]
-        res = O[a * B:(a + 1) * B]
-        p0 = 3 * B * prog[a, 1]
-        p1 = 3 * B * prog[a, 2]
-        a0x, a0y, a0z = S[p0:p0 + B], S[p0 + B:p0 + 2 * B], S[p0 + 2 * B:p0 + 3 * B]
-        a1x, a1y, a1z = S[p1:p1 + B], S[p1 + B:p1 + 2 * B], S[p1 + 2 * B:p1 + 3 * B]
+        res = O[a * L:a * L + B]
+        p0 = 3 * L * prog[a, 1]
+        p1 = 3 * L * prog[a, 2]
+        a0x, a0y, a0z = S[p0:p0 + B], S[p0 + L:p0 + L + B], S[p0 + 2 * L:p0 + 2 * L + B]
+        a1x, a1y, a1z = S[p1:p1 + B], S[p1 + L:p1 + L + B], S[p1 + 2 * L:p1 + 2 * L + B]
         if op == 2:
             _op_from_down(m, a0x, a0y, a0z, a1x, a1y, a1z, ux, uy, uz, res)
             continue
-        p2 = 3 * B * prog[a, 3]
-        p3 = 3 * B * prog[a, 4]
-        b0x, b0y, b0z = S[p2:p2 + B], S[p2 + B:p2 + 2 * B], S[p2 + 2 * B:p2 + 3 * B]
-        b1x, b1y, b1z = S[p3:p3 + B], S[p3 + B:p3 + 2 * B], S[p3 + 2 * B:p3 + 3 * B]
+        p2 = 3 * L * prog[a, 3]
+        p3 = 3 * L * prog[a, 4]
+        b0x, b0y, b0z = S[p2:p2 + B], S[p2 + L:p2 + L + B], S[p2 + 2 * L:p2 + 2 * L + B]
+        b1x, b1y, b1z = S[p3:p3 + B], S[p3 + L:p3 + L + B], S[p3 + 2 * L:p3 + 2 * L + B]
         if op == 0:
             _op_between(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
                         0.0, 1.0, res)
@@ -199,11 +207,11 @@ def _angles_block(S: Any, m: int, prog: Any, ux: float, uy: float, uz: float,
             _op_out_of_plane(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y,
                              b1z, ux, uy, uz, res)
         else:
-            p4 = 3 * B * prog[a, 5]
-            p5 = 3 * B * prog[a, 6]
+            p4 = 3 * L * prog[a, 5]
+            p5 = 3 * L * prog[a, 6]
             _op_signed(m, a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z,
-                       S[p4:p4 + B], S[p4 + B:p4 + 2 * B], S[p4 + 2 * B:p4 + 3 * B],
-                       S[p5:p5 + B], S[p5 + B:p5 + 2 * B], S[p5 + 2 * B:p5 + 3 * B], res)
+                       S[p4:p4 + B], S[p4 + L:p4 + L + B], S[p4 + 2 * L:p4 + 2 * L + B],
+                       S[p5:p5 + B], S[p5 + L:p5 + L + B], S[p5 + 2 * L:p5 + 2 * L + B], res)
 
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
@@ -217,15 +225,16 @@ def angles_kernel(pos: Any, prog: Any, up: Any, out: Any) -> None:  # pragma: no
     n = pos.shape[0]
     k = prog.shape[0]
     B = _BLOCK
-    S = np.empty(pos.shape[1] * 3 * B)
-    O = np.empty(k * B)
+    L = _LD
+    S = np.empty(pos.shape[1] * 3 * L)
+    O = np.empty(k * L)
     for b0 in range(0, n, B):
         m = min(B, n - b0)
         _transpose(pos, b0, m, S)
         _angles_block(S, m, prog, up[0], up[1], up[2], O)
         for j in range(m):
             for a in range(k):
-                out[b0 + j, a] = O[a * B + j]
+                out[b0 + j, a] = O[a * L + j]
 
 
 @nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")
@@ -233,8 +242,9 @@ def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, loa
                     pts: Any, ux: float, uy: float, uz: float, g: float, arm: float,
                     acc: Any, out: Any) -> None:  # pragma: no cover
     B = _BLOCK
-    o = 3 * B * pts[0]
-    ox, oy, oz = S[o:o + B], S[o + B:o + 2 * B], S[o + 2 * B:o + 3 * B]
+    L = _LD
+    o = 3 * L * pts[0]
+    ox, oy, oz = S[o:o + B], S[o + L:o + L + B], S[o + 2 * L:o + 2 * L + B]
     mx, my, mz, w = acc[0], acc[1], acc[2], acc[3]
     for j in range(m):
         mx[j] = 0.0
@@ -244,10 +254,10 @@ def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, loa
     bm = body[b0:b0 + m]
     lm = load[b0:b0 + m]
     for q in range(seg.shape[0]):
-        pa = 3 * B * seg[q, 0]
-        pb = 3 * B * seg[q, 1]
-        ax, ay, az = S[pa:pa + B], S[pa + B:pa + 2 * B], S[pa + 2 * B:pa + 3 * B]
-        bx, by, bz = S[pb:pb + B], S[pb + B:pb + 2 * B], S[pb + 2 * B:pb + 3 * B]
+        pa = 3 * L * seg[q, 0]
+        pb = 3 * L * seg[q, 1]
+        ax, ay, az = S[pa:pa + B], S[pa + L:pa + L + B], S[pa + 2 * L:pa + 2 * L + B]
+        bx, by, bz = S[pb:pb + B], S[pb + L:pb + L + B], S[pb + 2 * L:pb + 2 * L + B]
         mf = frac[q, 0] * g
         f = frac[q, 1]
         for j in range(m):
@@ -259,16 +269,16 @@ def _backload_block(S: Any, m: int, b0: int, seg: Any, frac: Any, body: Any, loa
             my[j] += fw * (cz * ux - cx * uz)
             mz[j] += fw * (cx * uy - cy * ux)
             w[j] -= fw
-    ga = 3 * B * pts[4]
-    gb = 3 * B * pts[5]
-    gax, gay, gaz = S[ga:ga + B], S[ga + B:ga + 2 * B], S[ga + 2 * B:ga + 3 * B]
-    gbx, gby, gbz = S[gb:gb + B], S[gb + B:gb + 2 * B], S[gb + 2 * B:gb + 3 * B]
-    pl = 3 * B * pts[2]
-    pr = 3 * B * pts[3]
-    lx_, ly_, lz_ = S[pl:pl + B], S[pl + B:pl + 2 * B], S[pl + 2 * B:pl + 3 * B]
-    rx_, ry_, rz_ = S[pr:pr + B], S[pr + B:pr + 2 * B], S[pr + 2 * B:pr + 3 * B]
-    pc = 3 * B * pts[1]
-    cx_, cy_, cz_ = S[pc:pc + B], S[pc + B:pc + 2 * B], S[pc + 2 * B:pc + 3 * B]
+    ga = 3 * L * pts[4]
+    gb = 3 * L * pts[5]
+    gax, gay, gaz = S[ga:ga + B], S[ga + L:ga + L + B], S[ga + 2 * L:ga + 2 * L + B]
+    gbx, gby, gbz = S[gb:gb + B], S[gb + L:gb + L + B], S[gb + 2 * L:gb + 2 * L + B]
+    pl = 3 * L * pts[2]
+    pr = 3 * L * pts[3]
+    lx_, ly_, lz_ = S[pl:pl + B], S[pl + L:pl + L + B], S[pl + 2 * L:pl + 2 * L + B]
+    rx_, ry_, rz_ = S[pr:pr + B], S[pr + L:pr + L + B], S[pr + 2 * L:pr + 2 * L + B]
+    pc = 3 * L * pts[1]
+    cx_, cy_, cz_ = S[pc:pc + B], S[pc + L:pc + L + B], S[pc + 2 * L:pc + 2 * L + B]
     for j in range(m):
         cx = 0.5 * (gax[j] + gbx[j]) - ox[j]
         cy = 0.5 * (gay[j] + gby[j]) - oy[j]
@@ -315,8 +325,9 @@ def analysis_kernel(pos: Any, prog: Any, up: Any, seg: Any, frac: Any, body: Any
     n = pos.shape[0]
     k = prog.shape[0]
     B = _BLOCK
-    S = np.empty(pos.shape[1] * 3 * B)
-    O = np.empty(k * B)
+    L = _LD
+    S = np.empty(pos.shape[1] * 3 * L)
+    O = np.empty(k * L)
     acc = np.empty((4, B))
     for b0 in range(0, n, B):
         m = min(B, n - b0)
@@ -324,7 +335,7 @@ def analysis_kernel(pos: Any, prog: Any, up: Any, seg: Any, frac: Any, body: Any
         _angles_block(S, m, prog, up[0], up[1], up[2], O)
         for j in range(m):
             for a in range(k):
-                out_angles[b0 + j, a] = O[a * B + j]
+                out_angles[b0 + j, a] = O[a * L + j]
         _backload_block(S, m, b0, seg, frac, body, load, pts, up[0], up[1], up[2], g, arm,
                         acc, out_back)
 
