@@ -185,3 +185,29 @@ def test_lift_from_a_motion_matches_the_equation() -> None:
     with pytest.raises(PredictorError, match="below the floor"):
         motion_lifting_index(m, load_kg=12, frequency=2, duration="short", coupling="fair",
                              floor_z=0.5)
+
+
+def test_example_4_package_inspection_origin_multipliers() -> None:
+    """Applications Manual, Example 4 "Package Inspection" (worksheet Figure 14,
+    p. 46 of the revised 2021 printing), as transcribed in the public method
+    specification nbarr1/ErgonomicTool, docs/methods/rnle.md ("Rounding") and
+    docs/open-questions.md (OQ-115, OQ-116); the manual itself was not read here.
+
+    Printed at the origin: HM 1.0, VM .94, DM .87, AM 1.0, FM .88, CM .95, and
+    RWL = 51 x 1.0 x .94 x .87 x 1.0 x .88 x .95 = 34.9 lb on the worksheet (34.8 lb
+    at full precision, DM = .82 + 1.8/37); V is 22 in at the origin and 59 in at the
+    destination (so D = 37 in), coupling fair, CM 1.0 at the destination. The
+    transcription gives neither F nor the duration, nor H and A at the destination,
+    so FM is taken as printed and the destination RWL (15.2 lb) is not tested. H is
+    any value of at most 10 in (HM 1.0) and A is 0 (AM 1.0). Tolerance: the printed
+    precision (two decimals for multipliers, one for the RWL)."""
+    o = multipliers(10, 22, 59 - 22, 0, units="us", rounding="worksheet")
+    assert (o["HM"], o["VM"], o["DM"], o["AM"]) == (1.0, 0.94, 0.87, 1.0)
+    assert coupling_multiplier("fair", 22 * 2.54) == 0.95
+    assert coupling_multiplier("fair", 59 * 2.54) == 1.0
+    fm = 0.88  # as printed (F and duration not in the transcription)
+    rwl = 51 * o["HM"] * o["VM"] * o["DM"] * o["AM"] * fm * 0.95
+    assert round(rwl, 1) == 34.9
+    full = multipliers(10, 22, 37, 0, units="us")
+    assert full["DM"] == pytest.approx(0.82 + 1.8 / 37, abs=1e-12)
+    assert round(51 * full["HM"] * full["VM"] * full["DM"] * full["AM"] * fm * 0.95, 1) == 34.8
