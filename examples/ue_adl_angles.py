@@ -13,6 +13,8 @@ and the correlation, for:
 ``anat_func``
     the same angle with the functional glenohumeral centre
     (``load_ue_adl(..., shoulder_centre="functional")``);
+``static_zero_marker``
+    ``anat_marker`` minus the same angle in the static trial (shoulder point xGTH);
 ``static_zero``
     ``anat_func`` minus the same angle in the subject's static calibration trial: the
     database's zero (see below), taken from the static trial's joint centres, not
@@ -54,7 +56,7 @@ from motionreg.preprocess import kabsch, static_reference
 
 FloatArray = NDArray[np.float64]
 ELBOW, SHOULDER = "elbow flexion-extension", "Shoulder flexion-extension"
-VARIANTS = ("anat_marker", "anat_func", "static_zero", "clusters")
+VARIANTS = ("anat_marker", "anat_func", "static_zero_marker", "static_zero", "clusters")
 
 
 def _norm(a: FloatArray, n: int = 101) -> FloatArray:
@@ -116,8 +118,12 @@ def compare(root: Path, subjects: list[str] | None = None) -> pd.DataFrame:
         sjc0 = np.median(np.einsum("nji,nj->ni", r_sho[ok], sjc[ok] - t_sho[ok]), axis=0)
         ejc0 = static_reference(st, [f"{side}LEP", f"{side}MEP"]).mean(axis=0)
         wjc0 = static_reference(st, [f"{side}SPR", f"{side}SPU"]).mean(axis=0)
+        down = np.array([0.0, 0.0, -1.0])
         elbow0 = float(_between(ejc0 - sjc0, wjc0 - ejc0))
-        shoulder0 = float(_between(ejc0 - sjc0, np.array([0.0, 0.0, -1.0])))
+        shoulder0 = float(_between(ejc0 - sjc0, down))
+        gth0 = static_reference(st, [f"{side}GTH"])[0]
+        elbow0_m = float(_between(ejc0 - gth0, wjc0 - ejc0))
+        shoulder0_m = float(_between(ejc0 - gth0, down))
         # the database's convention from the clusters
         r_ua, _ = _rotations(st, raw, side, "UAR", frames)
         r_fa, _ = _rotations(st, raw, side, "LAR", frames)
@@ -126,8 +132,10 @@ def compare(root: Path, subjects: list[str] | None = None) -> pd.DataFrame:
         shoulder_cl = _zxy_x(np.einsum("nji,njk->nik", r_sho, r_ua))
         ours = {
             "elbow": {"anat_marker": a_marker[:, 0], "anat_func": a_func[:, 0],
+                      "static_zero_marker": a_marker[:, 0] - elbow0_m,
                       "static_zero": a_func[:, 0] - elbow0, "clusters": elbow_cl},
             "shoulder": {"anat_marker": a_marker[:, 1], "anat_func": a_func[:, 1],
+                         "static_zero_marker": a_marker[:, 1] - shoulder0_m,
                          "static_zero": a_func[:, 1] - shoulder0, "clusters": shoulder_cl},
         }
         for angle, col in (("elbow", ELBOW), ("shoulder", SHOULDER)):
