@@ -45,9 +45,10 @@ like any gap):
   asks for a glenohumeral centre estimated by regression or functionally;
   xGTH is a skin marker on the humeral head's lateral surface. On the real
   data the functional centre lies 3.3-9.9 cm (median 5.2) from xGTH, mostly
-  inferior (median 3.8 cm), also posterior (2.3) and medial (1.8); fit
-  residual 2-6 mm. The within-reach SD of SJC-EJC falls from 2.3/3.0 mm
-  (right/left, median over subjects) to 0.7/0.6 mm. The centre depends on
+  inferior (median 3.8 cm), also posterior (2.3) and medial (1.8)
+  (``python examples/ue_adl_angles.py --centres``). The within-reach SD
+  of SJC-EJC falls from 2.3/3.0 mm (right/left, median over subjects) to
+  0.7/0.6 mm. The centre depends on
   which reaches the folder holds, so a folder with fewer reach files gives
   slightly different centres.
 - ``xEJC`` (elbow): midpoint of the epicondyles xLEP and xMEP carried by the
