@@ -412,6 +412,20 @@ def _output_paths(out: str, n: int, fmt: str | None, names: list[str]) -> list[P
     return paths
 
 
+def _known_lengths_option(items: list[str]) -> dict[str, float]:
+    """``--length LINK=M`` options as a mapping (the model checks the names and values)."""
+    out: dict[str, float] = {}
+    for it in items:
+        key, sep, val = it.partition("=")
+        try:
+            out[key.strip()] = float(val)
+        except ValueError:
+            raise SpecError(f"--length {it!r}: expected LINK=METRES, e.g. EJC-WJC=0.27") from None
+        if not sep or not key.strip():
+            raise SpecError(f"--length {it!r}: expected LINK=METRES, e.g. EJC-WJC=0.27")
+    return out
+
+
 def _cmd_predict(args: argparse.Namespace) -> int:
     inputs = [args.model, *([args.rows] if args.rows else [])]
     if Path(args.output).suffix:
@@ -421,7 +435,8 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     _check_inputs_known(model, rows, args)
     if args.frames < 2:
         raise SpecError(f"--frames must be at least 2, got {args.frames}")
-    motions = model.predict(rows, n_frames=args.frames)
+    motions = model.predict(rows, n_frames=args.frames,
+                            lengths=_known_lengths_option(args.length) or None)
     if "name" in rows.columns or "trial" in rows.columns:
         col = "name" if "name" in rows.columns else "trial"
         names = ["" if _isna(v) else str(v) for v in rows[col]]
@@ -944,6 +959,10 @@ def _parser() -> _Parser:
                    help="file format (default: from the extension; trc in a folder)")
     p.add_argument("--frames", type=int, default=50, metavar="N",
                    help="frames per predicted motion (default 50)")
+    p.add_argument("--length", action="append", default=[], metavar="LINK=M",
+                   help="a known segment length in metres, replacing the stature "
+                        "regression's, e.g. --length EJC-WJC=0.27 (repeatable; a distance "
+                        "between the model's joint centres, e.g. from a static trial)")
     p.set_defaults(handler=_cmd_predict)
 
     p = command("evaluate", "Cross-validate a model (DATA) or score a fitted one (MODEL DATA).",

@@ -103,6 +103,8 @@ def _assert_same(got: Result, ref: Result, *, clamped_atol: float | None = None,
         assert clamped_atol is not None
         np.testing.assert_allclose(got[0][~free], ref[0][~free], rtol=0, atol=clamped_atol)
     np.testing.assert_allclose(got[1], ref[1], rtol=1e-12)
+    np.testing.assert_array_equal(got[2]["n_scalar_clipped"], ref[2]["n_scalar_clipped"])
+    np.testing.assert_allclose(got[2]["link_lengths"], ref[2]["link_lengths"], rtol=1e-12)
 
 
 def _compare(model: MotionModel, table: pd.DataFrame, *, every_row: bool = False,
@@ -132,10 +134,15 @@ def arms() -> MotionDataset:
     return make_arm_reaches(n_subjects=6, n_targets=4, n_reps=2, seed=3)
 
 
-@pytest.mark.parametrize("local", [None, Partition("target_z", (-0.08,)),
-                                   KernelLocal(n_centres=3)])
-def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any) -> None:
-    model = MotionModel("upper-limb", formula=FORMULA, local=local).fit(arms, progress=False)
+@pytest.mark.parametrize(("local", "links"), [
+    (None, "rigid"), (Partition("target_z", (-0.08,)), "rigid"),
+    (KernelLocal(n_centres=3), "rigid"), (None, "curves"),
+    (KernelLocal(n_centres=3), "curves")])
+def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any, links: str) -> None:
+    """Every path decodes the same, with rigid links and with link ratio curves (per-frame
+    lengths: the compiled chain one frame at a time)."""
+    model = MotionModel("upper-limb", formula=FORMULA, local=local, links=links).fit(
+        arms, progress=False)
     inputs = model.inputs_from_dataset(arms)
     for n_frames in (2, 50):
         for chunk in (64, 7):
@@ -148,8 +155,9 @@ def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any) -> Non
                                                              "target_z"]].to_numpy(), atol=1e-12)
 
 
-def test_unreachable_target_same_error(arms: MotionDataset) -> None:
-    model = MotionModel("upper-limb", formula=FORMULA).fit(arms, progress=False)
+@pytest.mark.parametrize("links", ["rigid", "curves"])
+def test_unreachable_target_same_error(arms: MotionDataset, links: str) -> None:
+    model = MotionModel("upper-limb", formula=FORMULA, links=links).fit(arms, progress=False)
     inputs = model.inputs_from_dataset(arms).iloc[:9].copy()
     inputs.loc[inputs.index[5], "target_y"] = inputs["anchor_y"].iloc[5] + 3.0
     messages = []
@@ -186,10 +194,29 @@ def box_models(lifts: MotionDataset) -> dict[str, MotionModel]:
                                  local=Partition("shelf_z", (0.8,))).fit(lifts, progress=False),
         "kernel": MotionModel("box-lift-23", formula="stature_m + target_z",
                               local=KernelLocal(n_centres=3)).fit(lifts, progress=False),
+        # link ratio curves in some groups, rigid links in others (per-group tables)
+        "links_mixed": _mixed_links(lifts),
     }
 
 
-@pytest.mark.parametrize("which", ["global", "partition", "kernel"])
+def _mixed_links(lifts: MotionDataset) -> MotionModel:
+    model = MotionModel("box-lift-23", formula="stature_m + target_z", links="cv").fit(
+        lifts, progress=False)
+    if len(set(model.links_.values())) == 1:  # force a mix whatever the inner CV chose
+        model = MotionModel("box-lift-23", formula="stature_m + target_z",
+                            links="curves").fit(lifts, progress=False)
+        rigid = MotionModel("box-lift-23", formula="stature_m + target_z").fit(
+            lifts, progress=False)
+        gk = sorted(model.submodels_)[0]
+        model.submodels_[gk] = rigid.submodels_[gk]
+        model.links_[gk] = "rigid"
+        del model.ratio_range_[gk]
+        model._compile()
+    assert set(model.links_.values()) == {"rigid", "curves"}
+    return model
+
+
+@pytest.mark.parametrize("which", ["global", "partition", "kernel", "links_mixed"])
 def test_box_lift_program_equals_numpy(box_models: dict[str, MotionModel],
                                        lifts: MotionDataset, which: str) -> None:
     model = box_models[which]

@@ -4,7 +4,7 @@
   ``sklearn.base.clone`` makes an unfitted copy with identical parameters and a
   grid search over ``ParameterGrid`` with our own cross-validation runs.
 - The inner selection steps leave records whose choice agrees with their scores.
-- Model files are version 3, compact (the covariances as their exact roots),
+- Model files are version 4, compact (the covariances as their exact roots),
   and a version 2 file written by the code before the redesign still loads
   and predicts what that code predicted.
 """
@@ -91,14 +91,18 @@ def test_selection_records_agree_with_their_scores(arms: MotionDataset, tmp_path
     assert back.selection_["shrinkage"][f"group {gk}"] == sh
 
 
-def test_model_files_are_version_3_with_covariance_roots(arms: MotionDataset,
+def test_model_files_are_version_4_with_covariance_roots(arms: MotionDataset,
                                                          tmp_path: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = MotionModel("upper-limb").fit(arms, progress=False)
     p = m.save(tmp_path / "m.mrm")
     header, files = read_model_file(p)
-    assert header["version"] == FORMAT_VERSION == 3
+    assert header["version"] == FORMAT_VERSION == 4
+    # version 4: the link model and the bounds of every scalar prediction
+    gk = next(iter(m.submodels_))
+    assert header["links"] == {gk: "rigid"} and header["ratio_range"] == {gk: {}}
+    assert set(header["scalar_range"][gk]) == {"log_duration"}
     assert not any(k.endswith(("residual_cov", "coef_cov_factor")) for k in files)
     reg = m.submodels_[next(iter(m.submodels_))][0].reg
     n_total = reg.coef_.shape[1]

@@ -62,7 +62,10 @@ Processing of each reach
 Tables
 ------
 Trials: ``trial`` (e.g. ``"ADL001FR1"``), ``subject``, ``task``
-(``"forward"``/``"across"``), ``hand`` (``"L"``/``"R"``), ``repetition``,
+(``"forward"``/``"across"``), ``hand`` (``"L"``/``"R"``), ``limb`` (the
+moving arm, the same as ``hand``: :class:`~motionreg.model.MotionModel` keys
+nominal segment lengths by subject and limb, so the two arms of a person keep
+their own lengths), ``repetition``,
 ``start_x/y/z`` and ``target_x/y/z`` (the moving fingertip at onset and
 offset, m), ``anchor_x/y/z`` (sternum at onset, m), ``duration_s``.
 Subjects: ``subject``, ``stature_m``, ``age``, ``sex`` (``"F"``/``"M"``),
@@ -418,6 +421,7 @@ def load_ue_adl(
         rows.append(
             {
                 "trial": trial, "subject": name, "task": task, "hand": hand,
+                "limb": hand,  # the moving arm: nominal lengths per subject and limb
                 "repetition": rep,
                 "start_x": tip[0, 0], "start_y": tip[0, 1], "start_z": tip[0, 2],
                 "target_x": tip[-1, 0], "target_y": tip[-1, 1], "target_z": tip[-1, 2],

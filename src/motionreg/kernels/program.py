@@ -235,6 +235,53 @@ def _write_row(xs: NDArray[np.float64], buf: NDArray[np.float64], out: NDArray[n
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _frame_lengths(P: Any, X: Any, cur: NDArray[np.float64], g: int, i: int, lo_l: int,
+                   n_l: int, f: int, ln_row: NDArray[np.float64]) -> None:
+    """``ln_row[j]``: link ``j`` of a chain at frame ``f`` of row ``i`` (group ``g``): its
+    nominal length times its ratio curve clipped to the training range (rigid: nominal)."""
+    for j in range(n_l):
+        ln = X.lengths[i, P.chain_links[lo_l + j]]
+        slot = P.chain_ratio[g, lo_l + j]
+        if slot >= 0:
+            r = cur[slot, f]
+            lo = P.ratio_lo[g, lo_l + j]
+            hi = P.ratio_hi[g, lo_l + j]
+            r = lo if r < lo else (hi if r > hi else r)
+            ln = ln * r
+        ln_row[j] = ln
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _chain_frames(P: Any, X: Any, xs: NDArray[np.float64], cur: NDArray[np.float64], g: int,
+                  i: int, nodes: NDArray[np.int64], cm: NDArray[np.int64],
+                  cp: NDArray[np.int64], lo_l: int, n_l: int, zero: int,
+                  ln_row: NDArray[np.float64], geo: NDArray[np.float64]) -> int:
+    """A chain with per-frame link lengths, one frame at a time by :func:`chain_row` on
+    one-frame copies of its markers and parameter curves; returns the clamped frames."""
+    n_t = xs.shape[2]
+    n_mk = xs.shape[0]
+    xs1 = np.zeros((n_mk, 3, 1))
+    cur1 = np.zeros((cur.shape[0], 1))
+    xm1 = np.empty((3, 1))
+    slow1 = np.empty(1, dtype=np.bool_)
+    cl1 = np.empty(1, dtype=np.bool_)
+    n_cl = 0
+    for f in range(n_t):
+        _frame_lengths(P, X, cur, g, i, lo_l, n_l, f, ln_row)
+        for m in range(cm.shape[0]):
+            for ax in range(3):
+                xs1[cm[m], ax, 0] = xs[cm[m], ax, f]
+        for e in range(cp.shape[0]):
+            cur1[cp[e], 0] = cur[cp[e], f]
+        n_cl += chain_row(xs1, cur1, nodes, cm, cp, ln_row, zero, P.reach_rtol, P.fold_rtol,
+                          geo, xm1, slow1, cl1)
+        for m in range(1, cm.shape[0]):
+            for ax in range(3):
+                xs[cm[m], ax, f] = xs1[cm[m], ax, 0]
+    return n_cl
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _decode_row(i: int, g: int, P: Any, X: Any, cur: NDArray[np.float64], zero: int,
                 srow: NDArray[np.float64], scratch: Any) -> tuple[int, int]:
     """The decode program ``P`` of row ``i`` (group ``g``) of the inputs ``X``, on scratch.
@@ -328,15 +375,20 @@ def _decode_row(i: int, g: int, P: Any, X: Any, cur: NDArray[np.float64], zero: 
             lo_l = P.chain_link_off[ci]
             n_l = P.chain_link_off[ci + 1] - lo_l
             ln_row = lens[:n_l]
+            per_frame = False
             for j in range(n_l):
                 ln_row[j] = X.lengths[i, P.chain_links[lo_l + j]]
+                if P.chain_ratio[g, lo_l + j] >= 0:
+                    per_frame = True
             if ops[k, PROG_CLAMP] == 0:
                 # MotionModel._check_reach: the given start and target must be in reach
-                rlo, rhi = reach(ln_row, 0, n_l)
                 ip = cm[0]
                 idist = cm[cm.shape[0] - 1]
                 out = False
                 for f in (0, last):
+                    if per_frame:
+                        _frame_lengths(P, X, cur, g, i, lo_l, n_l, f, ln_row)
+                    rlo, rhi = reach(ln_row, 0, n_l)
                     v0 = xs[idist, 0, f] - xs[ip, 0, f]
                     v1 = xs[idist, 1, f] - xs[ip, 1, f]
                     v2 = xs[idist, 2, f] - xs[ip, 2, f]
@@ -345,8 +397,14 @@ def _decode_row(i: int, g: int, P: Any, X: Any, cur: NDArray[np.float64], zero: 
                         out = True
                 if out:
                     return k, n_cl
-            n_cl += chain_row(xs, cur, nodes, cm, cp, ln_row, zero, P.reach_rtol, P.fold_rtol,
-                              geo, xm, slow, clamped)
+            if not per_frame:
+                n_cl += chain_row(xs, cur, nodes, cm, cp, ln_row, zero, P.reach_rtol,
+                                  P.fold_rtol, geo, xm, slow, clamped)
+            else:
+                # link lengths that change from frame to frame (nominal x ratio curve):
+                # the chain is decoded one frame at a time, on one-frame copies
+                n_cl += _chain_frames(P, X, xs, cur, g, i, nodes, cm, cp, lo_l, n_l, zero,
+                                      ln_row, geo)
     return -1, n_cl
 
 
@@ -431,6 +489,12 @@ def predict_rows(P: Any, C: Any, X: Any, z: NDArray[np.float64], row0: int, row1
         # coefficients: design row x stacked coefficients; the same for the scalars
         _coef_row(z[i], C.coef[g], a)
         _coef_row(z[i], C.scoef[g], srow)
+        for e in range(C.slo.shape[1]):
+            # every scalar within its training range (MotionModel.scalar_range_)
+            v = srow[e]
+            lo = C.slo[g, e]
+            hi = C.shi[g, e]
+            srow[e] = lo if v < lo else (hi if v > hi else v)
         duration[i] = np.exp(srow[C.dur_slot])
         # curves on the time grid
         _curves_row(a, C.curve_tab[g], C.psi_t, cur)

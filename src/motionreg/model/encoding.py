@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,10 +35,10 @@ from ..errors import DatasetError, InsufficientDataError
 from ..motion import MotionDataset
 from ..stretchpivot import Chain, logit
 
-__all__ = ["DERIVED", "HAND_CURVES", "TRAJ_CURVES", "XYZ", "EncodedDataset", "GroupData",
-           "TrainingSet", "encode_dataset",
-           "link_key", "link_lengths", "marker_index", "response_names", "unit_rows",
-           "with_derived"]
+__all__ = ["DERIVED", "HAND_CURVES", "LINK_MODES", "PER_FRAME", "TRAJ_CURVES", "XYZ",
+           "EncodedDataset", "GroupData", "TrainingSet", "chain_ratio_links", "encode_dataset",
+           "link_key", "link_lengths", "marker_index", "ratio_name", "response_names",
+           "unit_rows", "with_derived"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +50,45 @@ TRAJ_CURVES = ("v", "r", "cos", "sin")
 HAND_CURVES = {"polar": (("v", "r", "cos", "sin"), (True, True, False, False)),
                "plane": (("v", "x1", "x2"), (True, True, True))}
 XYZ = ("x", "y", "z")
+#: How the links of closed chains are modelled: constant nominal lengths ("rigid"), each
+#: link's ratio to its nominal length regressed as a curve ("curves"), or per group the
+#: better of the two by inner leave-one-subject-out cross-validation ("cv").
+LINK_MODES = ("rigid", "curves", "cv")
+#: Suffix of the training curves of chain parameters encoded with per-frame link lengths.
+PER_FRAME = "@frames"
+
+
+def ratio_name(key: str) -> str:
+    """The curve name of a link's length ratio (per-frame length over nominal length).
+
+    Examples
+    --------
+    >>> ratio_name("EJC-WJC")
+    'EJC-WJC.ratio'
+    """
+    return f"{key}.ratio"
+
+
+def chain_ratio_links(steps: Sequence[Step]) -> list[str]:
+    """Link keys of every closed chain of a plan, each once, in decode order.
+
+    With ``links="curves"`` these links get a ratio curve (open-chain links and
+    attachments keep constant lengths).
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> chain_ratio_links(load_body("upper-limb").plan({"task": "forward", "hand": "R"}))
+    ['SJC-STRN', 'EJC-SJC', 'EJC-WJC', 'FTP-WJC']
+    """
+    out: list[str] = []
+    for s in steps:
+        if s.kind == "chain":
+            for lk in s.spec.links:
+                k = link_key(lk)
+                if k not in out:
+                    out.append(k)
+    return out
 
 
 def link_key(link: tuple[str, str]) -> str:
@@ -78,8 +117,12 @@ def unit_rows(v: FloatArray) -> FloatArray:
 
 
 def response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, Chain],
-                    hand_curves: str = "polar") -> tuple[list[str], list[bool], list[str]]:
+                    hand_curves: str = "polar", links: str = "rigid"
+                    ) -> tuple[list[str], list[bool], list[str]]:
     """Curve responses (with drop_ends flags) and scalar responses of one plan.
+
+    With ``links="curves"`` every closed chain's links add a ratio curve
+    (:func:`ratio_name`), after the other curves.
 
     Examples
     --------
@@ -123,6 +166,10 @@ def response_names(body: BodySpec, steps: Sequence[Step], chains: Mapping[str, C
             for b in s.spec.markers[1:]:
                 curves += [f"{b}.d{a}" for a in XYZ]
                 drop += [False] * 3
+    if links == "curves":
+        ratios = [ratio_name(k) for k in chain_ratio_links(steps)]
+        curves += ratios
+        drop += [False] * len(ratios)
     return curves, drop, scalars
 
 
@@ -198,11 +245,19 @@ class GroupData:
         Per motion, its normalised times (0 to 1).
     paths : list of ndarray
         Per motion, the observed primary end effector path (n_i, 3), m.
+    positions : list of ndarray
+        Per motion, the observed body markers (n_i, n_markers, 3), m (for the
+        inner cross-validation of the link model).
+    nominal : ndarray, shape (n, n_links)
+        Per motion, the nominal link lengths it was encoded with, m.
+    clipped : dict of str to int
+        Stretch values clipped when encoding the group, with the nominal
+        lengths (``"rigid"``) and with the per-frame lengths (``"curves"``).
 
     Examples
     --------
-    >>> sorted(GroupData.__dataclass_fields__)
-    ['curves', 'key', 'paths', 'scalars', 't', 'table']
+    >>> sorted(GroupData.__dataclass_fields__)[:6]
+    ['clipped', 'curves', 'key', 'nominal', 'paths', 'positions']
     """
 
     key: tuple[str, ...]
@@ -211,6 +266,9 @@ class GroupData:
     scalars: list[dict[str, float]]
     t: list[FloatArray]
     paths: list[FloatArray]
+    positions: list[FloatArray] = field(default_factory=list)
+    nominal: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    clipped: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -224,9 +282,11 @@ class TrainingSet:
     links : list of tuple of str
         Every link of the body (attachment links included).
     subjects : DataFrame
-        One row per subject (the subject-level predictors).
-    nominal : ndarray, shape (n_subjects, n_links)
-        Each subject's nominal link lengths (median over its motions and frames), m.
+        One row per subject, or per subject and limb when the trials have a
+        ``limb`` column (the subject-level predictors, and ``limb``).
+    nominal : ndarray, shape (n_units, n_links)
+        Nominal link lengths of each row of ``subjects`` (median over its
+        motions and frames), m.
     groups : dict of str to GroupData
         By group key (``"|".join`` of the group values), sorted.
     dropped : list of (trial, reason)
@@ -265,7 +325,9 @@ class EncodedDataset:
 
     Per motion its curves and scalars by name and its normalised times; the
     anchor's first position, the primary's start and end (n, 3) m; and the
-    number of stretch values clipped to ``[eps, 1 - eps]``.
+    number of stretch values clipped to ``[eps, 1 - eps]``, in total and per
+    motion, with the nominal (rigid) lengths and, when the per-frame encoding
+    was asked for, with the per-frame lengths.
 
     Examples
     --------
@@ -279,13 +341,22 @@ class EncodedDataset:
     start: FloatArray
     end: FloatArray
     n_clipped: int
+    clipped: NDArray[np.int64] | None = None
+    clipped_frames: NDArray[np.int64] | None = None
 
 
 def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionDataset,
                     idx: Sequence[Sequence[int]], links: Sequence[tuple[str, str]],
                     nominal: FloatArray, eps: float, *, progress: bool,
-                    hand_curves: str = "polar") -> EncodedDataset:
+                    hand_curves: str = "polar", per_frame: bool = False) -> EncodedDataset:
     """Encode every motion into named curves, batched by frame count (no loop over frames).
+
+    With ``per_frame``, every closed chain is also encoded with its observed
+    per-frame link lengths (names ``<chain>:<param>`` + :data:`PER_FRAME`; an
+    exact round trip: decoding them with the same lengths gives the observed
+    markers, and no stretch value is clipped because of a length mismatch), and
+    every chain link's per-frame ratio to its nominal length is a curve
+    (:func:`ratio_name`; NaN where a marker is missing).
 
     Examples
     --------
@@ -316,6 +387,8 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
     start = np.empty((n, 3))
     end = np.empty((n, 3))
     n_clipped = 0
+    clipped = np.zeros(n, dtype=np.int64)
+    clipped_frames = np.zeros(n, dtype=np.int64)
     # batch key: (n_frames, group) -- the plan depends on the group
     batches: dict[tuple[Any, ...], list[int]] = {}
     for i, m in enumerate(dataset.motions):
@@ -374,13 +447,29 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
                 spec: ChainSpec = s.spec
                 ch = chains[spec.name]
                 cl = lens[:, [link_col[link_key(lk)] for lk in spec.links]][:, None, :]
-                res = ch.encode(p[:, :, [midx[mk] for mk in spec.markers]], cl, eps=eps)
+                pc = p[:, :, [midx[mk] for mk in spec.markers]]
+                res = ch.encode(pc, cl, eps=eps)
                 prm = np.array(res.params, dtype=float)
                 n_clipped += int(res.n_clipped)
+                clipped[rows] += res.clipped.sum(axis=(1, 2))
                 mask = np.asarray(ch.stretch_mask)
                 prm[..., mask] = logit(prm[..., mask])
                 for j, name in enumerate(ch.param_names):
                     out[f"{spec.name}:{name}"] = prm[..., j]
+                if per_frame:
+                    # observed per-frame lengths (the nominal where a marker is missing)
+                    obs = np.linalg.norm(pc[:, :, 1:] - pc[:, :, :-1], axis=-1)  # (b, nf, L)
+                    ok = np.isfinite(obs) & (obs > 0)
+                    fl = np.where(ok, obs, np.broadcast_to(cl, obs.shape))
+                    res_f = ch.encode(pc, fl, eps=eps)
+                    prm = np.array(res_f.params, dtype=float)
+                    clipped_frames[rows] += res_f.clipped.sum(axis=(1, 2))
+                    prm[..., mask] = logit(prm[..., mask])
+                    for j, name in enumerate(ch.param_names):
+                        out[f"{spec.name}:{name}{PER_FRAME}"] = prm[..., j]
+                    ratio = np.where(ok, obs / cl, np.nan)
+                    for j, lk in enumerate(spec.links):
+                        out.setdefault(ratio_name(link_key(lk)), ratio[..., j])
             elif s.kind == "open":
                 for a_m, b_m in s.spec.links:
                     u = unit_rows(p[:, :, midx[b_m]] - p[:, :, midx[a_m]])
@@ -390,7 +479,8 @@ def encode_dataset(body: BodySpec, chains: Mapping[str, Chain], dataset: MotionD
             curves[i] = {name: arr[pos_in_batch] for name, arr in out.items()}
             scalars[i] = {name: float(v[pos_in_batch]) for name, v in sc.items()}
             ts[i] = tt[pos_in_batch]
-    return EncodedDataset(curves, scalars, ts, anchor0, start, end, n_clipped)
+    return EncodedDataset(curves, scalars, ts, anchor0, start, end, n_clipped, clipped,
+                          clipped_frames)
 
 
 def _traj_encode(path: FloatArray, tt: FloatArray, body: BodySpec) -> FloatArray:

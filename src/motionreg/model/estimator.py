@@ -46,6 +46,7 @@ from ..stretchpivot import Chain
 from . import fileformat
 from .encoding import (
     HAND_CURVES,
+    LINK_MODES,
     XYZ,
     GroupData,
     TrainingSet,
@@ -58,6 +59,7 @@ from .encoding import (
 )
 from .inputs import check_names, input_table, prepare
 from .layout import Layout, build_layout
+from .lengths import known_lengths
 from .local import (
     FitSettings,
     KernelLocal,
@@ -67,7 +69,14 @@ from .local import (
 )
 from .paths import PredictionCache, predict_chunked, predict_fused
 from .program import Program, compile_program
-from .selection import SHRINKAGE_CV, HandCurveSelection, select_hand_curves
+from .selection import (
+    SHRINKAGE_CV,
+    HandCurveSelection,
+    LinkSelection,
+    select_hand_curves,
+    select_links,
+    training_names,
+)
 
 __all__ = ["DEFAULT_FORMULA", "CoefficientSource", "MotionModel", "all_links"]
 
@@ -148,7 +157,9 @@ class MotionModel:
     length_formula : str, default "stature_m"
         Subject-level regression of every segment length.
     eps : float, default 1e-4
-        Observed stretch values are clipped to ``[eps, 1 - eps]`` before the logit.
+        Observed stretch values are clipped to ``[eps, 1 - eps]`` before the
+        logit (a fit setting; the clips are counted in ``n_clipped_`` and
+        ``clipped_``).
     shrinkage : float, "cv" or "cv-each", default "cv"
         Ridge shrinkage of every regression's slopes toward the intercept-only
         fit (:func:`motionreg.regression.ridge_penalty`). 0 is the paper's
@@ -167,6 +178,22 @@ class MotionModel:
         (its components ``x1 = r cos(phi)``, ``x2 = r sin(phi)``), or per
         group the one that predicts held-out subjects' hand paths better
         (:func:`motionreg.model.selection.select_hand_curves`).
+    links : {"rigid", "curves", "cv"}, default "rigid"
+        How the links of closed chains are modelled. ``"rigid"`` (the paper):
+        every link keeps its nominal length (stature regression) in every
+        frame; right for true joint centres (BVH, the synthetic lifts).
+        ``"curves"``: each link's per-frame ratio to its nominal length is a
+        regressed curve like the others (same basis, robust fit and shrinkage
+        selection); the chain parameters are then encoded with the observed
+        per-frame lengths (an exact round trip, no stretch clipped because of a
+        length mismatch), and at prediction every ratio is clipped to the
+        range observed over the group's training frames (``ratio_range_``), so
+        a predicted length is ``nominal x ratio`` with the ratio inside what
+        the training data showed. Endpoints stay exact; the predicted lengths
+        are in ``predict_positions``'s ``info["link_lengths"]``. ``"cv"``: per
+        group the one with the lower inner leave-one-subject-out error of the
+        chain's markers (:func:`motionreg.model.selection.select_links`).
+        Open chains and attachments keep constant lengths.
 
     Attributes
     ----------
@@ -184,8 +211,21 @@ class MotionModel:
         The ridge alpha of every response, by sub-model.
     hand_curves_ : dict of str to str
         The hand-curve form of every group.
+    links_ : dict of str to str
+        The link model ("rigid" or "curves") of every group.
+    ratio_range_ : dict of str to dict
+        Per group, the observed (min, max) of every link ratio curve (the
+        bounds of its predictions).
+    scalar_range_ : dict of str to dict
+        Per group, the observed (min, max) of every scalar response (log
+        duration, ...): predictions are clipped to it and counted
+        (``info["n_scalar_clipped"]``).
     n_clipped_ : int
-        Stretch values clipped when encoding the training data.
+        Stretch values clipped (to ``[eps, 1 - eps]``) when encoding the
+        training data, with each group's chosen link model.
+    clipped_ : dict of str to dict
+        Per group, the clipped stretch values with the nominal lengths
+        (``"rigid"``) and, when encoded, with the per-frame lengths (``"curves"``).
     ranges_ : dict
         Training range (min, max) of every numeric predictor used.
     dropped_ : list of (trial, reason)
@@ -223,6 +263,7 @@ class MotionModel:
         shrinkage: float | str = "cv",
         max_gap: float | None = 0.1,
         hand_curves: str = "cv",
+        links: str = "rigid",
     ) -> None:
         self.body = body
         self.formula = formula
@@ -235,6 +276,7 @@ class MotionModel:
         self.shrinkage = shrinkage
         self.max_gap = max_gap
         self.hand_curves = hand_curves
+        self.links = links
 
     # ------------------------------------------------------- scikit-learn API
     @classmethod
@@ -301,6 +343,15 @@ class MotionModel:
         if self.hand_curves not in (*HAND_CURVES, "cv"):
             raise PredictorError(f"hand_curves must be one of {sorted(HAND_CURVES)} or 'cv', "
                                  f"got {self.hand_curves!r}")
+        if self.links not in LINK_MODES:
+            raise PredictorError(f"links must be one of {list(LINK_MODES)}, got {self.links!r}")
+        try:
+            bad_eps = not 0.0 < float(self.eps) < 0.5
+        except (TypeError, ValueError):
+            bad_eps = True
+        if bad_eps:
+            raise PredictorError(f"eps (the stretch clipping) must be a number in (0, 0.5), "
+                                 f"got {self.eps!r}")
 
     def fit(self, dataset: MotionDataset, *, progress: bool = True) -> MotionModel:
         """Fit every regression of the model on ``dataset``; returns ``self``.
@@ -357,28 +408,44 @@ class MotionModel:
                                    f"does not have; columns: {list(table.columns)}")
         idx = marker_index(body, dataset)
         links = all_links(body)
-        # nominal segment lengths per subject (median over its motions and frames)
+        # nominal segment lengths per subject, and per limb when the trials say which
+        # (median over its motions and frames): two arms of one person are two units
         lengths_m = link_lengths(dataset, idx, links)
-        subj = table["subject"].to_numpy()
-        subjects = list(pd.unique(subj))
-        nominal = np.stack([np.nanmedian(lengths_m[subj == s], axis=0) for s in subjects])
-        sub_table = dataset.subjects.set_index("subject").loc[subjects].reset_index()
-        pos_of = {s: k for k, s in enumerate(subjects)}
-        per_motion_nominal = nominal[[pos_of[s] for s in subj]]
+        subj = table["subject"].astype(str).to_numpy()
+        limb = (table["limb"].astype(str).to_numpy() if "limb" in table.columns
+                else np.full(len(table), "", dtype=object))
+        unit_of = np.array([f"{s}|{b}" for s, b in zip(subj, limb, strict=True)])
+        units = list(pd.unique(unit_of))
+        nominal = np.stack([np.nanmedian(lengths_m[unit_of == u], axis=0) for u in units])
+        unit_subject = [u.split("|", 1)[0] for u in units]
+        known = dataset.subjects.assign(subject=dataset.subjects["subject"].astype(str))
+        sub_table = known.set_index("subject").loc[unit_subject].reset_index()
+        if "limb" in table.columns:
+            sub_table["limb"] = [u.split("|", 1)[1] for u in units]
+        pos_of = {u: k for k, u in enumerate(units)}
+        per_motion_nominal = nominal[[pos_of[u] for u in unit_of]]
+        per_frame = self.links != "rigid"
         enc = encode_dataset(body, chains, dataset, idx, links, per_motion_nominal, self.eps,
-                             progress=progress, hand_curves="both")
+                             progress=progress, hand_curves="both", per_frame=per_frame)
         predictors = with_derived(table, enc.anchor0, enc.start, enc.end)
         keys = [tuple(str(v) for v in r) for r in predictors[list(body.group_by)].to_numpy()] \
             if body.group_by else [()] * len(predictors)
         primary = list(body.markers).index(body.primary)
         groups: dict[str, GroupData] = {}
+        assert enc.clipped is not None and enc.clipped_frames is not None
         for g in sorted(set(keys)):
             rows = np.flatnonzero([k == g for k in keys])
             groups["|".join(g)] = GroupData(
                 key=g, table=predictors.iloc[rows].reset_index(drop=True),
                 curves=[enc.curves[i] for i in rows], scalars=[enc.scalars[i] for i in rows],
                 t=[enc.t[i] for i in rows],
-                paths=[dataset.motions[i].positions[:, idx[i][primary]] for i in rows])
+                paths=[dataset.motions[i].positions[:, idx[i][primary]] for i in rows],
+                positions=([dataset.motions[i].positions[:, idx[i]] for i in rows]
+                           if self.links == "cv" else []),
+                nominal=per_motion_nominal[rows],
+                clipped={"rigid": int(enc.clipped[rows].sum()),
+                         **({"curves": int(enc.clipped_frames[rows].sum())} if per_frame
+                            else {})})
         return TrainingSet(body=body, chains=chains, links=links, subjects=sub_table,
                            nominal=nominal, groups=groups, dropped=dropped,
                            n_clipped=enc.n_clipped, n_motions=len(dataset))
@@ -410,11 +477,16 @@ class MotionModel:
         self.length_coef_ = (fit_huber(xl, training.nominal)
                              if self.robust == "huber" and xl.shape[0] > xl.shape[1]
                              else np.linalg.lstsq(xl, training.nominal, rcond=None)[0])
-        self.n_clipped_ = training.n_clipped
+        self.n_clipped_ = 0
+        self.clipped_: dict[str, dict[str, int]] = {}
         self.groups_ = [gd.key for gd in training.groups.values()]
         self.shrinkage_: dict[str, dict[str, float]] = {}
         self.hand_curves_: dict[str, str] = {}
-        self.selection_: dict[str, dict[str, Any]] = {"shrinkage": {}, "hand_curves": {}}
+        self.links_: dict[str, str] = {}
+        self.ratio_range_: dict[str, dict[str, tuple[float, float]]] = {}
+        self.scalar_range_: dict[str, dict[str, tuple[float, float]]] = {}
+        self.selection_: dict[str, dict[str, Any]] = {"shrinkage": {}, "hand_curves": {},
+                                                      "links": {}}
         self.submodels_: dict[str, list[SubModel]] = {}
         self.centres_: dict[str, FloatArray] = {}
         self.bandwidth_: dict[str, float] = {}
@@ -434,9 +506,29 @@ class MotionModel:
                 hsel = HandCurveSelection(where, self.hand_curves, reason="fixed by the user")
             self.hand_curves_[gk] = hsel.chosen
             self.selection_["hand_curves"][gk] = hsel
-            names, drop, scalars = response_names(body, plan, training.chains, hsel.chosen)
-            curves_list = [np.stack([c[n] for n in names]) for c in gd.curves]
+            if self.links == "cv":
+                lsel = select_links(tab, gd, plan, where, body=body, chains=training.chains,
+                                    formula=self.formula_, n_basis=self.n_basis,
+                                    shrinkage=self.shrinkage, robust=self.robust,
+                                    unit=self.unit)
+            else:
+                lsel = LinkSelection(where, self.links, reason="fixed by the user")
+            self.links_[gk] = lsel.chosen
+            self.selection_["links"][gk] = lsel
+            names, drop, scalars = response_names(body, plan, training.chains, hsel.chosen,
+                                                  lsel.chosen)
+            source = training_names(names, plan, training.chains, lsel.chosen)
+            curves_list = [np.stack([c[n] for n in source]) for c in gd.curves]
             scal = np.array([[s.get(n, np.nan) for n in scalars] for s in gd.scalars])
+            self.clipped_[gk] = dict(gd.clipped)
+            self.n_clipped_ += int(gd.clipped.get(lsel.chosen, gd.clipped.get("rigid", 0)))
+            # bounds of every prediction: the observed range of every link ratio (over the
+            # group's training frames) and of every scalar response (over its motions)
+            self.ratio_range_[gk] = {
+                n: _finite_range(np.concatenate([c[n] for c in gd.curves]), f"{where}: {n}")
+                for n in names if n.endswith(".ratio")}
+            self.scalar_range_[gk] = {
+                n: _finite_range(scal[:, j], f"{where}: {n}") for j, n in enumerate(scalars)}
             gf = fit_group(tab, names, drop, scalars, curves_list, list(gd.t), scal, gk,
                            self.local, settings)
             self.submodels_[gk] = gf.submodels
@@ -460,8 +552,13 @@ class MotionModel:
         """Lay the fitted groups out for decoding (both decoders) and compile the program."""
         self.layout_: Layout = build_layout(self.body_, self.groups_, self.submodels_,
                                             self.length_design_, self.local)
+        for attr, default in (("links_", {gk: "rigid" for gk in self.submodels_}),
+                              ("ratio_range_", {}), ("scalar_range_", {}), ("clipped_", {})):
+            if not hasattr(self, attr):  # models saved before these were recorded
+                setattr(self, attr, default)
         self.program_: Program = compile_program(self.body_, self.chains_, self.link_keys_,
-                                                 self.layout_, list(self.submodels_))
+                                                 self.layout_, list(self.submodels_),
+                                                 self.ratio_range_)
         self.prediction_cache_ = PredictionCache(self)
         self._bounds = {b.column: b for b in self.body_.predictors}
 
@@ -510,6 +607,7 @@ class MotionModel:
         *,
         n_frames: int = 50,
         backend: Backend | None = None,
+        lengths: Mapping[str, Any] | None = None,
         **values: Any,
     ) -> list[Motion]:
         """Predict motions, one per row of inputs.
@@ -531,6 +629,8 @@ class MotionModel:
             predicted duration.
         backend : {"auto", "numpy", "numba"}, optional
             As for :meth:`predict_positions`.
+        lengths : mapping of str to float or array, optional
+            Known segment lengths, as for :meth:`predict_positions`.
         **values
             Instead of ``rows``: one motion's inputs as keyword arguments.
             ``start`` / ``target`` / ``anchor`` may be given as 3-sequences.
@@ -560,14 +660,17 @@ class MotionModel:
                          f"predicting {len(table)} motion(s) of {n_frames} frames",
                          "predict fewer rows at a time (or use predict_positions with a "
                          "reused out= array), or fewer frames")
-        pos, dur, info = self.predict_positions(table, n_frames=n_frames, backend=backend)
+        pos, dur, info = self.predict_positions(table, n_frames=n_frames, backend=backend,
+                                                lengths=lengths)
         out = []
         markers = list(self.body_.markers)
         records = table.to_dict("records")
         for i in range(len(table)):
             times = np.linspace(0.0, float(dur[i]), n_frames)
             meta = {"duration_s": float(dur[i]), "inputs": records[i],
-                    "n_clamped": int(info["n_clamped"][i]), "predicted_by": "motionreg"}
+                    "n_clamped": int(info["n_clamped"][i]),
+                    "n_scalar_clipped": int(info["n_scalar_clipped"][i]),
+                    "predicted_by": "motionreg"}
             out.append(Motion(pos[i], markers, times=times, metadata=meta,
                               name=f"predicted_{i}"))
         return out
@@ -576,6 +679,7 @@ class MotionModel:
         self, table: pd.DataFrame, *, n_frames: int = 50, chunk_size: int = 64,
         n_jobs: int = 1, out: FloatArray | None = None, backend: Backend | None = None,
         coefficients: CoefficientSource | None = None,
+        lengths: Mapping[str, Any] | None = None,
     ) -> tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]:
         """Vectorised prediction: positions (n_rows, n_frames, n_markers, 3), durations (n_rows,).
 
@@ -610,6 +714,16 @@ class MotionModel:
         coefficients : CoefficientSource, optional
             Supplies every row's coefficients instead of the fitted regression
             (e.g. the nearest-neighbour alternative's retrieval).
+        lengths : mapping of str to float or array, optional
+            Known segment lengths (m), e.g. from the person's static trial:
+            link key (:func:`motionreg.model.encoding.link_key`, e.g.
+            ``"EJC-WJC"``; ``model.link_keys_`` lists them) to a scalar or an
+            array of shape (n_rows,), any subset of the links, NaN meaning
+            unknown. They replace the stature regression's nominal lengths of
+            those links (with link ratio curves: ``known x ratio``). These are
+            distances between the model's joint centres, not anthropometric
+            segment lengths (acromion-radiale, ...): map those first
+            (:class:`motionreg.model.lengths.LengthCalibration`).
 
         Returns
         -------
@@ -619,7 +733,12 @@ class MotionModel:
             Predicted durations (s).
         info : dict
             ``n_clamped`` per row (frames where a predicted, clamped chain end
-            was moved into reach).
+            was moved into reach); ``n_scalar_clipped`` per row (scalar
+            predictions, e.g. the log duration, clipped to the group's
+            training range, ``scalar_range_``); ``link_lengths`` (n_rows,
+            n_frames, n_links) m, the length of every link of ``body.links``
+            (in that order) in every frame: the decoded chains' links have
+            exactly these lengths.
         """
         self._check_fitted()
         if not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
@@ -651,14 +770,16 @@ class MotionModel:
                                  f"{shape} (rows, frames, markers, xyz), got {found}")
         rows = prepare(table, body=body, layout=self.layout_, bounds=self._bounds,
                        ranges=self.ranges_)
+        known = None if lengths is None else known_lengths(lengths, self.link_keys_, n)
         t = np.linspace(0.0, 1.0, n_frames)
         kern = resolve(backend, module="program",
                        function="predict_rows" if coefficients is None else "decode_rows",
                        frames=n * n_frames)
         if kern is not None and coefficients is None:
-            return predict_fused(self, rows, t, n_jobs, out)
+            return predict_fused(self, rows, t, n_jobs, out, known)
         return predict_chunked(self, rows, t, chunk_size=chunk_size, n_jobs=n_jobs, out=out,
-                               compiled=kern is not None, coefficients=coefficients)
+                               compiled=kern is not None, coefficients=coefficients,
+                               known=known)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -694,6 +815,16 @@ class MotionModel:
         state = (f", fitted on {self.n_motions_} motions in {len(self.groups_)} groups"
                  if hasattr(self, "submodels_") else "")
         return f"MotionModel(body={str(body)!r}, formula={self.formula!r}{state})"
+
+
+def _finite_range(v: FloatArray, where: str) -> tuple[float, float]:
+    """(min, max) of the finite values of ``v``; ``(-inf, inf)`` (no bound) if there are none
+    (a response the group never observed). ``where`` names it (unused: no error)."""
+    f = np.asarray(v, dtype=float)
+    f = f[np.isfinite(f)]
+    if f.size == 0:
+        return (-np.inf, np.inf)
+    return (float(f.min()), float(f.max()))
 
 
 def all_links(body: BodySpec) -> list[tuple[str, str]]:

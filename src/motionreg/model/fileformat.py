@@ -61,10 +61,12 @@ __all__ = [
 #: Name and version written into every saved model file.
 FORMAT_NAME = "motionreg-model"
 #: 3: the covariances as their roots (one row per training motion); the selection records.
-FORMAT_VERSION = 3
+#: 4: the link model of every group ("rigid", "curves"), the ranges that bound the link
+#: ratio curves and the scalar predictions, the clip counts, the link selection records.
+FORMAT_VERSION = 4
 #: Versions this release reads (1: before "plane" hand curves; its models are "polar";
 #: 1 and 2: full covariance matrices).
-READABLE_VERSIONS = (1, 2, 3)
+READABLE_VERSIONS = (1, 2, 3, 4)
 
 #: Largest JSON header accepted (bytes).
 MAX_HEADER_BYTES = 64 * 2**20
@@ -498,7 +500,8 @@ _OPTIONS = _obj(
     {"max_gap": _opt(_num(0.0)),
      "shrinkage": _either(_one_of("cv", "cv-each"), _num(0.0),
                           what="'cv', 'cv-each' or a number >= 0"),
-     "hand_curves": _one_of("cv", "plane", "polar")})
+     "hand_curves": _one_of("cv", "plane", "polar"),
+     "links": _one_of("rigid", "curves", "cv")})
 
 
 def _hex64(v: Any, where: str) -> None:
@@ -521,12 +524,19 @@ _HEADER = _obj(
      "ranges": _map(_name, _list(_num(), length=2)),
      "n_motions": _int(0), "n_clipped": _int(0), "checksums": _map(_member, _hex64)},
     {"hand_curves": _map(_text(1000), _one_of("plane", "polar")),
+     "links": _map(_text(1000), _one_of("rigid", "curves")),
+     "ratio_range": _map(_text(1000), _map(_name, _list(_num(positive=True), length=2))),
+     "scalar_range": _map(_text(1000), _map(_name, _list(_num(), length=2))),
+     "clipped": _map(_text(1000), _map(_name, _int(0))),
      "shrinkage_chosen": _map(_text(1000), _map(_text(1000), _num())),
      "selection": _obj({}, {
          "hand_curves": _map(_text(1000), _obj(
              {"chosen": _one_of("plane", "polar"), "scores": _map(_name, _num())},
              {"reason": _text(400)})),
-         "shrinkage": _map(_text(1000), _obj({"method": _text(40)}))})},
+         "shrinkage": _map(_text(1000), _obj({"method": _text(40)})),
+         "links": _map(_text(1000), _obj(
+             {"chosen": _one_of("rigid", "curves"), "scores": _map(_name, _num())},
+             {"reason": _text(400)}))})},
 )
 
 
@@ -658,7 +668,7 @@ def save_model(model: Any, path: Path) -> Path:
                     "local": None if model.local is None else model.local.to_dict(),
                     "length_formula": model.length_formula, "eps": model.eps,
                     "max_gap": model.max_gap, "shrinkage": model.shrinkage,
-                    "hand_curves": model.hand_curves},
+                    "hand_curves": model.hand_curves, "links": model.links},
         "length_design": model.length_design_.to_dict(),
         "link_keys": model.link_keys_,
         "groups": groups,
@@ -667,11 +677,20 @@ def save_model(model: Any, path: Path) -> Path:
         "n_motions": model.n_motions_,
         "n_clipped": model.n_clipped_,
         "hand_curves": model.hand_curves_,
+        "links": model.links_,
+        "ratio_range": {gk: {n: list(v) for n, v in r.items()}
+                        for gk, r in model.ratio_range_.items()},
+        "scalar_range": {gk: {n: list(v) for n, v in r.items()
+                              if np.isfinite(v[0]) and np.isfinite(v[1])}
+                         for gk, r in model.scalar_range_.items()},
+        "clipped": model.clipped_,
         "shrinkage_chosen": model.shrinkage_,
         "selection": {
             "hand_curves": {gk: {"chosen": h.chosen, "scores": h.scores, "reason": h.reason}
                             for gk, h in sel["hand_curves"].items()},
-            "shrinkage": {w: {"method": s.method} for w, s in sel["shrinkage"].items()}},
+            "shrinkage": {w: {"method": s.method} for w, s in sel["shrinkage"].items()},
+            "links": {gk: {"chosen": h.chosen, "scores": h.scores, "reason": h.reason}
+                      for gk, h in sel.get("links", {}).items()}},
         "checksums": {k: digest(v) for k, v in arrays.items()},
     }
     buf = _io.BytesIO()
@@ -719,7 +738,7 @@ def load_model(path: Path, cls: type[Any]) -> Any:
     from ..errors import MotionRegError
     from ..regression import FunctionalRegression
     from .local import SubModel, local_from_dict
-    from .selection import HandCurveSelection, ShrinkageSelection
+    from .selection import HandCurveSelection, LinkSelection, ShrinkageSelection
 
     if not path.exists():
         raise FileNotFoundError(f"no such model file: {path}")
@@ -744,7 +763,8 @@ def load_model(path: Path, cls: type[Any]) -> Any:
                     local=local_from_dict(opts["local"]),
                     length_formula=opts["length_formula"], eps=float(opts["eps"]),
                     max_gap=opts.get("max_gap"), shrinkage=opts.get("shrinkage", 0.0),
-                    hand_curves=opts.get("hand_curves", "polar"))
+                    hand_curves=opts.get("hand_curves", "polar"),
+                    links=opts.get("links", "rigid"))
         from ..stretchpivot import Chain
 
         model.body_ = body
@@ -761,6 +781,15 @@ def load_model(path: Path, cls: type[Any]) -> Any:
         model.hand_curves_ = {str(k): str(v) for k, v in header.get("hand_curves", {}).items()}
         model.shrinkage_ = {str(k): {str(r): float(a) for r, a in v.items()}
                             for k, v in header.get("shrinkage_chosen", {}).items()}
+        # version 4: the link models and the bounds of predictions (before: rigid, unbounded)
+        model.links_ = {str(k): str(v) for k, v in header.get("links", {}).items()}
+        model.ratio_range_ = {str(gk): {str(n): (float(v[0]), float(v[1])) for n, v in r.items()}
+                              for gk, r in header.get("ratio_range", {}).items()}
+        model.scalar_range_ = {str(gk): {str(n): (float(v[0]), float(v[1]))
+                                         for n, v in r.items()}
+                               for gk, r in header.get("scalar_range", {}).items()}
+        model.clipped_ = {str(gk): {str(n): int(v) for n, v in r.items()}
+                          for gk, r in header.get("clipped", {}).items()}
         saved_sel = header.get("selection", {})
         model.selection_ = {
             "hand_curves": {gk: HandCurveSelection(
@@ -768,7 +797,11 @@ def load_model(path: Path, cls: type[Any]) -> Any:
                 {str(m): float(v) for m, v in h["scores"].items()}, str(h.get("reason", "")))
                 for gk, h in saved_sel.get("hand_curves", {}).items()},
             "shrinkage": {w: ShrinkageSelection(w, str(s["method"]), model.shrinkage_.get(w, {}))
-                          for w, s in saved_sel.get("shrinkage", {}).items()}}
+                          for w, s in saved_sel.get("shrinkage", {}).items()},
+            "links": {gk: LinkSelection(
+                f"group {gk or '(all)'}", str(h["chosen"]),
+                {str(m): float(v) for m, v in h["scores"].items()}, str(h.get("reason", "")))
+                for gk, h in saved_sel.get("links", {}).items()}}
         model.submodels_, model.centres_, model.bandwidth_ = {}, {}, {}
         for gk, g in header["groups"].items():
             subs = []
@@ -848,3 +881,18 @@ def _check_loaded(model: Any) -> None:
     for a in arrays:
         need(a.dtype == np.float64 and bool(np.all(np.isfinite(a))),
              "a coefficient array holds non-finite values")
+    for gk in model.submodels_:
+        model.links_.setdefault(gk, "rigid")
+    for what, ranges, attr in (("ratio_range", model.ratio_range_, "curve_names"),
+                               ("scalar_range", model.scalar_range_, "scalar_names")):
+        for gk, r in ranges.items():
+            need(gk in model.submodels_, f"{what}: unknown group {gk!r}")
+            names = set(getattr(model.submodels_[gk][0], attr))
+            for n, (lo, hi) in r.items():
+                need(n in names and lo <= hi, f"{what} of group {gk!r}: {n!r} is not one of "
+                     f"its responses or its range [{lo}, {hi}] is empty")
+    for gk, mode in model.links_.items():
+        has = any(n.endswith(".ratio") for n in model.submodels_[gk][0].curve_names)
+        need((mode == "curves") == has and set(model.ratio_range_.get(gk, {})) == {
+            n for n in model.submodels_[gk][0].curve_names if n.endswith(".ratio")},
+             f"group {gk!r}: link model {mode!r} disagrees with its curves and ratio ranges")

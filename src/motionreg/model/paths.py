@@ -124,13 +124,14 @@ class PredictionCache:
             if len(self._tables) > 4:
                 self._tables.clear()
             self._tables[n_t] = curve_tables(m.program_, m.layout_, m.submodels_, m.local,
-                                             self.basis(n_t))
+                                             self.basis(n_t), m.scalar_range_)
         return self._tables[n_t]
 
 
 def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size: int,
                     n_jobs: int, out: FloatArray | None, compiled: bool,
-                    coefficients: CoefficientSource | None) -> Prediction:
+                    coefficients: CoefficientSource | None,
+                    known: FloatArray | None = None) -> Prediction:
     """Every row by :func:`_predict_chunk`, ``chunk_size`` rows at a time, on ``n_jobs`` threads.
 
     Examples
@@ -157,13 +158,16 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
     pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
     duration = np.empty(n)
     n_clamped = np.zeros(n, dtype=np.int64)
+    n_sclip = np.zeros(n, dtype=np.int64)
+    link_len = np.empty((n, n_t, len(model.link_keys_)))
     step = max(1, chunk_size)
 
     def run(starts: range) -> None:
         for c0 in starts:
             sl = slice(c0, min(n, c0 + step))
             _predict_chunk(model, inp, sl, t, pos[sl], duration[sl], n_clamped[sl], compiled,
-                          coefficients)
+                          coefficients, None if known is None else known[sl], n_sclip[sl],
+                          link_len[sl])
 
     starts = range(0, n, step)
     workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
@@ -178,11 +182,20 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
             futures = [pool.submit(run, starts[k * per:(k + 1) * per]) for k in range(workers)]
             for f in futures:
                 f.result()  # re-raises a worker's error (e.g. an unreachable target)
-    return pos, duration, {"n_clamped": n_clamped}
+    return pos, duration, _info(model, n_clamped, n_sclip, link_len)
+
+
+def _info(model: MotionModel, n_clamped: NDArray[np.int64], n_sclip: NDArray[np.int64],
+          link_len: FloatArray) -> dict[str, NDArray[Any]]:
+    """The info dict of a prediction: clamp counts, clipped scalars, per-frame link lengths
+    (the body's links, in ``body.links`` order)."""
+    cols = [model.link_keys_.index(link_key(lk)) for lk in model.body_.links]
+    return {"n_clamped": n_clamped, "n_scalar_clipped": n_sclip,
+            "link_lengths": link_len[..., cols]}
 
 
 def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
-                  out: FloatArray | None = None) -> Prediction:
+                  out: FloatArray | None = None, known: FloatArray | None = None) -> Prediction:
     """All rows by :func:`motionreg.kernels.program.predict_rows`.
 
     The design rows, scalars and segment lengths are computed for the whole
@@ -221,9 +234,32 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
             zg = local_design(model.submodels_[gk], model.local, _design_rows(model, gk, sub),
                               sub, model.centres_.get(gk), model.bandwidth_.get(gk, 0.0))[0]
             z[sel, :zg.shape[1]] = zg
-    rows_in = _row_inputs(model, groups, gidx, _predicted_lengths(model, derived, n), inp.cols,
-                          inp.anchor, inp.start, inp.target, t)
-    lengths = rows_in.lengths
+    nominal = _predicted_lengths(model, derived, n, known)
+    rows_in = _row_inputs(model, groups, gidx, nominal, inp.cols, inp.anchor, inp.start,
+                          inp.target, t)
+    # what the kernel does not return: the clipped scalars and the per-frame lengths
+    n_sclip = np.zeros(n, dtype=np.int64)
+    link_len = np.empty((n, n_t, len(model.link_keys_)))
+    link_len[:] = nominal[:, None, :]
+    for g, gk in enumerate(groups):
+        rows = np.flatnonzero(gidx == g)
+        if rows.size == 0:
+            continue
+        gp = prog.group_pos[gk]
+        s_g = z[rows] @ tables.scoef[gp]
+        n_sclip[rows] = ((s_g < tables.slo[gp]) | (s_g > tables.shi[gp])).sum(axis=1)
+        ratios = model.ratio_range_.get(gk, {})
+        if ratios:
+            stacked = np.vstack([sm.reg.coef_ for sm in model.submodels_[gk]])
+            sm0 = model.submodels_[gk][0]
+            psis = model.prediction_cache_.basis(n_t)
+            for k, name in enumerate(sm0.curve_names):
+                if name in ratios:
+                    j = model.link_keys_.index(name[:-len(".ratio")])
+                    sl_k = sm0.reg.coef_slices_[k]
+                    r = (z[rows][:, :stacked.shape[0]] @ stacked[:, sl_k]) @ psis[
+                        sm0.reg.bases_[k]]
+                    link_len[rows, :, j] *= np.clip(r, *ratios[name])
     pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
     odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs
     duration = np.empty(n)
@@ -249,13 +285,14 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
     hit = [b for b in bad if b[0] >= 0]
     if hit:
         i, k = min(hit)
-        _raise_unreachable(model, int(i), int(k), lengths, pos, 0)
-    return pos, duration, {"n_clamped": n_clamped}
+        _raise_unreachable(model, int(i), int(k), link_len, pos, 0)
+    return pos, duration, _info(model, n_clamped, n_sclip, link_len)
 
 
 def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: FloatArray,
                   duration: FloatArray, n_clamped: NDArray[np.int64], compiled: bool,
-                  coefficients: CoefficientSource | None) -> None:
+                  coefficients: CoefficientSource | None, known: FloatArray | None,
+                  n_sclip: NDArray[np.int64], link_len: FloatArray) -> None:
     """One chunk: every curve in numpy, then the compiled program or the reference."""
     derived = {k: v[sl] for k, v in inp.derived.items()}
     cols = {k: v[sl] for k, v in inp.cols.items()}
@@ -316,13 +353,31 @@ def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos:
             s_all[:, slots_s] = scal
         else:
             s_all[rows[:, None], slots_s[None, :]] = scal
-    lengths = _predicted_lengths(model, derived, n)
+    lengths = _predicted_lengths(model, derived, n, known)
+    link_len[:] = lengths[:, None, :]
+    for gk, rows in rows_of.items():
+        g_rows: Any = slice(None) if rows.size == n else rows
+        # every scalar within the group's training range, counted per row
+        bounds = model.scalar_range_.get(gk, {})
+        for nm, (lo, hi) in bounds.items():
+            k = sidx[nm]
+            v = s_all[g_rows, k]
+            n_sclip[g_rows] += (v < lo) | (v > hi)
+            s_all[g_rows, k] = np.clip(v, lo, hi)
+        # link ratio curves within their training range; lengths = nominal x ratio
+        for nm, (lo, hi) in model.ratio_range_.get(gk, {}).items():
+            k = cidx[nm]
+            c_all[g_rows, k] = np.clip(c_all[g_rows, k], lo, hi)
+            j = model.link_keys_.index(nm[:-len(".ratio")])
+            link_len[g_rows, :, j] *= c_all[g_rows, k]
     duration[:] = np.exp(s_all[:, sidx["log_duration"]])
     if compiled:
-        _decode_compiled(model, groups, gidx, c_all, s_all, lengths, cols, anchor, start,
-                              target, t, pos, n_clamped, row0)
+        _decode_compiled(model, groups, gidx, c_all, s_all, lengths, link_len, cols, anchor,
+                         start, target, t, pos, n_clamped, row0)
         return
-    length_of = {k: lengths[:, j] for j, k in enumerate(model.link_keys_)}
+    varying = {nm[:-len(".ratio")] for gk in rows_of for nm in model.ratio_range_.get(gk, {})}
+    length_of = {k: link_len[:, :, j] if k in varying else lengths[:, j]
+                 for j, k in enumerate(model.link_keys_)}
     decode_steps(model.body_, model.chains_, lay, rows_of, Columns(c_all, cidx),
                  Columns(s_all, sidx), length_of, cols, anchor, start, target, t, pos,
                  n_clamped, row0)
@@ -346,7 +401,7 @@ def _row_inputs(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp
 
 def _decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np.intp],
                      c_all: FloatArray, s_all: FloatArray, lengths: FloatArray,
-                     cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
+                     link_len: FloatArray, cols: Mapping[str, NDArray[Any]], anchor: FloatArray,
                      start: FloatArray, target: FloatArray, t: FloatArray,
                      pos: FloatArray, n_clamped: NDArray[np.int64], row0: int) -> None:
     """Decode a chunk from its curves by :func:`motionreg.kernels.program.decode_rows`."""
@@ -364,17 +419,18 @@ def _decode_compiled(model: MotionModel, groups: Sequence[str], gidx: NDArray[np
         pos[...] = out
     n_clamped += counts
     if bad_row >= 0:
-        _raise_unreachable(model, int(bad_row), int(bad_op), lengths, pos, row0)
+        _raise_unreachable(model, int(bad_row), int(bad_op), link_len, pos, row0)
 
 
-def _raise_unreachable(model: MotionModel, i: int, k: int, lengths: FloatArray, pos: FloatArray,
-                       row0: int) -> None:
+def _raise_unreachable(model: MotionModel, i: int, k: int, link_len: FloatArray,
+                       pos: FloatArray, row0: int) -> None:
     """The reference's error for row ``i``, whose start or target a non-clamp chain
-    (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain."""
+    (operation ``k``) cannot reach; ``pos[i]`` is decoded up to that chain;
+    ``link_len`` (n, n_t, n_links) are the rows' per-frame lengths."""
     spec: ChainSpec = model.layout_.order[int(model.program_.tables.ops[k, PROG_STEP])].spec
     midx = model.layout_.midx
-    lens = np.array([lengths[i, model.link_keys_.index(link_key(lk))]
-                     for lk in spec.links])[None, None, :]
+    lens = np.stack([link_len[i, :, model.link_keys_.index(link_key(lk))]
+                     for lk in spec.links], -1)[None]
     check_reach(spec, pos[i:i + 1, :, midx[spec.markers[0]]],
                 pos[i:i + 1, :, midx[spec.markers[-1]]], lens, rows=np.array([row0 + i]))
     raise AssertionError("the compiled program found a row out of reach that "
@@ -393,8 +449,12 @@ def _design_rows(model: MotionModel, gk: str, cols: Mapping[str, NDArray[Any]]) 
 
 
 def _predicted_lengths(model: MotionModel, derived: Mapping[str, NDArray[Any]],
-                      n: int) -> FloatArray:
-    """Predicted segment lengths (n, n_links), m."""
+                      n: int, known: FloatArray | None = None) -> FloatArray:
+    """Nominal segment lengths (n, n_links), m: the stature regression's, or the known
+    length where ``known`` (n, n_links) is finite."""
     xl = model.length_design_.transform_rows({v: derived[v] for v in
                                              model.length_design_.variables}, n_rows=n)
-    return np.asarray(xl @ model.length_coef_, dtype=np.float64)
+    out = np.asarray(xl @ model.length_coef_, dtype=np.float64)
+    if known is not None:
+        out = np.where(np.isfinite(known), known, out)
+    return out

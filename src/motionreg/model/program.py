@@ -33,12 +33,12 @@ from ..basis import BSplineBasis
 from ..body import BodySpec, ChainSpec
 from ..errors import PredictorError
 from ..stretchpivot import FOLD_RTOL, REACH_RTOL, Chain
-from .encoding import TRAJ_CURVES, XYZ, link_key
+from .encoding import TRAJ_CURVES, XYZ, link_key, ratio_name
 from .layout import Layout, step_id
 from .local import KernelLocal, Partition, SubModel
 
 __all__ = ["CurveTables", "Program", "ProgramTables", "RowInputs", "compile_program",
-           "curve_tables", "given_extra"]
+           "curve_tables", "given_extra", "scalar_bounds"]
 
 FloatArray = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -68,6 +68,11 @@ class ProgramTables(NamedTuple):
         ``trajectory.MIN_REACH`` (m).
     reach_rtol, fold_rtol : float
         ``stretchpivot.REACH_RTOL`` and ``FOLD_RTOL``.
+    chain_ratio : ndarray of int64, shape (n_groups, n_chain_links)
+        Per group, the curve slot of the length ratio of every chain link (in
+        ``chain_links`` order), or -1: a constant (rigid) link.
+    ratio_lo, ratio_hi : ndarray, shape (n_groups, n_chain_links)
+        The bounds every predicted ratio is clipped to (the training range).
 
     Examples
     --------
@@ -100,6 +105,9 @@ class ProgramTables(NamedTuple):
     min_reach: float
     reach_rtol: float
     fold_rtol: float
+    chain_ratio: I64
+    ratio_lo: FloatArray
+    ratio_hi: FloatArray
 
 
 class CurveTables(NamedTuple):
@@ -123,6 +131,9 @@ class CurveTables(NamedTuple):
         The scalar slot of the log duration.
     n_slots : int
         Number of curve slots.
+    slo, shi : ndarray, shape (n_groups, n_scalars)
+        The bounds every predicted scalar is clipped to (the group's training
+        range; infinite: none).
 
     Examples
     --------
@@ -145,6 +156,8 @@ class CurveTables(NamedTuple):
     scoef: FloatArray
     dur_slot: int
     n_slots: int
+    slo: FloatArray
+    shi: FloatArray
 
 
 class RowInputs(NamedTuple):
@@ -221,7 +234,9 @@ class Program:
 
 
 def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequence[str],
-                    layout: Layout, group_names: Sequence[str]) -> Program:
+                    layout: Layout, group_names: Sequence[str],
+                    ratio_range: Mapping[str, Mapping[str, tuple[float, float]]] | None = None
+                    ) -> Program:
     """Translate the decode order of the fitted groups into integer tables.
 
     Parameters
@@ -234,6 +249,9 @@ def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequ
     layout : Layout
     group_names : sequence of str
         The fitted groups.
+    ratio_range : mapping, optional
+        Per group, the (min, max) of every link ratio curve it predicts
+        (``MotionModel.ratio_range_``); links without one are rigid.
 
     Returns
     -------
@@ -361,7 +379,22 @@ def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequ
         chain_param_off=np.array(offs["param"], dtype=i64), u0=u0, f0=f0,
         blend_lo=float(trajectory.VERTICAL_BLEND_DEG[0]),
         blend_hi=float(trajectory.VERTICAL_BLEND_DEG[1]), min_reach=trajectory.MIN_REACH,
-        reach_rtol=REACH_RTOL, fold_rtol=FOLD_RTOL)
+        reach_rtol=REACH_RTOL, fold_rtol=FOLD_RTOL,
+        chain_ratio=np.zeros((0, 0), dtype=i64), ratio_lo=np.zeros((0, 0)),
+        ratio_hi=np.zeros((0, 0)))
+    # per group, the ratio curve slot and bounds of every chain link (-1: rigid)
+    ratio_range = ratio_range or {}
+    chain_ratio = np.full((len(group_names), max(1, len(links))), -1, dtype=i64)
+    ratio_lo = np.ones((len(group_names), max(1, len(links))))
+    ratio_hi = np.ones((len(group_names), max(1, len(links))))
+    key_of = list(link_keys)
+    for g, gk in enumerate(group_names):
+        for j, col in enumerate(links):
+            nm = ratio_name(key_of[col])
+            if nm in ratio_range.get(gk, {}):
+                chain_ratio[g, j] = cidx[nm]
+                ratio_lo[g, j], ratio_hi[g, j] = ratio_range[gk][nm]
+    tables = tables._replace(chain_ratio=chain_ratio, ratio_lo=ratio_lo, ratio_hi=ratio_hi)
     stretch_slots = np.unique(np.array(params, dtype=np.intp)[np.array(stretch, bool)]
                               if params else np.zeros(0, np.intp))
     return Program(tables, list(group_names), extra_cols, given_cols, stretch_slots,
@@ -370,10 +403,13 @@ def compile_program(body: BodySpec, chains: Mapping[str, Chain], link_keys: Sequ
 
 def curve_tables(program: Program, layout: Layout, submodels: Mapping[str, list[SubModel]],
                  local: Partition | KernelLocal | None,
-                 psis: Mapping[BSplineBasis, FloatArray]) -> CurveTables:
+                 psis: Mapping[BSplineBasis, FloatArray],
+                 scalar_range: Mapping[str, Mapping[str, tuple[float, float]]] | None = None
+                 ) -> CurveTables:
     """The coefficient, curve and basis tables of the fused kernel for one frame count.
 
-    ``psis``: every basis evaluated on the time grid, (m_b, n_t).
+    ``psis``: every basis evaluated on the time grid, (m_b, n_t);
+    ``scalar_range``: per group, the bounds of its scalars (none: unbounded).
 
     Examples
     --------
@@ -431,9 +467,43 @@ def curve_tables(program: Program, layout: Layout, submodels: Mapping[str, list[
                           dtype=np.int64)
     for g, r in enumerate(stretch_rows):
         stretch_tab[g, :len(r)] = r
+    slo, shi = scalar_bounds(layout, names, scalar_range)
     return CurveTables(coef=coef, curve_tab=curve_tab, psi_t=psi_t, plane_tab=plane_tab,
                        stretch_tab=stretch_tab, scoef=scoef,
-                       dur_slot=layout.scalar_index["log_duration"], n_slots=len(cidx))
+                       dur_slot=layout.scalar_index["log_duration"], n_slots=len(cidx),
+                       slo=slo, shi=shi)
+
+
+def scalar_bounds(layout: Layout, group_names: Sequence[str],
+                  scalar_range: Mapping[str, Mapping[str, tuple[float, float]]] | None
+                  ) -> tuple[FloatArray, FloatArray]:
+    """Per group and scalar slot, the (lo, hi) every predicted scalar is clipped to.
+
+    Scalars without a recorded range (and models saved before ranges were
+    recorded) are unbounded (``-inf, inf``).
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+    ...                     hand_curves="polar").fit(data, progress=False)
+    >>> lo, hi = scalar_bounds(model.layout_, list(model.submodels_), model.scalar_range_)
+    >>> d = model.layout_.scalar_index["log_duration"]
+    >>> bool((lo[:, d] < hi[:, d]).all() and np.isfinite(lo[:, d]).all())
+    True
+    """
+    n_s = max(1, len(layout.scalar_index))
+    slo = np.full((len(group_names), n_s), -np.inf)
+    shi = np.full((len(group_names), n_s), np.inf)
+    for g, gk in enumerate(group_names):
+        for nm, (lo, hi) in (scalar_range or {}).get(gk, {}).items():
+            if nm in layout.scalar_index:
+                slo[g, layout.scalar_index[nm]] = lo
+                shi[g, layout.scalar_index[nm]] = hi
+    return slo, shi
 
 
 def given_extra(program: Program, layout: Layout, cols: Mapping[str, NDArray[Any]], n: int,

@@ -85,8 +85,9 @@ def check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: Float
     spec : ChainSpec
     prox, dist : ndarray, shape (n, n_t, 3)
         The chain's end markers (m).
-    lens : ndarray, shape (n, 1, n_links)
-        Its link lengths (m).
+    lens : ndarray, shape (n, 1, n_links) or (n, n_t, n_links)
+        Its link lengths (m), constant or per frame (the start is checked
+        with the first frame's, the target with the last frame's).
     rows : ndarray of intp, shape (n,), optional
         The (0-based) table row of each of the ``n`` rows; named 1-based.
 
@@ -108,18 +109,19 @@ def check_reach(spec: ChainSpec, prox: FloatArray, dist: FloatArray, lens: Float
     motionreg.errors.UnreachableTargetError: the target of WJC ... (row 5 of the prediction table)
     """
     d = np.linalg.norm(dist - prox, axis=-1)  # (n, n_t)
-    total = lens.sum(-1)  # (n, 1)
+    total = lens.sum(-1)  # (n, 1) or (n, n_t)
     lo = np.maximum(0.0, 2 * lens.max(-1) - total)
     for frame, label in ((0, "start"), (-1, "target")):
-        bad = (d[:, frame] > total[:, 0] * (1 + 1e-12)) | (d[:, frame] < lo[:, 0] * (1 - 1e-12))
+        bad = (d[:, frame] > total[:, frame] * (1 + 1e-12)) | (
+            d[:, frame] < lo[:, frame] * (1 - 1e-12))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             row = i if rows is None else int(rows[i])
             raise UnreachableTargetError(
                 f"the {label} of {spec.markers[-1]} is {d[i, frame]:.3f} m from "
                 f"{spec.markers[0]}, but chain {spec.name!r} of this person spans "
-                f"[{lo[i, 0]:.3f}, {total[i, 0]:.3f}] m (row {row + 1} of the prediction "
-                "table)")
+                f"[{lo[i, frame]:.3f}, {total[i, frame]:.3f}] m (row {row + 1} of the "
+                "prediction table)")
 
 
 def decode_steps(body: BodySpec, chains: Mapping[str, Chain], layout: Layout,
@@ -140,7 +142,8 @@ def decode_steps(body: BodySpec, chains: Mapping[str, Chain], layout: Layout,
         Every predicted curve (n, n_t) and scalar (n,) by name (chain stretch
         curves still on the logit scale).
     length_of : mapping of str to ndarray
-        Predicted length (n,) of every link by :func:`~.encoding.link_key`.
+        Predicted length of every link by :func:`~.encoding.link_key`, per row
+        (n,) or per row and frame (n, n_t) (link ratio curves).
     cols : mapping of str to ndarray
         The input columns of the rows.
     anchor, start, target : ndarray, shape (n, 3)
@@ -253,7 +256,7 @@ def decode_step(body: BodySpec, chains: Mapping[str, Chain], midx: Mapping[str, 
         params = np.stack([curves[f"{spec.name}:{p}"][sel] for p in ch.param_names], -1)
         mask = np.asarray(ch.stretch_mask)
         params[..., mask] = expit(params[..., mask])
-        lens = np.stack([length_of[link_key(lk)][sel] for lk in spec.links], -1)[:, None, :]
+        lens = np.stack([_per_frame(length_of[link_key(lk)][sel]) for lk in spec.links], -1)
         prox = pos[sel, :, midx[spec.markers[0]]]
         dist = pos[sel, :, midx[spec.markers[-1]]]
         if not spec.clamp:
@@ -275,5 +278,10 @@ def decode_step(body: BodySpec, chains: Mapping[str, Chain], midx: Mapping[str, 
     elif s.kind == "open":
         for a_m, b_m in s.spec.links:
             u = unit_rows(np.stack([curves[f"{b_m}.d{a}"][sel] for a in XYZ], -1))
-            ln = length_of[link_key((a_m, b_m))][sel]
-            pos[sel, :, midx[b_m]] = pos[sel, :, midx[a_m]] + ln[:, None, None] * u
+            ln = _per_frame(length_of[link_key((a_m, b_m))][sel])
+            pos[sel, :, midx[b_m]] = pos[sel, :, midx[a_m]] + ln[:, :, None] * u
+
+
+def _per_frame(ln: FloatArray) -> FloatArray:
+    """Lengths (n,) or (n, n_t) as (n, 1) or (n, n_t)."""
+    return ln[:, None] if ln.ndim == 1 else ln

@@ -38,14 +38,16 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .. import trajectory
-from ..body import BodySpec
+from ..body import BodySpec, Step
 from ..design import Design
 from ..errors import InsufficientDataError, PredictorError
 from ..regression import FunctionalRegression, fit_least_squares, huber_irls, ridge_penalty
-from .encoding import HAND_CURVES
+from ..stretchpivot import Chain, expit
+from .encoding import HAND_CURVES, PER_FRAME, GroupData, chain_ratio_links, ratio_name
 
-__all__ = ["SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection", "ShrinkageSelection",
-           "cv_alphas", "loso_ridge_alpha", "select_hand_curves", "select_shrinkage"]
+__all__ = ["SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection", "LinkSelection",
+           "ShrinkageSelection", "cv_alphas", "loso_ridge_alpha", "select_hand_curves",
+           "select_links", "select_shrinkage", "training_names"]
 
 FloatArray = NDArray[np.float64]
 
@@ -94,6 +96,10 @@ class HandCurveSelection:
         level with it).
     reason : str
         Why ``chosen`` was chosen.
+    folds : dict
+        Per candidate and held-out subject, the ridge alphas chosen inside
+        that fold (nested: from the fold's training subjects only); not saved
+        in model files, not compared.
 
     Examples
     --------
@@ -106,6 +112,7 @@ class HandCurveSelection:
     chosen: str
     scores: dict[str, float] = field(default_factory=dict)
     reason: str = ""
+    folds: dict[str, dict[str, list[float]]] = field(default_factory=dict, compare=False)
 
 
 def loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
@@ -336,39 +343,28 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
     if uniq.size < 3:
         return HandCurveSelection(where, "polar", reason="fewer than 3 subjects: the paper's")
     m = body.primary
-    x = Design.from_formula(formula, tab).transform(tab)
     nf = np.array([t.size for t in ts])
     score: dict[str, float] = {}
+    folds: dict[str, dict[str, list[float]]] = {}
     for mode in ("polar", "plane"):
         hand_names, hand_drop = HAND_CURVES[mode]
         cs = [np.stack([c[f"{m}.{k}"] for k in hand_names]) for c in curves]
         probe = FunctionalRegression(formula, n_basis=n_basis, drop_ends=list(hand_drop))
         try:
+            # each motion's own B-spline fit (no other motion enters it)
             y, bases, slices = probe.curve_coefficients(cs, list(ts), len(tab))
         except InsufficientDataError as exc:
             raise InsufficientDataError(f"{where}: {exc}") from None
-        alphas = (cv_alphas(x, y, subjects, slices, str(shrinkage))
-                  if shrinkage in SHRINKAGE_CV else [float(shrinkage)] * len(slices))
         errs: list[FloatArray] = []
+        folds[mode] = {}
         for sj in uniq:
             tr, te = subjects != sj, subjects == sj
-            if tr.sum() <= x.shape[1] + 1:
-                return HandCurveSelection(where, "polar", reason="too few motions without a "
-                                          "subject: the paper's")
-            pen = np.zeros((y.shape[1], x.shape[1]))
-            unit_pen = ridge_penalty(x[tr], 1.0)
-            for a_k, sl in zip(alphas, slices, strict=True):
-                pen[sl] = a_k * unit_pen
-            try:
-                coef = (huber_irls(x[tr], y[tr], unit=unit,  # type: ignore[arg-type]
-                                   groups=slices, penalty=pen).coef
-                        if robust == "huber"
-                        else fit_least_squares(x[tr], y[tr], penalty=pen))
-            except InsufficientDataError:
-                # a held-out subject takes a level with it (e.g. the oracle's
-                # C(subject)): no leave-one-subject-out score; the paper's choice
-                return HandCurveSelection(where, "polar", reason="a held-out subject takes a "
-                                          "predictor level with it: the paper's")
+            fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
+                            robust=robust, unit=unit)
+            if isinstance(fit, str):
+                return HandCurveSelection(where, "polar", reason=fit)
+            x, coef, alphas = fit
+            folds[mode][str(sj)] = alphas
             yhat = x[te] @ coef
             rows_te = np.flatnonzero(te)
             for n_fr in np.unique(nf[rows_te]):
@@ -388,4 +384,240 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
         score[mode] = float(np.nanmedian(np.concatenate(errs)))
     chosen = "plane" if score["plane"] < score["polar"] else "polar"
     return HandCurveSelection(where, chosen, score, "lower held-out hand error"
-                              if score["plane"] != score["polar"] else "tie: the paper's")
+                              if score["plane"] != score["polar"] else "tie: the paper's",
+                              folds=folds)
+
+
+def _fold_fit(tab: pd.DataFrame, tr: NDArray[np.bool_], y: FloatArray, subjects: NDArray[Any],
+              slices: Sequence[slice], *, formula: str, shrinkage: float | str,
+              robust: str | None, unit: str
+              ) -> tuple[FloatArray, FloatArray, list[float]] | str:
+    """One outer fold of an inner selection, nested: everything from the training rows ``tr``.
+
+    The design (its centring, scaling and levels) is built from the fold's
+    training rows, the ridge alphas are chosen by leave-one-subject-out among
+    the fold's training subjects only (:func:`cv_alphas` on those rows: their
+    standardisation too), and the regression is fitted on them. Returns the
+    design matrix of every row (n, p), the coefficients (p, q) and the alphas,
+    or the reason why the fold cannot be fitted.
+    """
+    n_tr = int(tr.sum())
+    try:
+        design = Design.from_formula(formula, tab[tr])
+        x = design.transform(tab)
+    except (InsufficientDataError, PredictorError):
+        return "a held-out subject takes a predictor level with it: the paper's"
+    if n_tr <= x.shape[1] + 1:
+        return "too few motions without a subject: the paper's"
+    if shrinkage in SHRINKAGE_CV:
+        if np.unique(subjects[tr]).size >= 3:
+            alphas = cv_alphas(x[tr], y[tr], subjects[tr], slices, str(shrinkage))
+        else:
+            alphas = [0.0] * len(slices)
+    else:
+        alphas = [_fixed_alpha(shrinkage)] * len(slices)
+    pen = np.zeros((y.shape[1], x.shape[1]))
+    unit_pen = ridge_penalty(x[tr], 1.0)
+    for a_k, sl in zip(alphas, slices, strict=True):
+        pen[sl] = a_k * unit_pen
+    try:
+        coef = (huber_irls(x[tr], y[tr], unit=unit,  # type: ignore[arg-type]
+                           groups=list(slices), penalty=pen).coef
+                if robust == "huber"
+                else fit_least_squares(x[tr], y[tr], penalty=pen))
+    except InsufficientDataError:
+        # a held-out subject takes a level with it (e.g. the oracle's C(subject))
+        return "a held-out subject takes a predictor level with it: the paper's"
+    return x, np.asarray(coef, dtype=np.float64), alphas
+
+
+def training_names(names: Sequence[str], steps: Sequence[Step], chains: Mapping[str, Chain],
+                   links: str) -> list[str]:
+    """The training curves each response of ``names`` is fitted to.
+
+    With ``links="curves"`` a chain's parameters come from the per-frame
+    encoding (``<chain>:<param>`` + :data:`~.encoding.PER_FRAME`); every other
+    response is its own name.
+
+    Examples
+    --------
+    >>> from motionreg.body import load_body
+    >>> from motionreg.stretchpivot import Chain
+    >>> body = load_body("upper-limb")
+    >>> chains = {c.name: Chain(list(c.markers), list(c.pivots)) for c in body.chains}
+    >>> training_names(["FTP.v", "arm:q0"], body.plan({"task": "forward", "hand": "R"}),
+    ...                chains, "curves")
+    ['FTP.v', 'arm:q0@frames']
+    """
+    if links != "curves":
+        return list(names)
+    params = {f"{s.spec.name}:{p}" for s in steps if s.kind == "chain"
+              for p in chains[s.spec.name].param_names}
+    return [f"{n}{PER_FRAME}" if n in params else n for n in names]
+
+
+@dataclass(frozen=True)
+class LinkSelection:
+    """The link model of one group ("rigid" or "curves") and how it was chosen.
+
+    Attributes
+    ----------
+    where : str
+    chosen : {"rigid", "curves"}
+    scores : dict of str to float
+        Median over held-out motions of the time-averaged distance (m) of the
+        chains' inner markers, decoded between their observed ends; empty
+        when not cross-validated.
+    reason : str
+    folds : dict
+        Per candidate and held-out subject, the ridge alphas chosen inside
+        that fold (from its training subjects only); not saved in model
+        files, not compared.
+
+    Examples
+    --------
+    >>> LinkSelection("group g", "curves", {"rigid": 0.02, "curves": 0.01}).chosen
+    'curves'
+    """
+
+    where: str
+    chosen: str
+    scores: dict[str, float] = field(default_factory=dict)
+    reason: str = ""
+    folds: dict[str, dict[str, list[float]]] = field(default_factory=dict, compare=False)
+
+
+def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where: str, *,
+                 body: BodySpec, chains: Mapping[str, Chain], formula: str, n_basis: int,
+                 shrinkage: float | str, robust: str | None, unit: str) -> LinkSelection:
+    """``"rigid"`` or ``"curves"``: the better link model of a group by inner leave-one-subject-out.
+
+    For each candidate the chains' curves (their parameters, and with
+    ``"curves"`` the link ratio curves) are fitted without each subject in
+    turn, nested (:func:`_fold_fit`: design, alphas and fit from the fold's
+    training subjects only); the held-out motions' chains are decoded between
+    their observed end markers with their own nominal lengths (times the
+    predicted ratios, clipped to the fold's observed range) and scored by the
+    time-averaged distance of the chains' inner markers to the observed ones.
+    The median over motions decides; ties (and fewer than 3 subjects) go to
+    "rigid", the paper's.
+
+    Parameters
+    ----------
+    tab : DataFrame
+        The group's training rows.
+    gd : GroupData
+        The group's encoded motions (both encodings, the observed markers and
+        the nominal lengths: :meth:`MotionModel.encode_training` with
+        ``links="cv"``).
+    steps : sequence of Step
+        The group's plan.
+    where : str
+    body, chains, formula, n_basis, shrinkage, robust, unit
+        The model's body, chains and options.
+
+    Returns
+    -------
+    LinkSelection
+
+    Examples
+    --------
+    >>> import warnings; warnings.simplefilter("ignore")
+    >>> from motionreg.model import MotionModel
+    >>> from motionreg.synth import make_box_lifts
+    >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+    >>> model = MotionModel("box-lift-23", formula="stature_m", shrinkage=0.0,
+    ...                     hand_curves="polar", links="cv")
+    >>> ts = model.encode_training(data, progress=False)
+    >>> gd = ts.groups["to_shelf"]
+    >>> sel = select_links(gd.table, gd, ts.body.plan({"phase": "to_shelf"}), "group to_shelf",
+    ...                    body=ts.body, chains=ts.chains, formula="stature_m", n_basis=8,
+    ...                    shrinkage=0.0, robust="huber", unit="column")
+    >>> sel.chosen in ("rigid", "curves"), sorted(sel.scores)
+    (True, ['curves', 'rigid'])
+    """
+    subjects = tab["subject"].astype(str).to_numpy()
+    uniq = np.unique(subjects)
+    chain_steps = [s for s in steps if s.kind == "chain"]
+    if uniq.size < 3 or not chain_steps:
+        return LinkSelection(where, "rigid", reason="fewer than 3 subjects or no chain: the "
+                             "paper's")
+    if not gd.positions:
+        raise PredictorError(f"{where}: select_links needs the observed markers (encode with "
+                             "links='cv')")
+    from .encoding import link_key
+
+    link_keys = [link_key(lk) for lk in _all_links(body)]
+    midx = {mk: j for j, mk in enumerate(body.markers)}
+    score: dict[str, float] = {}
+    folds: dict[str, dict[str, list[float]]] = {}
+    for mode in ("rigid", "curves"):
+        names: list[str] = []
+        for st in chain_steps:
+            names += [f"{st.spec.name}:{p}" for p in chains[st.spec.name].param_names]
+        if mode == "curves":
+            names += [ratio_name(k) for k in chain_ratio_links(steps)]
+        source = training_names(names, steps, chains, mode)
+        cs = [np.stack([c[n] for n in source]) for c in gd.curves]
+        probe = FunctionalRegression(formula, n_basis=n_basis, drop_ends=[False] * len(names))
+        try:
+            y, bases, slices = probe.curve_coefficients(cs, list(gd.t), len(tab))
+        except InsufficientDataError as exc:
+            raise InsufficientDataError(f"{where}: {exc}") from None
+        col = {n: j for j, n in enumerate(names)}
+        errs: list[float] = []
+        folds[mode] = {}
+        for sj in uniq:
+            tr, te = subjects != sj, subjects == sj
+            fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
+                            robust=robust, unit=unit)
+            if isinstance(fit, str):
+                return LinkSelection(where, "rigid", reason=fit)
+            x, coef, alphas = fit
+            folds[mode][str(sj)] = alphas
+            bounds = {}
+            if mode == "curves":
+                for n in names[len(names) - len(chain_ratio_links(steps)):]:
+                    v = np.concatenate([gd.curves[i][n] for i in np.flatnonzero(tr)])
+                    v = v[np.isfinite(v)]
+                    bounds[n] = (float(v.min()), float(v.max())) if v.size else (1.0, 1.0)
+            for i in np.flatnonzero(te):
+                tt = gd.t[int(i)]
+                yk = x[i] @ coef
+                c = np.stack([yk[sl] @ b.evaluate(tt).T for sl, b in zip(slices, bases,
+                                                                          strict=True)])
+                obs = gd.positions[int(i)]
+                d_all = []
+                for st in chain_steps:
+                    ch = chains[st.spec.name]
+                    prm = np.stack([c[col[f"{st.spec.name}:{p}"]] for p in ch.param_names], -1)
+                    mask = np.asarray(ch.stretch_mask)
+                    prm[:, mask] = expit(prm[:, mask])
+                    keys = [link_key(lk) for lk in st.spec.links]
+                    nom = np.array([gd.nominal[i, link_keys.index(k)] for k in keys])
+                    if mode == "curves":
+                        ratio = np.stack([np.clip(c[col[ratio_name(k)]], *bounds[ratio_name(k)])
+                                          for k in keys], -1)
+                        lens = nom * ratio
+                    else:
+                        lens = np.broadcast_to(nom, (tt.size, nom.size))
+                    mk = [midx[m] for m in st.spec.markers]
+                    res = ch.decode_full(prm, obs[:, mk[0]], obs[:, mk[-1]], lens,
+                                         on_unreachable="clamp", backend="numpy")
+                    d_all.append(np.linalg.norm(res.positions[:, 1:-1] - obs[:, mk[1:-1]],
+                                                axis=-1))
+                errs.append(float(np.nanmean(np.concatenate(d_all, axis=1))))
+        score[mode] = float(np.nanmedian(errs))
+    chosen = "curves" if score["curves"] < score["rigid"] else "rigid"
+    return LinkSelection(where, chosen, score, "lower held-out chain error"
+                         if score["curves"] != score["rigid"] else "tie: the paper's",
+                         folds=folds)
+
+
+def _all_links(body: BodySpec) -> list[tuple[str, str]]:
+    """The model's links (as :func:`motionreg.model.estimator.all_links`)."""
+    links = list(body.links)
+    for a in body.attachments:
+        if frozenset((a.marker, a.to)) not in {frozenset(lk) for lk in links}:
+            links.append((a.marker, a.to))
+    return links
