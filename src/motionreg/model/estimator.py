@@ -124,8 +124,9 @@ class CoefficientSource(Protocol):
     >>> table = model.inputs_from_dataset(data).iloc[:1]
     >>> d1 = model.predict_positions(table, n_frames=5)[1]
     >>> d2 = model.predict_positions(table, n_frames=5, coefficients=doubled_duration)[1]
-    >>> round(float(d2[0] / d1[0]), 12)
-    2.0
+    >>> top = np.exp(model.scalar_range_[table["phase"].iloc[0]]["log_duration"][1])
+    >>> bool(np.isclose(d2[0], min(2 * d1[0], top)))  # doubled, within the training range
+    True
     """
 
     def __call__(self, group: str, inputs: Mapping[str, NDArray[Any]]

@@ -1,7 +1,7 @@
 """The model file format: writing, reading and checking saved models.
 
-Format ``motionreg-model`` version 3 (``docs/model-format.md``); versions 1
-and 2 are still read. :func:`save_model` writes what prediction needs (and the
+Format ``motionreg-model`` version 4 (``docs/model-format.md``); versions 1
+to 3 are still read. :func:`save_model` writes what prediction needs (and the
 exact low-rank roots of the covariances, not the full matrices that made
 version 2 files large); :func:`load_model` rebuilds a model from it.
 
@@ -21,7 +21,7 @@ Examples
 --------
 >>> from motionreg.model.fileformat import FORMAT_VERSION, READABLE_VERSIONS, NAME
 >>> FORMAT_VERSION, READABLE_VERSIONS
-(3, (1, 2, 3))
+(4, (1, 2, 3, 4))
 >>> bool(NAME.fullmatch("RGRIP.x1")), bool(NAME.fullmatch("__import__('os')"))
 (True, False)
 """
@@ -149,7 +149,7 @@ def read_model_file(path: str | os.PathLike[str]
     >>> path = model.save(Path(folder.name) / "lifts.model")
     >>> header, arrays = read_model_file(path)
     >>> header["format"], header["version"], arrays["length_coef"].dtype
-    ('motionreg-model', 3, dtype('float64'))
+    ('motionreg-model', 4, dtype('float64'))
     >>> _ = (Path(folder.name) / "not-a-model.model").write_text("{}")
     >>> read_model_file(Path(folder.name) / "not-a-model.model")
     Traceback (most recent call last):

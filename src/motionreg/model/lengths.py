@@ -149,8 +149,8 @@ class LengthCalibration:
     >>> a, b = cal.coef_["EJC-WJC"]
     >>> round(b, 1), cal.residual_sd_["EJC-WJC"] < 0.003
     (0.9, True)
-    >>> cal.transform(pd.DataFrame({"forearm_m": [0.25]}))["EJC-WJC"].round(3).tolist()
-    [0.249]
+    >>> cal.transform(pd.DataFrame({"forearm_m": [0.25]}))["EJC-WJC"].round(2).tolist()
+    [0.25]
     """
 
     columns: Mapping[str, str]

@@ -445,9 +445,9 @@ def training_names(names: Sequence[str], steps: Sequence[Step], chains: Mapping[
     >>> from motionreg.stretchpivot import Chain
     >>> body = load_body("upper-limb")
     >>> chains = {c.name: Chain(list(c.markers), list(c.pivots)) for c in body.chains}
-    >>> training_names(["FTP.v", "arm:q0"], body.plan({"task": "forward", "hand": "R"}),
+    >>> training_names(["FTP.v", "arm:EJC.q_s"], body.plan({"task": "forward", "hand": "R"}),
     ...                chains, "curves")
-    ['FTP.v', 'arm:q0@frames']
+    ['FTP.v', 'arm:EJC.q_s@frames']
     """
     if links != "curves":
         return list(names)
