@@ -179,6 +179,33 @@ def test_predict_file_equals_the_library_and_meets_the_endpoints(
         np.testing.assert_allclose(m.positions[:, m.index("LBALL")], 0.0, atol=tol)
 
 
+def test_predict_with_known_lengths(model_file: Path, tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """``--length LINK=M`` is the library's ``lengths=``; a bad link or value is an error."""
+    model = MotionModel.load(model_file)
+    body = model.body_
+    a, b = body.chains[0].links[1]
+    key = "-".join(sorted((a, b)))
+    expected = model.predict(library_inputs(), n_frames=20, lengths={key: 0.31})[0]
+    out = tmp_path / "lift.trc"
+    code, _, _ = in_process(capsys, "predict", str(model_file), *INPUTS, "--frames", "20",
+                            "--length", f"{b}-{a}=0.31", "-o", str(out))
+    assert code == 0
+    m = read_motion(out)
+    np.testing.assert_allclose(m.positions, expected.positions, atol=1e-7, rtol=0)
+    d = np.linalg.norm(m.marker(a) - m.marker(b), axis=-1)
+    np.testing.assert_allclose(d, 0.31, atol=1e-6)
+    code, _, err = in_process(capsys, "predict", str(model_file), *INPUTS, "--length",
+                              "NOPE-X=0.3", "-o", str(tmp_path / "x.trc"))
+    assert code != 0 and "unknown link" in err and key in err
+    code, _, err = in_process(capsys, "predict", str(model_file), *INPUTS, "--length",
+                              f"{key}=31", "-o", str(tmp_path / "x.trc"))
+    assert code != 0 and "must be in (0, 3.0] m" in err
+    code, _, err = in_process(capsys, "predict", str(model_file), *INPUTS, "--length",
+                              f"{key}", "-o", str(tmp_path / "x.trc"))
+    assert code != 0 and "expected LINK=METRES" in err
+
+
 def test_predict_rows_csv_writes_one_file_per_row(model_file: Path, tmp_path: Path) -> None:
     rows = pd.concat([library_inputs()] * 3, ignore_index=True)
     rows["phase"] = ["to_shelf", "reach_back", "return_with_box"]
