@@ -46,7 +46,8 @@ if TYPE_CHECKING:
 __all__ = ["Prediction", "PredictionCache", "predict_chunked", "predict_fused"]
 
 FloatArray = NDArray[np.float64]
-#: positions (n, n_t, n_markers, 3) m, durations (n,) s, and ``{"n_clamped": (n,)}``
+#: positions (n, n_t, n_markers, 3) m, durations (n,) s, and the info dict (``n_clamped``,
+#: ``n_scalar_clipped`` (n,), ``link_lengths`` (n, n_t, n_links))
 Prediction = tuple[FloatArray, FloatArray, dict[str, NDArray[Any]]]
 
 
@@ -159,7 +160,9 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
     duration = np.empty(n)
     n_clamped = np.zeros(n, dtype=np.int64)
     n_sclip = np.zeros(n, dtype=np.int64)
-    link_len = np.empty((n, n_t, len(model.link_keys_)))
+    # per-frame lengths only when some group has link curves (else a broadcast view)
+    nominal = np.empty((n, len(model.link_keys_)))
+    link_len = np.empty((n, n_t, len(model.link_keys_))) if _any_curves(model) else None
     step = max(1, chunk_size)
 
     def run(starts: range) -> None:
@@ -167,7 +170,7 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
             sl = slice(c0, min(n, c0 + step))
             _predict_chunk(model, inp, sl, t, pos[sl], duration[sl], n_clamped[sl], compiled,
                           coefficients, None if known is None else known[sl], n_sclip[sl],
-                          link_len[sl])
+                          nominal[sl], None if link_len is None else link_len[sl])
 
     starts = range(0, n, step)
     workers = min(len(starts), (os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
@@ -182,16 +185,26 @@ def predict_chunked(model: MotionModel, inp: Rows, t: FloatArray, *, chunk_size:
             futures = [pool.submit(run, starts[k * per:(k + 1) * per]) for k in range(workers)]
             for f in futures:
                 f.result()  # re-raises a worker's error (e.g. an unreachable target)
-    return pos, duration, _info(model, n_clamped, n_sclip, link_len)
+    return pos, duration, _info(model, n_clamped, n_sclip, nominal, link_len, n_t)
+
+
+def _any_curves(model: MotionModel) -> bool:
+    """Some group of the model has link ratio curves (per-frame lengths)."""
+    return any(bool(r) for r in model.ratio_range_.values())
 
 
 def _info(model: MotionModel, n_clamped: NDArray[np.int64], n_sclip: NDArray[np.int64],
-          link_len: FloatArray) -> dict[str, NDArray[Any]]:
+          nominal: FloatArray, link_len: FloatArray | None, n_t: int
+          ) -> dict[str, NDArray[Any]]:
     """The info dict of a prediction: clamp counts, clipped scalars, per-frame link lengths
-    (the body's links, in ``body.links`` order)."""
+    (the body's links, in ``body.links`` order; without link curves a read-only broadcast
+    of the nominal lengths over the frames, no memory)."""
     cols = [model.link_keys_.index(link_key(lk)) for lk in model.body_.links]
-    return {"n_clamped": n_clamped, "n_scalar_clipped": n_sclip,
-            "link_lengths": link_len[..., cols]}
+    if link_len is None:
+        ll = np.broadcast_to(nominal[:, None, cols], (nominal.shape[0], n_t, len(cols)))
+    else:
+        ll = link_len[..., cols]
+    return {"n_clamped": n_clamped, "n_scalar_clipped": n_sclip, "link_lengths": ll}
 
 
 def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
@@ -239,8 +252,10 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
                           inp.target, t)
     # what the kernel does not return: the clipped scalars and the per-frame lengths
     n_sclip = np.zeros(n, dtype=np.int64)
-    link_len = np.empty((n, n_t, len(model.link_keys_)))
-    link_len[:] = nominal[:, None, :]
+    curves = _any_curves(model)
+    link_len = np.empty((n, n_t, len(model.link_keys_))) if curves else None
+    if link_len is not None:
+        link_len[:] = nominal[:, None, :]
     for g, gk in enumerate(groups):
         rows = np.flatnonzero(gidx == g)
         if rows.size == 0:
@@ -249,7 +264,7 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
         s_g = z[rows] @ tables.scoef[gp]
         n_sclip[rows] = ((s_g < tables.slo[gp]) | (s_g > tables.shi[gp])).sum(axis=1)
         ratios = model.ratio_range_.get(gk, {})
-        if ratios:
+        if ratios and link_len is not None:
             stacked = np.vstack([sm.reg.coef_ for sm in model.submodels_[gk]])
             sm0 = model.submodels_[gk][0]
             psis = model.prediction_cache_.basis(n_t)
@@ -285,14 +300,22 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
     hit = [b for b in bad if b[0] >= 0]
     if hit:
         i, k = min(hit)
-        _raise_unreachable(model, int(i), int(k), link_len, pos, 0)
-    return pos, duration, _info(model, n_clamped, n_sclip, link_len)
+        _raise_unreachable(model, int(i), int(k), _frames(nominal, link_len, n_t), pos, 0)
+    return pos, duration, _info(model, n_clamped, n_sclip, nominal, link_len, n_t)
+
+
+def _frames(nominal: FloatArray, link_len: FloatArray | None, n_t: int) -> FloatArray:
+    """Per-frame lengths (n, n_t, n_links): ``link_len``, or the nominal ones broadcast."""
+    if link_len is not None:
+        return link_len
+    return np.broadcast_to(nominal[:, None, :], (nominal.shape[0], n_t, nominal.shape[1]))
 
 
 def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos: FloatArray,
                   duration: FloatArray, n_clamped: NDArray[np.int64], compiled: bool,
                   coefficients: CoefficientSource | None, known: FloatArray | None,
-                  n_sclip: NDArray[np.int64], link_len: FloatArray) -> None:
+                  n_sclip: NDArray[np.int64], nominal_out: FloatArray,
+                  link_len: FloatArray | None) -> None:
     """One chunk: every curve in numpy, then the compiled program or the reference."""
     derived = {k: v[sl] for k, v in inp.derived.items()}
     cols = {k: v[sl] for k, v in inp.cols.items()}
@@ -354,7 +377,9 @@ def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos:
         else:
             s_all[rows[:, None], slots_s[None, :]] = scal
     lengths = _predicted_lengths(model, derived, n, known)
-    link_len[:] = lengths[:, None, :]
+    nominal_out[:] = lengths
+    if link_len is not None:
+        link_len[:] = lengths[:, None, :]
     for gk, rows in rows_of.items():
         g_rows: Any = slice(None) if rows.size == n else rows
         # every scalar within the group's training range, counted per row
@@ -369,14 +394,17 @@ def _predict_chunk(model: MotionModel, inp: Rows, sl: slice, t: FloatArray, pos:
             k = cidx[nm]
             c_all[g_rows, k] = np.clip(c_all[g_rows, k], lo, hi)
             j = model.link_keys_.index(nm[:-len(".ratio")])
+            assert link_len is not None
             link_len[g_rows, :, j] *= c_all[g_rows, k]
     duration[:] = np.exp(s_all[:, sidx["log_duration"]])
     if compiled:
-        _decode_compiled(model, groups, gidx, c_all, s_all, lengths, link_len, cols, anchor,
-                         start, target, t, pos, n_clamped, row0)
+        _decode_compiled(model, groups, gidx, c_all, s_all, lengths,
+                         _frames(lengths, link_len, n_t), cols, anchor, start, target, t, pos,
+                         n_clamped, row0)
         return
     varying = {nm[:-len(".ratio")] for gk in rows_of for nm in model.ratio_range_.get(gk, {})}
-    length_of = {k: link_len[:, :, j] if k in varying else lengths[:, j]
+    length_of = {k: link_len[:, :, j] if k in varying and link_len is not None
+                 else lengths[:, j]
                  for j, k in enumerate(model.link_keys_)}
     decode_steps(model.body_, model.chains_, lay, rows_of, Columns(c_all, cidx),
                  Columns(s_all, sidx), length_of, cols, anchor, start, target, t, pos,
