@@ -269,3 +269,39 @@ def test_length_calibration_maps_measurements() -> None:
         LengthCalibration({"EJC-WJC": "fa"}).fit(tape.iloc[:2], truth.iloc[:2])
     with pytest.raises(PredictorError, match="no measurement column 'xx'"):
         LengthCalibration({"EJC-WJC": "xx"}).fit(tape, truth)
+
+
+@pytest.mark.realdata
+def test_issue_case_held_out_durations_are_bounded(ue_adl_dir: Path) -> None:
+    """Issue 16's case on the real reaches: held-out ADL009's forward-left reaches, whose
+    unbounded log-duration regression predicts about 0.3 ms (observed about 0.7 s), are
+    predicted within the training range of their group, and counted."""
+    import motionreg
+    from motionreg.datasets.ue_adl import moving_arm
+    from motionreg.model.inputs import prepare
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = moving_arm(motionreg.load_ue_adl(ue_adl_dir, progress=False))
+        held = (ds.trials["subject"] == "ADL009").to_numpy()
+        model = MotionModel("upper-limb").fit(ds.subset(~held), progress=False)
+        test = ds.subset(held & (ds.trials["task"] == "forward").to_numpy()
+                         & (ds.trials["hand"] == "L").to_numpy())
+        table = model.inputs_from_dataset(test)
+        _, dur, info = model.predict_positions(table, n_frames=10, backend="numpy")
+    gk = "forward|L"
+    sm = model.submodels_[gk][0]
+    rows = prepare(table, body=model.body_, layout=model.layout_,
+                   bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
+    x = sm.reg.design_.transform_rows({v: rows.derived[v] for v in sm.reg.design_.variables},
+                                      n_rows=len(table))
+    raw = np.exp(x @ sm.scalar_coef[:, 0])
+    lo, hi = model.scalar_range_[gk]["log_duration"]
+    train = ds.subset(~held).trials
+    seen = train.loc[(train["task"] == "forward") & (train["hand"] == "L"), "duration_s"]
+    assert (lo, hi) == pytest.approx((np.log(seen.min()), np.log(seen.max())))
+    assert raw.min() < 0.01  # the unbounded regression's absurd durations (< 10 ms)
+    assert (dur >= seen.min() * (1 - 1e-12)).all() and (dur <= seen.max() * (1 + 1e-12)).all()
+    np.testing.assert_array_equal(info["n_scalar_clipped"], (raw < np.exp(lo)) | (raw > np.exp(hi)))
+    obs = test.trials["duration_s"].to_numpy()
+    assert np.median(np.abs(np.log(dur / obs))) < np.log(2)
