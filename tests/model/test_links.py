@@ -29,7 +29,7 @@ from motionreg.errors import PredictorError
 from motionreg.model import MotionModel
 from motionreg.model.encoding import PER_FRAME, link_key
 from motionreg.model.lengths import LengthCalibration
-from motionreg.model.selection import select_hand_curves
+from motionreg.model.selection import LINK_CV_MARGIN, select_hand_curves, select_links
 
 FORMULA = "stature_m + target_x + target_y + target_z"
 
@@ -128,9 +128,9 @@ def test_link_choice_by_inner_cv_is_recorded_and_saved(arms: MotionDataset,
                         links="cv").fit(arms, progress=False)
     for gk, sel in model.selection_["links"].items():
         assert sel.chosen == model.links_[gk]
-        assert sel.chosen == min(sel.scores, key=sel.scores.__getitem__)
-        # a 4 % stretch is far above this data's noise: curves win
+        # a 4 % stretch is far above this data's noise: curves win, by more than the margin
         assert sel.chosen == "curves"
+        assert sel.scores["curves"] < (1 - LINK_CV_MARGIN) * sel.scores["rigid"]
     back = MotionModel.load(model.save(tmp_path / "m.mrm"))
     assert back.links_ == model.links_ and back.ratio_range_ == model.ratio_range_
     assert back.scalar_range_ == model.scalar_range_
@@ -140,6 +140,35 @@ def test_link_choice_by_inner_cv_is_recorded_and_saved(arms: MotionDataset,
     b = back.predict_positions(table, n_frames=9, backend="numpy")
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[2]["link_lengths"], b[2]["link_lengths"])
+
+
+def test_rigid_joint_centres_stay_rigid_and_link_selection_is_nested() -> None:
+    """Exactly rigid links: the two candidates tie and "cv" keeps rigid links; the held-out
+    subject's data does not change the alphas chosen inside its own fold. (With 2 mm of
+    marker noise on these nearly straight arms, rigid encoding clips 763 stretch values and
+    curves win by 8 %: the clipping, not the lengths, is what they fix.)"""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rigid_arms = make_arm_reaches(6, 4, 2, seed=5, noise=0.0)
+    model = MotionModel("upper-limb", formula=FORMULA, hand_curves="polar", links="cv")
+    ts = model.encode_training(rigid_arms, progress=False)
+    gd = next(iter(ts.groups.values()))
+    plan = ts.body.plan(dict(zip(ts.body.group_by, gd.key, strict=True)))
+    kw = dict(body=ts.body, chains=ts.chains, formula=FORMULA, n_basis=8, shrinkage="cv-each",
+              robust="huber", unit="column")
+    base = select_links(gd.table, gd, plan, "g", **kw)
+    assert base.chosen == "rigid"
+    assert base.scores["curves"] == pytest.approx(base.scores["rigid"], rel=1e-9)
+    held = "S02"
+    rng = np.random.default_rng(1)
+    noisy = [{k: v + (rng.normal(0, 0.5, v.shape) if s == held else 0.0) for k, v in c.items()}
+             for c, s in zip(gd.curves, gd.table["subject"], strict=True)]
+    gd2 = type(gd)(**{**gd.__dict__, "curves": noisy})
+    pert = select_links(gd.table, gd2, plan, "g", **kw)
+    for mode in ("rigid", "curves"):
+        assert pert.folds[mode][held] == base.folds[mode][held]
+    assert any(pert.folds[m][s] != base.folds[m][s] for m in ("rigid", "curves")
+               for s in base.folds[m] if s != held)
 
 
 def test_nominal_lengths_per_subject_and_limb() -> None:

@@ -755,6 +755,8 @@ class MotionModel:
         shape = (n, n_frames, len(body.markers), 3)
         if out is None:
             per_row = n_frames * len(body.markers) * 3 * 8
+            if any(bool(r) for r in self.ratio_range_.values()):  # per-frame link lengths
+                per_row += n_frames * len(self.link_keys_) * 8
             check_memory(n * per_row * 1.25 + 64 * n * 8 * len(self.layout_.input_columns),
                          f"predicting {n} row(s) of {n_frames} frames",
                          "predict in smaller batches of rows, fewer frames, or into a reused "

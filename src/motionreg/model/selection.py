@@ -45,14 +45,18 @@ from ..regression import FunctionalRegression, fit_least_squares, huber_irls, ri
 from ..stretchpivot import Chain, expit
 from .encoding import HAND_CURVES, PER_FRAME, GroupData, chain_ratio_links, ratio_name
 
-__all__ = ["SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection", "LinkSelection",
-           "ShrinkageSelection", "cv_alphas", "loso_ridge_alpha", "select_hand_curves",
-           "select_links", "select_shrinkage", "training_names"]
+__all__ = ["LINK_CV_MARGIN", "SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection",
+           "LinkSelection", "ShrinkageSelection", "cv_alphas", "loso_ridge_alpha",
+           "select_hand_curves", "select_links", "select_shrinkage", "training_names"]
 
 FloatArray = NDArray[np.float64]
 
 #: The ``shrinkage`` values that choose alphas by inner cross-validation.
 SHRINKAGE_CV = ("cv", "cv-each")
+#: ``links="cv"`` takes link curves only when their inner cross-validated chain error is
+#: at least this fraction below the rigid links' (parsimony: on true joint centres the two
+#: are level to 0.3 %, on UE-ADL's cluster-carried centres curves are 5-11 % better).
+LINK_CV_MARGIN = 0.02
 #: Ridge alphas tried by ``shrinkage="cv"`` (see :func:`motionreg.regression.ridge_penalty`).
 SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e4)
 
@@ -499,8 +503,9 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
     their observed end markers with their own nominal lengths (times the
     predicted ratios, clipped to the fold's observed range) and scored by the
     time-averaged distance of the chains' inner markers to the observed ones.
-    The median over motions decides; ties (and fewer than 3 subjects) go to
-    "rigid", the paper's.
+    The median over motions decides: "curves" only when lower than the rigid
+    links' by more than :data:`LINK_CV_MARGIN` (2 %); otherwise (and with
+    fewer than 3 subjects) "rigid", the paper's.
 
     Parameters
     ----------
@@ -608,10 +613,10 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
                                                 axis=-1))
                 errs.append(float(np.nanmean(np.concatenate(d_all, axis=1))))
         score[mode] = float(np.nanmedian(errs))
-    chosen = "curves" if score["curves"] < score["rigid"] else "rigid"
-    return LinkSelection(where, chosen, score, "lower held-out chain error"
-                         if score["curves"] != score["rigid"] else "tie: the paper's",
-                         folds=folds)
+    chosen = "curves" if score["curves"] < (1.0 - LINK_CV_MARGIN) * score["rigid"] else "rigid"
+    reason = ("held-out chain error lower by more than the margin" if chosen == "curves" else
+              "curves not better by the margin: the paper's rigid links")
+    return LinkSelection(where, chosen, score, reason, folds=folds)
 
 
 def _all_links(body: BodySpec) -> list[tuple[str, str]]:
