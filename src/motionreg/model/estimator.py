@@ -156,7 +156,12 @@ class MotionModel:
     local : Partition, KernelLocal or None
         Local fits in target space (within each group).
     length_formula : str, default "stature_m"
-        Subject-level regression of every segment length.
+        Subject-level regression of every segment length, fitted on one
+        nominal length per subject (the median over its motions and frames),
+        or per subject and limb when the trials have a ``limb`` column (the
+        two arms of a person are measured apart: UE-ADL's loader adds it).
+        The subject table's columns and ``limb`` may be used, e.g.
+        ``"C(subject):C(limb)"`` for each arm's own lengths (the oracle floor).
     eps : float, default 1e-4
         Observed stretch values are clipped to ``[eps, 1 - eps]`` before the
         logit (a fit setting; the clips are counted in ``n_clipped_`` and
