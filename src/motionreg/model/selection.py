@@ -350,6 +350,7 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
     nf = np.array([t.size for t in ts])
     score: dict[str, float] = {}
     folds: dict[str, dict[str, list[float]]] = {}
+    designs: dict[str, Any] = {}
     for mode in ("polar", "plane"):
         hand_names, hand_drop = HAND_CURVES[mode]
         cs = [np.stack([c[f"{m}.{k}"] for k in hand_names]) for c in curves]
@@ -364,7 +365,7 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
         for sj in uniq:
             tr, te = subjects != sj, subjects == sj
             fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
-                            robust=robust, unit=unit)
+                            robust=robust, unit=unit, designs=designs, key=str(sj))
             if isinstance(fit, str):
                 return HandCurveSelection(where, "polar", reason=fit)
             x, coef, alphas = fit
@@ -394,7 +395,8 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
 
 def _fold_fit(tab: pd.DataFrame, tr: NDArray[np.bool_], y: FloatArray, subjects: NDArray[Any],
               slices: Sequence[slice], *, formula: str, shrinkage: float | str,
-              robust: str | None, unit: str
+              robust: str | None, unit: str, designs: dict[str, Any] | None = None,
+              key: str = ""
               ) -> tuple[FloatArray, FloatArray, list[float]] | str:
     """One outer fold of an inner selection, nested: everything from the training rows ``tr``.
 
@@ -403,14 +405,19 @@ def _fold_fit(tab: pd.DataFrame, tr: NDArray[np.bool_], y: FloatArray, subjects:
     the fold's training subjects only (:func:`cv_alphas` on those rows: their
     standardisation too), and the regression is fitted on them. Returns the
     design matrix of every row (n, p), the coefficients (p, q) and the alphas,
-    or the reason why the fold cannot be fitted.
+    or the reason why the fold cannot be fitted. ``designs`` caches the fold's
+    design matrix by ``key`` (the held-out subject) across the candidates.
     """
     n_tr = int(tr.sum())
-    try:
-        design = Design.from_formula(formula, tab[tr])
-        x = design.transform(tab)
-    except (InsufficientDataError, PredictorError):
-        return "a held-out subject takes a predictor level with it: the paper's"
+    if designs is not None and key in designs:
+        x = designs[key]
+    else:
+        try:
+            x = Design.from_formula(formula, tab[tr]).transform(tab)
+        except (InsufficientDataError, PredictorError):
+            return "a held-out subject takes a predictor level with it: the paper's"
+        if designs is not None:
+            designs[key] = x
     if n_tr <= x.shape[1] + 1:
         return "too few motions without a subject: the paper's"
     if shrinkage in SHRINKAGE_CV:
@@ -556,6 +563,7 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
     midx = {mk: j for j, mk in enumerate(body.markers)}
     score: dict[str, float] = {}
     folds: dict[str, dict[str, list[float]]] = {}
+    designs: dict[str, Any] = {}
     for mode in ("rigid", "curves"):
         names: list[str] = []
         for st in chain_steps:
@@ -575,7 +583,7 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
         for sj in uniq:
             tr, te = subjects != sj, subjects == sj
             fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
-                            robust=robust, unit=unit)
+                            robust=robust, unit=unit, designs=designs, key=str(sj))
             if isinstance(fit, str):
                 return LinkSelection(where, "rigid", reason=fit)
             x, coef, alphas = fit
