@@ -165,17 +165,25 @@ def loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
     xtx = x.T @ x
     xty = x.T @ ys
     errs = np.zeros((len(SHRINKAGE_GRID), y.shape[1]))
+    diag = np.stack([np.diag(pen) for pen in pens])  # (n_alpha, p, p)
     for s in uniq:
         held = subjects == s
         xh, yh = x[held], ys[held]
         g = xtx - xh.T @ xh
         r = xty - xh.T @ yh
+        try:  # every alpha in one batched solve (the same LAPACK solve per matrix)
+            bs = np.linalg.solve(g[None] + diag, np.broadcast_to(r, (len(pens), *r.shape)))
+        except np.linalg.LinAlgError:
+            bs = None
         for k, pen in enumerate(pens):
-            try:
-                b = np.linalg.solve(g + np.diag(pen), r)
-            except np.linalg.LinAlgError:
-                errs[k] = np.inf
-                continue
+            if bs is not None:
+                b = bs[k]
+            else:
+                try:
+                    b = np.linalg.solve(g + np.diag(pen), r)
+                except np.linalg.LinAlgError:
+                    errs[k] = np.inf
+                    continue
             errs[k] += ((yh - xh @ b) ** 2).sum(axis=0)
     out = []
     for sl in blocks:
