@@ -156,6 +156,23 @@ def test_upper_limb_program_equals_numpy(arms: MotionDataset, local: Any, links:
 
 
 @pytest.mark.parametrize("links", ["rigid", "curves"])
+def test_known_lengths_every_path(arms: MotionDataset, links: str) -> None:
+    """``lengths=`` (any subset, NaN unknown) decodes the same on every path, and the chain's
+    links have exactly the reported per-frame lengths."""
+    model = MotionModel("upper-limb", formula=FORMULA, links=links).fit(arms, progress=False)
+    inputs = model.inputs_from_dataset(arms).iloc[:10]
+    known = {"EJC-WJC": np.where(np.arange(10) % 3 == 0, np.nan, 0.27), "SJC-EJC": 0.3}
+    got = _compare(model, inputs, n_frames=17, lengths=known)
+    mi = {m: k for k, m in enumerate(model.body_.markers)}
+    for k, (a, b) in enumerate(model.body_.links):
+        d = np.linalg.norm(got[0][:, :, mi[a]] - got[0][:, :, mi[b]], axis=-1)
+        np.testing.assert_allclose(d, got[2]["link_lengths"][..., k], rtol=1e-9)
+    j = model.body_.links.index(("SJC", "EJC"))
+    if links == "rigid":
+        np.testing.assert_allclose(got[2]["link_lengths"][..., j], 0.3, rtol=1e-15)
+
+
+@pytest.mark.parametrize("links", ["rigid", "curves"])
 def test_unreachable_target_same_error(arms: MotionDataset, links: str) -> None:
     model = MotionModel("upper-limb", formula=FORMULA, links=links).fit(arms, progress=False)
     inputs = model.inputs_from_dataset(arms).iloc[:9].copy()
