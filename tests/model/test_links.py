@@ -318,10 +318,12 @@ def test_issue_case_held_out_durations_are_bounded(ue_adl_dir: Path) -> None:
                          & (ds.trials["hand"] == "L").to_numpy())
         table = model.inputs_from_dataset(test)
         _, dur, info = model.predict_positions(table, n_frames=10, backend="numpy")
+        # (ADL009's starts and targets lie outside the training range: start_y < 0)
+        rows = prepare(table, body=model.body_, layout=model.layout_,
+                       bounds={b.column: b for b in model.body_.predictors},
+                       ranges=model.ranges_)
     gk = "forward|L"
     sm = model.submodels_[gk][0]
-    rows = prepare(table, body=model.body_, layout=model.layout_,
-                   bounds={b.column: b for b in model.body_.predictors}, ranges=model.ranges_)
     x = sm.reg.design_.transform_rows({v: rows.derived[v] for v in sm.reg.design_.variables},
                                       n_rows=len(table))
     raw = np.exp(x @ sm.scalar_coef[:, 0])
