@@ -67,6 +67,7 @@ from .local import (
 )
 from .paths import PredictionCache, predict_chunked, predict_fused
 from .program import Program, compile_program
+from .sampling import Samples, sample_positions
 from .selection import SHRINKAGE_CV, HandCurveSelection, select_hand_curves
 
 __all__ = ["DEFAULT_FORMULA", "CoefficientSource", "MotionModel", "all_links"]
@@ -659,6 +660,24 @@ class MotionModel:
             return predict_fused(self, rows, t, n_jobs, out)
         return predict_chunked(self, rows, t, chunk_size=chunk_size, n_jobs=n_jobs, out=out,
                                compiled=kern is not None, coefficients=coefficients)
+
+    def sample(self, rows: Any, n: int, *, seed: int | None = None, n_frames: int = 50,
+               scale: float = 1.0, backend: Backend | None = None) -> Samples:
+        """Draw ``n`` plausible motions per row (:func:`.sampling.sample_positions`).
+
+        Examples
+        --------
+        >>> import warnings; warnings.simplefilter("ignore")
+        >>> from motionreg.synth import make_box_lifts
+        >>> data = make_box_lifts(3, 3, seed=0, progress=False)
+        >>> model = MotionModel("box-lift-23", formula="stature_m + target_z", shrinkage=0.0,
+        ...                     hand_curves="polar").fit(data, progress=False)
+        >>> model.sample(model.inputs_from_dataset(data).iloc[:2], 4, seed=0, n_frames=10,
+        ...              backend="numpy").positions.shape
+        (2, 4, 10, 23, 3)
+        """
+        return sample_positions(self, rows, n, seed=seed, n_frames=n_frames, scale=scale,
+                                backend=backend)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:
