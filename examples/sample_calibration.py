@@ -104,9 +104,10 @@ def run(name: str, make: Any, ds: MotionDataset, n: int, seed: int, log: Any) ->
         acc["scale 1"].append(res[1.0])
         acc["nested"].append(res[c])
         el = time.time() - t0
-        log(f"{name}: fold {k + 1}/{len(fl)} ({subj}) c = {c:.3f}, scale-1 coverage "
-            f"{res[1.0][0].sum() / res[1.0][1].sum():.3f}, nested {res[c][0].sum() / res[c][1].sum():.3f}"
-            f"; {el:.0f} s, about {el / (k + 1) * (len(fl) - k - 1):.0f} s left")
+        c1 = res[1.0][0].sum() / res[1.0][1].sum()
+        cn = res[c][0].sum() / res[c][1].sum()
+        log(f"{name}: fold {k + 1}/{len(fl)} ({subj}) c = {c:.3f}, scale-1 coverage {c1:.3f}, "
+            f"nested {cn:.3f}; {el:.0f} s, about {el / (k + 1) * (len(fl) - k - 1):.0f} s left")
     out: dict[str, Any] = {"dataset": name, "n_samples": n, "grid": GRID, "chosen_scale": chosen}
     for key, parts in acc.items():
         h = np.sum([p[0] for p in parts], axis=0)

@@ -1076,6 +1076,7 @@ def _parser() -> _Parser:
                    help="prediction band of a new curve instead of the mean's confidence band")
     q.set_defaults(handler=_cmd_plot_mean)
     _analyze_parser(command)  # motionreg analyze (issue 17)
+    _study_parser(command)  # motionreg study (issue 18)
     return parser
 
 
@@ -1195,6 +1196,73 @@ class _Terminated(BaseException):
 
 def _on_signal(signum: int, frame: Any) -> None:
     raise _Terminated(signum)
+
+
+# ---------------------------------------------------------------------------------------
+# motionreg study (issue 18): kept in this one block (parser and handler) for merging.
+def _study_parser(command: Any) -> None:
+    p = command("study", "A design study: a population crossed with a task grid (shelves, box "
+                "sizes and masses) and samples, predicted and summarised per phase (trunk "
+                "flexion, L5/S1 compression, lifting index, hand heights, reach) into Parquet "
+                "partitions; in this process or on Dask; resumes an interrupted study. See "
+                "docs/study.md for the spec.",
+                "motionreg study shelves.toml --workers 2 --heatmap peak_trunk_flexion_deg "
+                "shelf_z stature_m --share lifting_index 1 shelf_z")
+    p.add_argument("spec", metavar="SPEC", help="study spec (TOML)")
+    p.add_argument("-o", "--output", default=None, metavar="DIR",
+                   help="output folder (default: the spec's output)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="run on a Dask LocalCluster of N worker processes")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this Dask scheduler (tcp://host:8786)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an output folder that holds another study")
+    p.add_argument("--check", action="store_true",
+                   help="check the spec and print the grid's size; run nothing")
+    p.add_argument("--heatmap", nargs=3, action="append", default=[],
+                   metavar=("VALUE", "X", "Y"),
+                   help="after the run: heatmap of the median VALUE over X and Y "
+                        "(heatmap-VALUE.png in the output folder; repeat)")
+    p.add_argument("--share", nargs=3, action="append", default=[],
+                   metavar=("VALUE", "THRESHOLD", "BY"),
+                   help="after the run: share of phases with VALUE over THRESHOLD per BY, "
+                        "by sex (share-VALUE.png; repeat)")
+    p.set_defaults(handler=_cmd_study)
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+    from pathlib import Path
+
+    from .studies import heatmap, load_results, load_spec, plan_study, run_study, share_over
+
+    spec = load_spec(args.spec)
+    if args.output is not None:
+        spec = replace(spec, output=Path(args.output))
+    if args.check:
+        plan = plan_study(spec)
+        print(f"study {args.spec}: {plan.n_rows} phases (grid {list(plan.shape)}: people, "
+              f"shelf x/y/z, box widths, box masses, phases, samples), "
+              f"{plan.n_partitions} partitions of {plan.partition_rows}")
+        return 0
+    res = run_study(spec, workers=args.workers, scheduler=args.scheduler,
+                    overwrite=args.overwrite, progress=not args.quiet)
+    if res.output is None:
+        raise SpecError("motionreg study needs an output folder (the spec's output or -o)")
+    tab = load_results(res.output) if (args.heatmap or args.share) else None
+    for value, x, y in args.heatmap:
+        assert tab is not None
+        out = res.output / f"heatmap-{value}.png"
+        heatmap(tab, value, x, y, out)
+        print(f"wrote {out}")
+    for value, thr, by in args.share:
+        assert tab is not None
+        out = res.output / f"share-{value}.png"
+        share_over(tab, value, float(thr), by, out, hue="sex")
+        print(f"wrote {out}")
+    print(f"study: {res.n_rows} phases in {res.output / 'summary'} ({res.n_written} "
+          f"partitions written, {res.n_resumed} resumed, {res.seconds:.1f} s)")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -123,7 +123,7 @@ def test_band_coverage_of_a_known_law():
 def test_bad_input_is_refused(fitted):
     model, rows = fitted
     for bad in (0, -1, 2.5, True):
-        with pytest.raises(PredictorError, match="n .samples per row"):
+        with pytest.raises(PredictorError, match=r"n .samples per row"):
             model.sample(rows, bad)
     with pytest.raises(PredictorError, match="scale"):
         model.sample(rows, 2, scale=float("nan"))

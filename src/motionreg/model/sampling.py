@@ -314,7 +314,7 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
         rows_of = {checked.groups[int(g)]: np.flatnonzero(gidx == g) for g in np.unique(gidx)}
         z = np.random.default_rng(streams[k]).standard_normal((sl.stop - sl.start, width))
         src = _DrawSource(model, rows_of, z, float(scale), parameter)
-        p, d, info = model.predict_positions(expanded.iloc[sl], n_frames=n_frames,
+        _, d, info = model.predict_positions(expanded.iloc[sl], n_frames=n_frames,
                                              chunk_size=BLOCK, out=pos[sl], backend=backend,
                                              coefficients=src)
         dur[sl] = d

@@ -235,7 +235,10 @@ def plan_study(spec: StudySpec, model: MotionModel | None = None) -> Plan:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfRangeWarning)
         table = grid_table(plan, probe)
-        m.predict_positions(_model_inputs(table, m, col), n_frames=2, backend="numpy")
+        try:
+            m.predict_positions(_model_inputs(table, m, col), n_frames=2, backend="numpy")
+        except UnreachableTargetError:
+            pass  # out of reach is a result of the study (feasible = False), not an error
     return plan
 
 
@@ -270,7 +273,8 @@ def _check_ranges(plan: Plan, m: MotionModel) -> None:
         tol = 1e-9 + 0.02 * (hi - lo)
         bad = (values < lo - tol) | (values > hi + tol)
         if bad.any():
-            shown = np.unique(levels[bad]).round(4).tolist()
+            lv = np.unique(levels[bad]).round(4).tolist()
+            shown = lv if len(lv) <= 6 else [*lv[:3], "...", *lv[-2:]]
             warnings.warn(f"study factor {factor}: level(s) {shown} put predictor {v!r} "
                           f"outside the model's training range [{lo:.4g}, {hi:.4g}]; those "
                           "predictions extrapolate",
@@ -446,8 +450,8 @@ def run_partition(plan: Plan, k: int, model: MotionModel | None = None) -> pd.Da
     out["feasible"] = ok
     out["n_clamped"] = clamped
     out["duration_s"] = dur
-    for c, v in summ.items():
-        out[c] = v
+    for col, vals in summ.items():
+        out[col] = vals
     out = out[_summary_columns()]
     if spec.trajectories and spec.output is not None:
         _write_trajectories(plan, k, pos)
@@ -512,7 +516,7 @@ def _complete(plan: Plan) -> set[int]:
 
     assert plan.spec.output is not None
     folder = plan.spec.output / "summary"
-    done = set()
+    done: set[int] = set()
     if not folder.is_dir():
         return done
     for f in folder.iterdir():
@@ -523,7 +527,7 @@ def _complete(plan: Plan) -> set[int]:
         try:
             ok = k < plan.n_partitions and pq.ParquetFile(f).metadata.num_rows == len(
                 plan.rows(k))
-        except Exception:  # noqa: BLE001 - an unreadable file is simply not complete
+        except Exception:  # an unreadable file is simply not complete
             ok = False
         if ok:
             done.add(k)
@@ -701,9 +705,13 @@ def run_study(spec: StudySpec | str | os.PathLike[str], *, client: Any = None,
     return result
 
 
-def _run_dask(plan: Plan, todo: Sequence[int], client: Any, scheduler: str | None, workers: int | None, prog: Progress,
+def _run_dask(plan: Plan, todo: Sequence[int], client: Any, scheduler: str | None,
+              workers: int | None, prog: Progress,
               on_partition: Callable[[dict[str, Any]], None] | None) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+    import importlib
+
+    dd: Any = importlib.import_module("dask.distributed")  # untyped: used as Any
+    Client, LocalCluster, as_completed = dd.Client, dd.LocalCluster, dd.as_completed
 
     own: list[Any] = []
     if client is None:
@@ -755,4 +763,6 @@ def load_results(output: str | os.PathLike[str]) -> pd.DataFrame:
         else []
     if not files:
         raise SpecError(f"{output} holds no written study partitions (summary/part-*.parquet)")
-    return pd.concat([pq.read_table(f).to_pandas() for f in files], ignore_index=True)
+    out: pd.DataFrame = pd.concat([pq.read_table(f).to_pandas() for f in files],
+                                  ignore_index=True)
+    return out

@@ -19,6 +19,10 @@ from ..io import atomic_path
 __all__ = ["heatmap", "share_over"]
 
 
+def _label(v: object) -> str:
+    return f"{v:g}" if isinstance(v, float | np.floating) else str(v)
+
+
 def _check(table: pd.DataFrame, cols: Sequence[str]) -> None:
     miss = [c for c in cols if c not in table.columns]
     if miss:
@@ -74,17 +78,16 @@ def heatmap(table: pd.DataFrame, value: str, x: str, y: str, path: str | os.Path
 
     fig, ax = plt.subplots(figsize=(1.2 + 0.9 * grid.shape[1], 1.0 + 0.6 * grid.shape[0]))
     im = ax.imshow(grid.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
-    ax.set_xticks(range(grid.shape[1]), [f"{v:g}" if isinstance(v, float) else str(v)
-                                         for v in grid.columns])
-    ax.set_yticks(range(grid.shape[0]), [f"{v:g}" if isinstance(v, float) else str(v)
-                                         for v in grid.index])
+    ax.set_xticks(range(grid.shape[1]), [_label(v) for v in grid.columns])
+    ax.set_yticks(range(grid.shape[0]), [_label(v) for v in grid.index])
     ax.set_xlabel(x)
     ax.set_ylabel(y)
+    vals = grid.to_numpy(dtype=float)
+    cnt = counts.to_numpy(dtype=float)
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
-            v = grid.iat[i, j]
-            if np.isfinite(v):
-                ax.text(j, i, f"{v:.3g}\n(n={int(counts.iat[i, j])})", ha="center",
+            if np.isfinite(vals[i, j]):
+                ax.text(j, i, f"{vals[i, j]:.3g}\n(n={int(cnt[i, j])})", ha="center",
                         va="center", fontsize=7, color="w")
     fig.colorbar(im, ax=ax, label=f"{stat} {value}")
     ax.set_title(title or f"{stat} of {value}")
@@ -128,10 +131,8 @@ def share_over(table: pd.DataFrame, value: str, threshold: float, by: str,
         counted = np.isfinite(v)
     t = table.loc[counted, [by] + ([hue] if hue else [])].copy()
     t["over"] = over[counted]
-    if hue:
-        res = t.groupby([by, hue])["over"].mean().unstack(hue)
-    else:
-        res = t.groupby(by)["over"].mean().to_frame("share")
+    res: pd.DataFrame = (t.groupby([by, hue])["over"].mean().unstack(hue) if hue
+                         else t.groupby(by)["over"].mean().to_frame("share"))
     if path is not None:
         import matplotlib
 
