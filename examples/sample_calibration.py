@@ -69,11 +69,19 @@ def hits(model: MotionModel, ds: MotionDataset, n: int, scales: tuple[float, ...
     return res
 
 
-def choose_scale(make: Any, train: MotionDataset, n: int, seed: int) -> float:
-    """The factor whose pooled inner-LOSO coverage (training subjects only) is nearest 0.9."""
+def choose_scale(make: Any, train: MotionDataset, n: int, seed: int, inner: int) -> float:
+    """The factor whose pooled inner coverage (training subjects only) is nearest 0.9.
+
+    The inner folds leave out groups of training subjects (``inner`` groups; 0: one
+    subject at a time, leave-one-subject-out)."""
     inside = dict.fromkeys(GRID, 0.0)
     total = dict.fromkeys(GRID, 0.0)
-    for _, idx in folds(train, "subject"):
+    subj = train.table()["subject"].astype(str).to_numpy()
+    names = list(dict.fromkeys(subj))
+    k = len(names) if inner <= 0 else min(inner, len(names))
+    groups = [names[i::k] for i in range(k)]
+    for grp in groups:
+        idx = np.flatnonzero(np.isin(subj, grp))
         mask = np.ones(len(train), bool)
         mask[idx] = False
         model = make().fit(train.subset(mask), progress=False)
@@ -86,7 +94,8 @@ def choose_scale(make: Any, train: MotionDataset, n: int, seed: int) -> float:
     return float(np.interp(0.9, cov[order], np.array(GRID)[order]))
 
 
-def run(name: str, make: Any, ds: MotionDataset, n: int, seed: int, log: Any) -> dict[str, Any]:
+def run(name: str, make: Any, ds: MotionDataset, n: int, seed: int, log: Any, inner: int
+        ) -> dict[str, Any]:
     markers = None
     acc: dict[str, list[Any]] = {"scale 1": [], "nested": []}
     chosen = {}
@@ -96,7 +105,7 @@ def run(name: str, make: Any, ds: MotionDataset, n: int, seed: int, log: Any) ->
         mask = np.ones(len(ds), bool)
         mask[idx] = False
         train, test = ds.subset(mask), ds.subset(idx)
-        c = choose_scale(make, train, n, seed)
+        c = choose_scale(make, train, n, seed, inner)
         chosen[subj] = c
         model = make().fit(train, progress=False)
         markers = list(model.body_.markers)
@@ -108,7 +117,8 @@ def run(name: str, make: Any, ds: MotionDataset, n: int, seed: int, log: Any) ->
         cn = res[c][0].sum() / res[c][1].sum()
         log(f"{name}: fold {k + 1}/{len(fl)} ({subj}) c = {c:.3f}, scale-1 coverage {c1:.3f}, "
             f"nested {cn:.3f}; {el:.0f} s, about {el / (k + 1) * (len(fl) - k - 1):.0f} s left")
-    out: dict[str, Any] = {"dataset": name, "n_samples": n, "grid": GRID, "chosen_scale": chosen}
+    out: dict[str, Any] = {"dataset": name, "n_samples": n, "grid": GRID, "inner_folds": inner,
+                           "chosen_scale": chosen}
     for key, parts in acc.items():
         h = np.sum([p[0] for p in parts], axis=0)
         cnt = np.sum([p[1] for p in parts], axis=0)
@@ -128,6 +138,12 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--synth-subjects", type=int, default=8)
     ap.add_argument("--only", choices=("ue_adl", "synth"), default=None)
+    ap.add_argument("--inner", type=int, default=4,
+                    help="inner folds (groups of training subjects) choosing the factor; 0: "
+                         "inner leave-one-subject-out (default 4)")
+    ap.add_argument("--synth-model", choices=("default", "paper"), default="paper",
+                    help="synthetic lifts: the default model, or the paper's estimator "
+                         "(shrinkage 0, polar hand curves; faster to fit; default)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     out = Path(args.out)
@@ -136,25 +152,27 @@ def main() -> None:
     def log(msg: str) -> None:
         print(msg, flush=True)
 
-    results = []
-    if args.only in (None, "ue_adl"):
-        ue = moving_arm(motionreg.load_ue_adl(args.data, progress=False))
-        ue, _ = fill_gaps_dataset(ue, max_gap=0.1)
-        log(f"UE-ADL: {len(ue)} reaches of {ue.subjects.shape[0]} subjects")
-        results.append(run("ue_adl", lambda: MotionModel("upper-limb"), ue, args.n, 0, log))
-    if args.only in (None, "synth"):
-        syn = make_box_lifts(args.synth_subjects, 6, seed=3, progress=False)
-        syn, _ = fill_gaps_dataset(syn, max_gap=0.1)
-        log(f"synthetic lifts: {len(syn)} motions of {syn.subjects.shape[0]} subjects")
-        results.append(run("synth_lifts", lambda: MotionModel("box-lift-23"), syn, args.n, 0,
-                           log))
-    for r in results:
+    def save(r: dict[str, Any]) -> None:
         path = out / f"coverage_{r['dataset']}.json"
         path.write_text(json.dumps(r, indent=2))
         log(f"{r['dataset']}: pooled coverage scale 1 {r['scale 1']['pooled']:.3f}, nested "
             f"{r['nested']['pooled']:.3f}; per marker (nested): "
             + ", ".join(f"{m} {v:.3f}" for m, v in r["nested"]["per_marker"].items()
                         if v is not None) + f"; written {path}")
+
+    if args.only in (None, "ue_adl"):
+        ue = moving_arm(motionreg.load_ue_adl(args.data, progress=False))
+        ue, _ = fill_gaps_dataset(ue, max_gap=0.1)
+        log(f"UE-ADL: {len(ue)} reaches of {ue.subjects.shape[0]} subjects")
+        save(run("ue_adl", lambda: MotionModel("upper-limb"), ue, args.n, 0, log, args.inner))
+    if args.only in (None, "synth"):
+        syn = make_box_lifts(args.synth_subjects, 6, seed=3, progress=False)
+        syn, _ = fill_gaps_dataset(syn, max_gap=0.1)
+        log(f"synthetic lifts: {len(syn)} motions of {syn.subjects.shape[0]} subjects")
+        opts: dict[str, Any] = ({} if args.synth_model == "default" else
+                                {"shrinkage": 0.0, "hand_curves": "polar"})
+        save(run("synth_lifts", lambda: MotionModel("box-lift-23", **opts), syn, args.n, 0, log,
+                 args.inner))
 
 
 if __name__ == "__main__":

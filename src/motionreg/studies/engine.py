@@ -386,7 +386,8 @@ def _feasible(m: MotionModel, inputs: pd.DataFrame) -> NDArray[np.bool_]:
     return ok
 
 
-def _predict(m: MotionModel, plan: Plan, inputs: pd.DataFrame, k: int
+def _predict(m: MotionModel, plan: Plan, inputs: pd.DataFrame, k: int,
+             out: FloatArray | None = None
              ) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
     spec = plan.spec
     if spec.samples:
@@ -395,9 +396,13 @@ def _predict(m: MotionModel, plan: Plan, inputs: pd.DataFrame, k: int
         seq = np.random.SeedSequence(spec.seed, spawn_key=(k,))
         res = sample_positions(m, uniq, s, seed=seq, n_frames=spec.n_frames, backend="numba")
         n = len(inputs)
-        return (res.positions.reshape(n, spec.n_frames, len(plan.markers), 3),
-                res.durations.reshape(n), res.n_clamped.reshape(n))
-    pos, dur, info = m.predict_positions(inputs, n_frames=spec.n_frames, backend="numba")
+        pos = res.positions.reshape(n, spec.n_frames, len(plan.markers), 3)
+        if out is not None:
+            out[...] = pos
+            pos = out
+        return pos, res.durations.reshape(n), res.n_clamped.reshape(n)
+    pos, dur, info = m.predict_positions(inputs, n_frames=spec.n_frames, backend="numba",
+                                         out=out)
     return pos, dur, info["n_clamped"]
 
 
@@ -420,16 +425,20 @@ def run_partition(plan: Plan, k: int, model: MotionModel | None = None) -> pd.Da
     ok = _feasible(m, inputs)
     if spec.samples:  # a person-task's samples stand or fall together
         ok = np.repeat(ok.reshape(-1, spec.samples).all(axis=1), spec.samples)
-    pos = np.full((n, spec.n_frames, len(plan.markers), 3), np.nan)
+    pos = np.empty((n, spec.n_frames, len(plan.markers), 3))
     dur = np.full(n, np.nan)
     clamped = np.zeros(n, dtype=np.int64)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OutOfRangeWarning)  # warned once, by plan_study
         sel = np.flatnonzero(ok)
+        pos[~ok] = np.nan
         if sel.size:
             try:
-                p, d, c = _predict(m, plan, inputs.iloc[sel].reset_index(drop=True), k)
-                pos[sel], dur[sel], clamped[sel] = p, d, c
+                if sel.size == n:  # every row in reach: predicted in place (one array)
+                    _, dur[:], clamped[:] = _predict(m, plan, inputs, k, out=pos)
+                else:
+                    p, d, c = _predict(m, plan, inputs.iloc[sel].reset_index(drop=True), k)
+                    pos[sel], dur[sel], clamped[sel] = p, d, c
             except UnreachableTargetError:
                 # another chain out of reach: person-task by person-task, marking those
                 step = max(1, spec.samples)
@@ -440,12 +449,14 @@ def run_partition(plan: Plan, k: int, model: MotionModel | None = None) -> pd.Da
                         pos[rows], dur[rows], clamped[rows] = p, d, c
                     except UnreachableTargetError:
                         ok[rows] = False
+                        pos[rows] = np.nan
     summ = phase_summaries(pos, plan.markers, m.body_.primary,
                            body_mass_kg=table["body_mass_kg"].to_numpy(),
                            load_kg=table["load_kg"].to_numpy(),
                            sex=table["sex"].to_numpy(), floor_z=spec.lifting["floor_z"],
                            frequency=spec.lifting["frequency"],
-                           duration=spec.lifting["duration"], coupling=spec.lifting["coupling"])
+                           duration=spec.lifting["duration"], coupling=spec.lifting["coupling"],
+                           backend="numba")
     out = table[[c for c in _summary_columns() if c in table.columns]].copy()
     out["feasible"] = ok
     out["n_clamped"] = clamped
@@ -501,13 +512,13 @@ def write_partition(plan: Plan, k: int, model: MotionModel | None = None) -> dic
     import pyarrow.parquet as pq
 
     assert plan.spec.output is not None
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     tab = run_partition(plan, k, model)
     path = _part_path(plan.spec.output, k)
     with atomic_path(path) as tmp:
         pq.write_table(pa.Table.from_pandas(tab, preserve_index=False), tmp)
     return {"partition": k, "rows": len(tab), "seconds": time.perf_counter() - t0,
-            "pid": os.getpid()}
+            "cpu_seconds": time.thread_time() - c0, "pid": os.getpid()}
 
 
 def _complete(plan: Plan) -> set[int]:

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from .animate import animate
+    from .bundle import write_sample_viewer
     from .curves import (
         beta_curves,
         mean_band_curves,
@@ -46,6 +47,7 @@ __all__ = [
     "plot_mean_band",
     "plot_path_curves",
     "plot_radial_deviation",
+    "write_sample_viewer",
     "write_viewer",
 ]
 
@@ -61,6 +63,7 @@ _WHERE = {
     "plot_beta": "curves",
     "plot_mean_band": "curves",
     "plot_path_curves": "curves",
+    "write_sample_viewer": "bundle",
     "write_viewer": "viewer",
 }
 
