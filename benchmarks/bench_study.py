@@ -117,6 +117,7 @@ def main() -> None:
     ap.add_argument("--partition", type=int, default=5000)
     ap.add_argument("--out", default="build/bench_study")
     ap.add_argument("--skip-rates", action="store_true")
+    ap.add_argument("--repeats", type=int, default=2, help="interleaved repeats (default 2)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     out = Path(args.out)
@@ -147,11 +148,10 @@ def main() -> None:
         print(f"compiled batch path alone (predict_positions of one partition, fused): "
               f"{len(inp) / np.median(ts):,.0f} phases/s (median of 5); {_load()}", flush=True)
         figures: dict[str, tuple[float, float]] = {}
-        for rep in range(2):  # interleaved: in-process, 1 worker, 2 workers, twice
+        for rep in range(args.repeats):  # interleaved: in-process, 1 worker, 2 workers
             recs: list[dict[str, Any]] = []
             sp = _spec(mpath, out / f"inproc{rep}", args.phases_rate, args.partition)
             res = run_study(sp, progress=False, on_partition=recs.append)
-            figures.setdefault("in-process", (0, 0))
             r = _rates(res, sum(x["cpu_seconds"] for x in recs))
             print(f"[{rep}] in-process: {r[0]:,.0f} phases/s wall, {r[1]:,.0f} per CPU s; "
                   f"{_load()}", flush=True)

@@ -133,3 +133,44 @@ def test_bad_input_is_refused(fitted):
     local.__dict__.update({k: v for k, v in model.__dict__.items() if k.endswith("_")})
     with pytest.raises(PredictorError, match="global model"):
         local.sample(rows, 2)
+
+
+def test_real_reaches_samples_keep_their_ends_and_arm_lengths(ue_adl_dir):
+    """UE-ADL (4 subjects): samples of a held-out subject's reach keep start, target, lengths."""
+    import motionreg
+    from motionreg.datasets.ue_adl import moving_arm
+
+    ds = moving_arm(motionreg.load_ue_adl(ue_adl_dir, subjects=["ADL001", "ADL002", "ADL003",
+                                                                "ADL004"], progress=False))
+    subj = ds.table()["subject"].to_numpy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = MotionModel("upper-limb").fit(ds.subset(subj != "ADL004"), progress=False)
+    rows = model.inputs_from_dataset(ds.subset(subj == "ADL004")).iloc[:3]
+    s = model.sample(rows, 30, seed=0, n_frames=30, backend="numpy")
+    mean = model.predict_positions(rows, n_frames=30, backend="numpy")[0]
+    mk = s.markers
+    hand = mk.index(model.body_.primary)
+    for end, frame in (("start", 0), ("target", -1)):
+        want = rows[[f"{end}_x", f"{end}_y", f"{end}_z"]].to_numpy()[:, None]
+        assert np.abs(s.positions[:, :, frame, hand] - want).max() < 1e-12
+    for chain in model.body_.chains:
+        for a, b in chain.links:
+            ia, ib = mk.index(a), mk.index(b)
+            got = np.linalg.norm(s.positions[..., ia, :] - s.positions[..., ib, :], axis=-1)
+            want = np.linalg.norm(mean[..., ia, :] - mean[..., ib, :], axis=-1)[:, None]
+            assert np.abs(got - want).max() < 1e-9
+    assert s.positions[:, :, 15, mk.index("EJC")].std(axis=1).max() > 0.005  # the elbow varies
+
+
+def test_sample_viewer_of_real_samples(fitted, tmp_path):
+    from motionreg.viz import write_sample_viewer
+
+    model, rows = fitted
+    s = model.sample(rows.iloc[:1], 5, seed=0, n_frames=12, backend="numpy")
+    mean = model.predict_positions(rows.iloc[:1], n_frames=12, backend="numpy")[0][0]
+    page = write_sample_viewer(s, tmp_path / "b.html", mean=mean, links=model.body_.links)
+    text = page.read_text()
+    assert text.count('"label":"sample ') == 5 and '"label":"mean"' in text
+    with pytest.raises(Exception, match="row 3 is out of range"):
+        write_sample_viewer(s, tmp_path / "c.html", row=3)
