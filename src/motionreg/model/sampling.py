@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from .._resources import check_memory
 from ..backend import Backend
 from ..errors import PredictorError
 from ..regression import FunctionalRegression
@@ -305,6 +306,11 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
     n_blocks = -(-total // BLOCK)
     streams = ss.spawn(n_blocks)
     n_m = len(model.body_.markers)
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 2:
+        raise PredictorError(f"n_frames must be an integer of at least 2, got {n_frames!r}")
+    check_memory(total * n_frames * n_m * 3 * 8 * 1.1,
+                 f"sampling {n_rows} row(s) x {n} of {n_frames} frames",
+                 "sample fewer rows or samples at a time, or fewer frames")
     pos = np.empty((total, n_frames, n_m, 3))
     dur = np.empty(total)
     clamped = np.zeros(total, dtype=np.int64)
