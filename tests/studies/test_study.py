@@ -215,9 +215,13 @@ def test_dask_local_cluster_gives_the_in_process_result(model_path, tmp_path):
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         res = run_study(spec, client=client, progress=False)
-    assert res.n_written == res.n_partitions == 4
+        # any scheduler address: the same cluster by its address, into another folder
+        res2 = run_study(replace(spec, output=tmp_path / "e"),
+                         scheduler=cluster.scheduler_address, progress=False)
+    assert res.n_written == res.n_partitions == res2.n_written == 4
     full = run_study(replace(spec, output=None), progress=False).table
     pd.testing.assert_frame_equal(load_results(tmp_path / "d"), full)
+    pd.testing.assert_frame_equal(load_results(tmp_path / "e"), full)
 
 
 def test_share_over_counts_infeasible_as_over():
