@@ -250,6 +250,38 @@ def _group_keys(body: BodySpec, cols: Mapping[str, NDArray[Any]], n: int) -> lis
     return ["|".join(str(cols[c][i]) for c in body.group_by) for i in range(n)]
 
 
+def _durations_by_group(body: BodySpec, dataset: MotionDataset) -> dict[str, float]:
+    """Geometric mean duration (s) of each group's training motions.
+
+    The duration model of the alternatives that have none of their own, so
+    that every method has a predicted duration for the real-time error.
+    """
+    table = dataset.table()
+    cols = {c: table[c].to_numpy() for c in body.group_by if c in table.columns}
+    missing = [c for c in body.group_by if c not in cols]
+    if missing:
+        raise DatasetError(f"the body groups by column(s) {missing}, which the dataset does "
+                           f"not have; columns: {list(table.columns)}")
+    keys = _group_keys(body, cols, len(dataset))
+    dur = np.array([float(m.times[-1] - m.times[0]) for m in dataset.motions])
+    out: dict[str, float] = {}
+    for g in dict.fromkeys(keys):
+        d = dur[[k == g for k in keys]]
+        d = d[np.isfinite(d) & (d > 0)]
+        out[g] = float(np.exp(np.mean(np.log(d)))) if d.size else float("nan")
+    return out
+
+
+def _predict_durations(body: BodySpec, table: pd.DataFrame, durations: Mapping[str, float]
+                       ) -> FloatArray:
+    """Each row's group duration (s); NaN for a group never seen."""
+    cols = {c: table[c].to_numpy() for c in body.group_by if c in table.columns}
+    if len(cols) < len(body.group_by):
+        return np.full(len(table), np.nan)
+    keys = _group_keys(body, cols, len(table))
+    return np.array([durations.get(k, float("nan")) for k in keys], dtype=np.float64)
+
+
 def _ends(table: pd.DataFrame) -> tuple[FloatArray, FloatArray, FloatArray]:
     need = [f"{p}_{a}" for p in ("anchor", "start", "target") for a in _XYZ]
     missing = [c for c in need if c not in table.columns]
@@ -374,6 +406,7 @@ class _CurveModel:
         xl = self.length_design_.transform(st)
         self.length_coef_ = (fit_huber(xl, nominal) if self.robust == "huber"
                              else np.linalg.lstsq(xl, nominal, rcond=None)[0])
+        self.durations_ = _durations_by_group(body, dataset)
         return self
 
     def _lengths(self, table: pd.DataFrame) -> FloatArray:
@@ -385,7 +418,10 @@ class _CurveModel:
 
     def predict_positions(self, table: pd.DataFrame, *, n_frames: int = 50
                           ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
-        """Positions (n, n_frames, n_markers, 3) in ``body_.markers`` order; durations NaN."""
+        """Positions (n, n_frames, n_markers, 3) in ``body_.markers`` order, durations (n,).
+
+        The duration is the geometric mean of the group's training durations.
+        """
         self._check_fitted()
         table = table.reset_index(drop=True)
         anchor, start, target = _ends(table)
@@ -403,7 +439,8 @@ class _CurveModel:
             reg = self.regs_[g]
             c = reg.predict_rows({v: np.asarray(cols[v])[rows] for v in reg.design_.variables}, t)
             out[rows] = self._decode(c, anchor[rows], lengths[rows])
-        return out, np.full(n, np.nan), {"n_clamped": np.zeros(n, dtype=np.int64)}
+        return (out, _predict_durations(self.body_, table, self.durations_),
+                {"n_clamped": np.zeros(n, dtype=np.int64)})
 
 
 class CartesianModel(_CurveModel):
@@ -569,9 +606,11 @@ class MinimumJerkModel:
     def __init__(self, body: str | os.PathLike[str] | BodySpec = "box-lift-23") -> None:
         self.body = body
 
-    def fit(self, dataset: MotionDataset, *, progress: bool = True) -> MinimumJerkModel:
-        """Nothing to learn; records the body."""
+    def fit(self, dataset: MotionDataset | None, *, progress: bool = True
+            ) -> MinimumJerkModel:
+        """Records the body and each group's mean duration (none without a dataset)."""
         self.body_ = _body(self.body)
+        self.durations_ = {} if dataset is None else _durations_by_group(self.body_, dataset)
         return self
 
     def inputs_from_dataset(self, dataset: MotionDataset) -> pd.DataFrame:
@@ -581,7 +620,10 @@ class MinimumJerkModel:
 
     def predict_positions(self, table: pd.DataFrame, *, n_frames: int = 50
                           ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
-        """Positions (n, n_frames, n_markers, 3): the primary's path, NaN elsewhere."""
+        """Positions (n, n_frames, n_markers, 3): the primary's path, NaN elsewhere.
+
+        Durations: the geometric mean of the group's training durations.
+        """
         if not hasattr(self, "body_"):
             raise NotFittedError("this MinimumJerkModel is not fitted yet; call fit first")
         _, start, target = _ends(table.reset_index(drop=True))
@@ -589,4 +631,6 @@ class MinimumJerkModel:
         out = np.full((n, n_frames, len(self.body_.markers), 3), np.nan)
         out[:, :, list(self.body_.markers).index(self.body_.primary)] = minimum_jerk(
             start, target, np.linspace(0.0, 1.0, n_frames))
-        return out, np.full(n, np.nan), {"n_clamped": np.zeros(n, dtype=np.int64)}
+        durations = _predict_durations(self.body_, table.reset_index(drop=True),
+                                       getattr(self, "durations_", {}))
+        return out, durations, {"n_clamped": np.zeros(n, dtype=np.int64)}
