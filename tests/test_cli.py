@@ -198,11 +198,13 @@ def test_predict_rows_csv_writes_one_file_per_row(model_file: Path, tmp_path: Pa
 
 # ------------------------------------------------------------------ evaluate
 def _prepared(lifts: Path) -> Any:
-    """The data as the CLI prepares it: gaps up to 0.25 s filled, longer ones dropped."""
-    from motionreg.preprocess import fill_gaps_dataset
+    """The data as the CLI prepares it: gaps up to the library's default filled, longer
+    ones dropped."""
+    from motionreg.preprocess import DEFAULT_MAX_GAP_S, fill_gaps_dataset
 
     ds = load_dataset(lifts, progress=False)
-    return fill_gaps_dataset(ds, max_gap=0.25, markers=list(load_body("box-lift-23").markers))[0]
+    return fill_gaps_dataset(ds, max_gap=DEFAULT_MAX_GAP_S,
+                             markers=list(load_body("box-lift-23").markers))[0]
 
 
 def test_evaluate_fitted_json_is_exactly_the_library_json(
@@ -428,7 +430,7 @@ def test_evaluate_real_ue_adl_subset_readme_example(tmp_path: Path) -> None:
     report = (tmp_path / "report" / "report.md").read_text()
     assert "leave-one-subject-out" in report and "| MotionModel |" in report
 
-    ds = moving_arm(motionreg.load_ue_adl(root, max_gap=0.25, progress=False,
+    ds = moving_arm(motionreg.load_ue_adl(root, progress=False,
                                           subjects=subjects))
     lib = cross_validate(lambda: MotionModel("upper-limb"), ds, progress=False)
     for marker, (med, mean, p90) in table.items():

@@ -206,3 +206,27 @@ def test_formula_grammar_accepts(formula: str) -> None:
     from motionreg.design import check_formula
 
     assert check_formula(formula) == formula
+
+
+# ------------------------------------------------------------------ post-hoc columns
+def test_formula_columns_lists_what_a_formula_reads() -> None:
+    from motionreg.design import formula_columns
+
+    assert formula_columns("stature_m + C(sex) * target_z + np.log(age) + 1") == [
+        "age", "sex", "stature_m", "target_z"]
+    assert formula_columns("1") == []
+    with pytest.raises(PredictorError):
+        formula_columns("__import__('os')")
+
+
+def test_check_known_before_refuses_post_hoc_columns() -> None:
+    from motionreg.design import check_known_before
+
+    posthoc = ["duration_s", "repetition"]
+    assert check_known_before("stature_m + target_z", posthoc) == "stature_m + target_z"
+    for f in ("stature_m + duration_s", "np.log(duration_s)", "C(repetition)",
+              "stature_m:repetition", "I(duration_s ** 2)"):
+        with pytest.raises(PredictorError, match="post hoc"):
+            check_known_before(f, posthoc)
+    with pytest.raises(PredictorError, match="length_formula 'duration_s'"):
+        check_known_before("duration_s", posthoc, what="length_formula")

@@ -216,3 +216,41 @@ def test_one_observed_reference_for_every_method(reaches: MotionDataset) -> None
         assert r.extra["link_length_vs_observed_max_m"] == pytest.approx(v.max())
     # the reference is per subject and hand: pooled over hands it would differ
     assert cart.extra["link_length_reference"] == "subject_nominal"
+
+
+# ------------------------------------------------------------------ post-hoc columns
+def test_a_formula_on_a_post_hoc_column_is_refused(reaches: MotionDataset) -> None:
+    """duration_s is always post hoc; a dataset declares its own (e.g. the repetition)."""
+    from motionreg.errors import PredictorError
+
+    with pytest.raises(PredictorError, match="duration_s"):
+        MotionModel(BODY, formula="stature_m + duration_s").fit(reaches, progress=False)
+    with pytest.raises(PredictorError, match="duration_s"):
+        alt.CartesianModel(BODY, formula="duration_s").fit(reaches, progress=False)
+    declared = MotionDataset(reaches.motions, reaches.trials, reaches.subjects,
+                             posthoc=["repetition"])
+    assert declared.posthoc_columns == ("duration_s", "repetition")
+    # kept through subsets (the folds of cross-validation) and gap filling
+    from motionreg.preprocess import fill_gaps_dataset
+
+    assert declared.subset([0, 1]).posthoc_columns == declared.posthoc_columns
+    assert fill_gaps_dataset(declared)[0].posthoc_columns == declared.posthoc_columns
+    with pytest.raises(PredictorError, match="repetition"):
+        cross_validate(lambda: MotionModel(BODY, formula="stature_m + repetition"), declared,
+                       n_jobs=1, progress=False)
+    # undeclared, the same column is an ordinary predictor
+    MotionModel(BODY, formula="stature_m + repetition").fit(reaches, progress=False)
+
+
+def test_one_max_gap_default_for_the_library_and_the_cli() -> None:
+    import inspect
+
+    from motionreg import cli
+    from motionreg.datasets import load_ue_adl
+    from motionreg.preprocess import DEFAULT_MAX_GAP_S, fill_gaps, fill_gaps_dataset
+
+    for f in (load_ue_adl, fill_gaps, fill_gaps_dataset, MotionModel, alt.CartesianModel):
+        assert inspect.signature(f).parameters["max_gap"].default == DEFAULT_MAX_GAP_S, f
+    parser = cli._parser()  # the real parser, as main() builds it
+    for cmd in (["fit", "data", "-o", "m.model"], ["evaluate", "data"]):
+        assert parser.parse_args(cmd).max_gap == DEFAULT_MAX_GAP_S, cmd

@@ -282,3 +282,20 @@ def test_joint_centres() -> None:
     assert out.markers == ("LEP", "MEP", "EJC", "Q")
     np.testing.assert_allclose(out["EJC"], (a + b) / 2)
     np.testing.assert_allclose(out["Q"], b)
+
+
+def test_match_offset_recovers_a_scaled_noisy_excerpt() -> None:
+    from motionreg.errors import ShapeError
+    from motionreg.preprocess import match_offset
+
+    rng = np.random.default_rng(0)
+    t = np.arange(300.0)
+    signal = np.exp(-0.5 * ((t - 140) / 25) ** 2) + 0.3 * np.exp(-0.5 * ((t - 200) / 8) ** 2)
+    for start in (0, 37, 90, 180):
+        tpl = 19.7 * signal[start:start + 120] + rng.normal(0, 0.05, 120)
+        k, scale, rms = match_offset(signal, tpl)
+        assert k == start and scale == pytest.approx(19.7, rel=0.02) and rms < 0.01
+    with pytest.raises(ShapeError, match="no longer than"):
+        match_offset(signal[:10], signal)
+    with pytest.raises(ShapeError, match="finite"):
+        match_offset(np.r_[signal, np.nan], signal[:5])

@@ -34,7 +34,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .body import BodySpec, load_body
-from .design import Design
+from .design import Design, check_known_before
 from .errors import (
     DatasetError,
     InsufficientDataError,
@@ -342,6 +342,9 @@ class _CurveModel:
         body = _body(self.body)
         self.body_ = body
         self.formula_ = self.formula or DEFAULT_FORMULA
+        posthoc = getattr(dataset, "posthoc_columns", ())
+        check_known_before(self.formula_, posthoc)
+        check_known_before(self.length_formula, posthoc, what="length_formula")
         self.links_ = list(body.links)
         mk = list(body.markers)
         ia, ip = mk.index(body.anchor), mk.index(body.primary)

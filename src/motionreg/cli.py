@@ -811,9 +811,11 @@ def _data_options(p: argparse.ArgumentParser, *, body: bool = True) -> None:
         p.add_argument("--body", default=None,
                        help="built-in body (box-lift-23, upper-limb) or a TOML file "
                             "(default: box-lift-23 for folders, upper-limb for UE-ADL)")
-    p.add_argument("--max-gap", type=float, default=0.25, metavar="SECONDS",
+    from .preprocess import DEFAULT_MAX_GAP_S
+
+    p.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, metavar="SECONDS",
                    help="fill marker gaps up to this long, drop motions with longer ones "
-                        "(default 0.25)")
+                        f"(default {DEFAULT_MAX_GAP_S:g}, the library's)")
     p.add_argument("--subjects", nargs="+", default=None, metavar="ID",
                    help="UE-ADL: load only these subjects (e.g. ADL001 ADL002)")
 

@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import PredictorError
 
-__all__ = ["Design", "check_formula"]
+__all__ = ["Design", "check_formula", "check_known_before", "formula_columns"]
 
 FloatArray = NDArray[np.float64]
 
@@ -177,6 +177,93 @@ def check_formula(formula: object, *, what: str = "formula") -> str:
             raise bad(node, type(node).__name__)
 
     walk(tree.body, 0)
+    return formula
+
+
+def formula_columns(formula: str) -> list[str]:
+    """The table columns a formula reads, sorted (nothing is evaluated).
+
+    Parameters
+    ----------
+    formula : str
+        Right-hand side, e.g. ``"stature_m + C(sex) + np.log(age)"``.
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    PredictorError
+        A formula outside the grammar (:func:`check_formula`).
+
+    Examples
+    --------
+    >>> from motionreg.design import formula_columns
+    >>> formula_columns("stature_m + C(sex) * target_z + np.log(age) + 1")
+    ['age', 'sex', 'stature_m', 'target_z']
+    """
+    from formulaic import Formula
+
+    check_formula(formula)
+    try:
+        parsed = Formula(formula)
+    except Exception as exc:
+        raise PredictorError(f"formula {formula!r} cannot be parsed: {exc}") from exc
+    names: set[str] = set()
+    for term in parsed:
+        for factor in term.factors:
+            if factor.expr not in ("1", "0"):
+                names |= _factor_names(factor.expr)
+    return sorted(names)
+
+
+def check_known_before(formula: str, posthoc: Sequence[str], *, what: str = "formula") -> str:
+    """Refuse a formula naming a column that is not known before the motion happens.
+
+    A prediction input must be something a user knows before the motion
+    (who moves, what the task is). Columns measured from the motion
+    itself, such as its ``duration_s``, or bookkeeping of the recording
+    session, such as UE-ADL's ``repetition``, would leak the answer into
+    the prediction: a dataset declares them
+    (:attr:`motionreg.MotionDataset.posthoc_columns`) and a model refuses a
+    formula that names one.
+
+    Parameters
+    ----------
+    formula : str
+    posthoc : sequence of str
+        The columns not known before the motion.
+    what : str, default "formula"
+        How to name the formula in the error.
+
+    Returns
+    -------
+    str
+        ``formula``, unchanged.
+
+    Raises
+    ------
+    PredictorError
+        The formula names a post-hoc column (the message names it).
+
+    Examples
+    --------
+    >>> from motionreg.design import check_known_before
+    >>> check_known_before("stature_m + target_z", ["duration_s", "repetition"])
+    'stature_m + target_z'
+    >>> check_known_before("stature_m + duration_s", ["duration_s", "repetition"])
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.PredictorError: formula 'stature_m + duration_s' names duration_s, ...
+    """
+    bad = [c for c in formula_columns(formula) if c in set(posthoc)]
+    if bad:
+        raise PredictorError(
+            f"{what} {formula!r} names {', '.join(bad)}, which the dataset declares "
+            f"post hoc (measured from the motion itself or unknown before it happens: "
+            f"{sorted(set(posthoc))}); a prediction cannot use {'it' if len(bad) == 1 else 'them'}"
+            ": remove it from the formula")
     return formula
 
 

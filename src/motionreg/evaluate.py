@@ -455,7 +455,7 @@ def predict_dataset(model: Any, dataset: MotionDataset, *, inputs: pd.DataFrame 
         ``durations_s``: the predicted duration of every motion (s; NaN for a
         method without a duration model or an unreachable motion);
         ``link_lengths``: per motion the predicted per-frame link lengths
-        ``(n_i, n_links)`` in ``model.link_keys_`` order when the model reports
+        ``(n_i, n_links)`` (in ``body_.links`` order) when the model reports
         them (``info["link_lengths"]`` of ``predict_positions``), else None;
         ``n_scalar_clipped``: scalar predictions clipped to the training range
         (when the model reports them);
@@ -753,7 +753,11 @@ def _score(model: Any, dataset: MotionDataset, *, method: str = "",
         per_frame = info["link_lengths"]
         keys = [str(k) for k in getattr(model, "link_keys_", [])]
         wanted = [_link_key(a, b) for a, b in links]
-        if any(x is not None for x in per_frame) and all(k in keys for k in wanted):
+        width = {x.shape[-1] for x in per_frame if x is not None}
+        if width == {len(links)}:  # in body.links order
+            own = list(per_frame)
+            ref_kind = "model_curves"
+        elif width and all(k in keys for k in wanted) and width == {len(keys)}:
             cols = [keys.index(k) for k in wanted]
             own = [None if x is None else x[:, cols] for x in per_frame]
             ref_kind = "model_curves"
@@ -940,10 +944,15 @@ def _run_fold(k: int) -> tuple[str, Any]:
     train = np.setdiff1d(np.arange(len(dataset)), test)
     try:
         model = make_model()
-        model.fit(dataset.subset(train), progress=False)
+        training = dataset.subset(train)
+        model.fit(training, progress=False)
         known = _CV_STATE.get("lengths")
-        res = _score(model, dataset.subset(test),
-                     lengths=None if known is None else {k: v[test] for k, v in known.items()})
+        held_out = dataset.subset(test)
+        if callable(known):
+            lengths = known(training, held_out)
+        else:
+            lengths = None if known is None else {k: v[test] for k, v in known.items()}
+        res = _score(model, held_out, lengths=lengths)
     except MotionRegError as exc:
         return "error", (type(exc).__name__, f"fold {name!r}: {exc}")
     return "ok", res
@@ -1011,7 +1020,8 @@ def cross_validate(
     n_jobs: int | None = None,
     progress: bool = True,
     method: str = "",
-    lengths: Mapping[str, Any] | None = None,
+    lengths: Mapping[str, Any] | Callable[[MotionDataset, MotionDataset], Mapping[str, Any]]
+    | None = None,
 ) -> EvaluationResult:
     """Leave-one-out cross-validation over the values of column ``by``.
 
@@ -1033,12 +1043,15 @@ def cross_validate(
         Progress bar over folds.
     method : str
         Label stored in the result.
-    lengths : mapping of str to array, optional
+    lengths : mapping of str to array, or callable, optional
         Known segment lengths (m) of every motion of ``dataset``: link key to
         shape (n_motions,) (NaN: unknown), passed to the held-out motions'
-        prediction (:func:`predict_dataset`). The *personalised* protocol:
-        ``by="subject"`` with the held-out subject's lengths from their static
-        trial (:func:`motionreg.datasets.ue_adl.static_lengths`).
+        prediction (:func:`predict_dataset`); or a callable
+        ``lengths(training, held_out)`` returning that mapping for the held-out
+        motions (shape (n_held_out,)), for lengths calibrated on each fold's
+        training data only. The *personalised* protocol: ``by="subject"``
+        with the held-out subject's lengths from their static trial
+        (:func:`motionreg.datasets.ue_adl.static_lengths`).
 
     Returns
     -------
@@ -1075,8 +1088,8 @@ def cross_validate(
     fl = folds(dataset, by)
     jobs = min(2, os.cpu_count() or 1) if n_jobs is None else int(n_jobs)
     jobs = max(1, min(jobs, len(fl)))
-    known = None
-    if lengths is not None:
+    known: Any = lengths
+    if lengths is not None and not callable(lengths):
         known = {str(k): np.array(np.broadcast_to(np.asarray(v, dtype=np.float64),
                                                   (len(dataset),))) for k, v in lengths.items()}
     _CV_STATE.update(make_model=make_model, dataset=dataset, folds=fl, lengths=known)

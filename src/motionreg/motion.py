@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import DatasetError, ShapeError, UnknownMarkerError
 
-__all__ = ["Motion", "MotionDataset"]
+__all__ = ["ALWAYS_POSTHOC", "Motion", "MotionDataset"]
 
 FloatArray = NDArray[np.float64]
 
@@ -259,6 +259,10 @@ class Motion:
         )
 
 
+#: Columns of every dataset that are measured from the motion itself (post hoc).
+ALWAYS_POSTHOC: tuple[str, ...] = ("duration_s",)
+
+
 class MotionDataset:
     """Many motions with a trial table and a subject table.
 
@@ -272,6 +276,12 @@ class MotionDataset:
         One row per subject, with a ``subject`` column (unique). Every
         subject in ``trials`` must appear here. Typical columns:
         ``stature_m``, ``age``, ``sex``, ``weight_kg``.
+    posthoc : sequence of str, optional
+        Columns measured from the motion itself or otherwise unknown before
+        it happens (e.g. the repetition number of a recording session), which
+        a model formula must not name (:func:`motionreg.design.check_known_before`).
+        ``duration_s`` is always one (:data:`ALWAYS_POSTHOC`). Kept by
+        :meth:`subset`; see ``posthoc_columns``.
 
     Examples
     --------
@@ -288,8 +298,12 @@ class MotionDataset:
         motions: Sequence[Motion],
         trials: pd.DataFrame,
         subjects: pd.DataFrame | None = None,
+        *,
+        posthoc: Sequence[str] = (),
     ) -> None:
         motions = list(motions)
+        if isinstance(posthoc, str) or not all(isinstance(c, str) for c in posthoc):
+            raise DatasetError(f"posthoc must be a sequence of column names, got {posthoc!r}")
         trials = trials.reset_index(drop=True).copy()
         if len(trials) != len(motions):
             raise DatasetError(
@@ -329,6 +343,9 @@ class MotionDataset:
         self.motions: list[Motion] = motions
         self.trials: pd.DataFrame = trials
         self.subjects: pd.DataFrame = subjects
+        #: Columns a model formula must not name (declared ones + :data:`ALWAYS_POSTHOC`).
+        self.posthoc_columns: tuple[str, ...] = tuple(dict.fromkeys([*ALWAYS_POSTHOC,
+                                                                     *posthoc]))
 
     def __len__(self) -> int:
         return len(self.motions)
@@ -368,7 +385,8 @@ class MotionDataset:
         trials = self.trials.iloc[idx].reset_index(drop=True)
         used = set(trials["subject"])
         subjects = self.subjects[self.subjects["subject"].isin(used)].reset_index(drop=True)
-        return MotionDataset([self.motions[i] for i in idx], trials, subjects)
+        return MotionDataset([self.motions[i] for i in idx], trials, subjects,
+                             posthoc=self.posthoc_columns)
 
     def select(self, mask: NDArray[np.bool_] | None = None, **values: Any) -> MotionDataset:
         """Motions whose table columns equal the given values.

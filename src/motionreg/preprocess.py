@@ -39,7 +39,13 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import InsufficientDataError, ShapeError, SpecError
 from .motion import Motion, MotionDataset
 
+#: Longest gap (s) filled by a spline by default, everywhere (the loaders, the models'
+#: ``max_gap``, the CLI's ``--max-gap``): one constant, so that the library and the
+#: command line treat the same data alike.
+DEFAULT_MAX_GAP_S: float = 0.1
+
 __all__ = [
+    "DEFAULT_MAX_GAP_S",
     "Gap",
     "add_joint_centres",
     "apply_rigid",
@@ -52,6 +58,7 @@ __all__ = [
     "joint_centre",
     "kabsch",
     "lowpass",
+    "match_offset",
     "motion_bounds",
     "normalised_time",
     "resample",
@@ -201,6 +208,69 @@ def motion_bounds(
             f"expected rest after the movement"
         )
     return int(before[-1]), int(peak + 1 + after[0]) + 1
+
+
+def match_offset(signal: ArrayLike, template: ArrayLike) -> tuple[int, float, float]:
+    """Where a shorter profile best fits inside a longer one, up to a scale factor.
+
+    For every offset ``k`` the least-squares scale ``a`` of ``a *
+    signal[k:k + m] ~ template`` is found; the offset with the smallest
+    residual wins. Used to locate a processed excerpt (e.g. the velocity
+    column of a database's processed file, in its own units) inside the raw
+    recording it was cut from.
+
+    Parameters
+    ----------
+    signal : array, shape (n,)
+        The long profile (e.g. a speed computed from the raw recording).
+    template : array, shape (m,), m <= n
+        The excerpt, in any units.
+
+    Returns
+    -------
+    offset : int
+        Index of ``signal`` matching ``template[0]``.
+    scale : float
+        Template units per signal unit.
+    rms : float
+        RMS residual at that offset over the template's peak (a relative
+        misfit; 0 for an exact copy).
+
+    Raises
+    ------
+    ShapeError
+        Not 1-D, a template longer than the signal, or non-finite values.
+
+    Examples
+    --------
+    A bump cut from frame 7 and given in other units is found at frame 7:
+
+    >>> import numpy as np
+    >>> from motionreg.preprocess import match_offset
+    >>> t = np.arange(40.0)
+    >>> signal = np.exp(-0.5 * ((t - 20) / 4) ** 2)
+    >>> match_offset(signal, 19.7 * signal[7:30])
+    (7, 19.7, 0.0)
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    sig = np.asarray(signal, dtype=np.float64)
+    tpl = np.asarray(template, dtype=np.float64)
+    if sig.ndim != 1 or tpl.ndim != 1 or tpl.size == 0 or tpl.size > sig.size:
+        raise ShapeError(f"expected a 1-D signal and a 1-D template no longer than it; got "
+                         f"shapes {sig.shape} and {tpl.shape}")
+    if not (np.isfinite(sig).all() and np.isfinite(tpl).all()):
+        raise ShapeError("the signal and the template must be finite (fill gaps first)")
+    win = sliding_window_view(sig, tpl.size)  # (n - m + 1, m)
+    ss = np.einsum("ij,ij->i", win, win)
+    st = win @ tpl
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(ss > 0, st / ss, 0.0)
+    resid = float(tpl @ tpl) - scale * st  # |tpl - a w|^2 at the optimal a
+    k = int(np.argmin(resid))
+    peak = float(np.max(np.abs(tpl))) or 1.0
+    rms = float(np.sqrt(max(resid[k], 0.0) / tpl.size)) / peak
+    return k, round(float(scale[k]), 12), round(rms, 12)
 
 
 def cut_motion(
@@ -420,7 +490,8 @@ def _fmt_gap(g: Gap) -> str:
 
 
 def fill_gaps(
-    motion: Motion, *, max_gap: float = 0.1, markers: Sequence[str] | None = None
+    motion: Motion, *, max_gap: float = DEFAULT_MAX_GAP_S,
+    markers: Sequence[str] | None = None,
 ) -> Motion:
     """Fill gaps up to ``max_gap`` seconds by cubic splines; refuse longer ones.
 
@@ -501,7 +572,8 @@ def fill_gaps(
 
 
 def fill_gaps_dataset(
-    dataset: MotionDataset, *, max_gap: float = 0.1, markers: Sequence[str] | None = None
+    dataset: MotionDataset, *, max_gap: float = DEFAULT_MAX_GAP_S,
+    markers: Sequence[str] | None = None,
 ) -> tuple[MotionDataset, list[tuple[str, str]]]:
     """Fill short gaps in every motion; drop the motions that cannot be filled.
 
@@ -551,7 +623,8 @@ def fill_gaps_dataset(
         logger.warning("dropped %d of %d motions with gaps longer than %g s (the reasons are "
                        "logged at INFO level and returned)", len(dropped), len(dataset), max_gap)
     kept = dataset.subset(keep)
-    return MotionDataset(filled, kept.trials, kept.subjects), dropped
+    return (MotionDataset(filled, kept.trials, kept.subjects,
+                          posthoc=dataset.posthoc_columns), dropped)
 
 
 # ------------------------------------------------------------------ low-pass

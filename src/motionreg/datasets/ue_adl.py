@@ -64,7 +64,9 @@ Tables
 Trials: ``trial`` (e.g. ``"ADL001FR1"``), ``subject``, ``task``
 (``"forward"``/``"across"``), ``hand`` (``"L"``/``"R"``), ``repetition``,
 ``start_x/y/z`` and ``target_x/y/z`` (the moving fingertip at onset and
-offset, m), ``anchor_x/y/z`` (sternum at onset, m), ``duration_s``.
+offset, m), ``anchor_x/y/z`` (sternum at onset, m), ``duration_s``; ``duration_s`` and
+``repetition`` are declared post hoc (:data:`POSTHOC_COLUMNS`: a model formula
+naming one is refused, since neither is known before a reach).
 Subjects: ``subject``, ``stature_m``, ``age``, ``sex`` (``"F"``/``"M"``),
 ``weight_kg``, ``handedness_score``, ``upper_arm_length_L_m``,
 ``forearm_length_L_m``, ``upper_arm_length_R_m``, ``forearm_length_R_m``.
@@ -86,9 +88,20 @@ from .._progress import track
 from ..errors import DatasetError, InsufficientDataError, SpecError
 from ..io import vicon
 from ..motion import Motion, MotionDataset
-from ..preprocess import carry_landmarks, fill_gaps, joint_centre, motion_bounds, static_reference
+from ..preprocess import (
+    DEFAULT_MAX_GAP_S,
+    carry_landmarks,
+    fill_gaps,
+    joint_centre,
+    motion_bounds,
+    static_reference,
+)
 
-__all__ = ["ARM_MARKERS", "JOINT_CENTRES", "load_ue_adl", "moving_arm"]
+__all__ = [
+    "ARM_LINKS", "ARM_MARKERS", "JOINT_CENTRES", "POSTHOC_COLUMNS", "calibrated_static_lengths",
+    "lengths_by_motion",
+    "load_ue_adl", "moving_arm", "static_lengths",
+]
 
 logger = logging.getLogger("motionreg.datasets.ue_adl")
 
@@ -96,6 +109,10 @@ logger = logging.getLogger("motionreg.datasets.ue_adl")
 JOINT_CENTRES: tuple[str, ...] = (
     "STRN", "RSJC", "REJC", "RWJC", "RFTP", "LSJC", "LEJC", "LWJC", "LFTP",
 )
+
+#: Trial columns not known before a reach (formulas naming them are refused): its
+#: measured duration and its place in the recording session.
+POSTHOC_COLUMNS: tuple[str, ...] = ("duration_s", "repetition")
 
 _TASKS = {"F": "forward", "A": "across"}
 _PARTICIPANT_COLUMNS = {
@@ -267,7 +284,7 @@ def load_ue_adl(
     path: str | os.PathLike[str],
     *,
     threshold: float = 0.03,
-    max_gap: float = 0.1,
+    max_gap: float = DEFAULT_MAX_GAP_S,
     smooth: int = 5,
     subjects: Sequence[str] | None = None,
     elbow_cluster: Literal["upper_arm", "forearm", "mean"] = "upper_arm",
@@ -434,7 +451,7 @@ def load_ue_adl(
     trials = pd.DataFrame(rows)
     used = set(trials["subject"])
     subj = participants[participants["subject"].isin(used)].reset_index(drop=True)
-    dataset = MotionDataset(motions, trials, subj)
+    dataset = MotionDataset(motions, trials, subj, posthoc=POSTHOC_COLUMNS)
     return (dataset, dropped) if return_dropped else dataset
 
 
@@ -491,4 +508,248 @@ def moving_arm(dataset: MotionDataset, *, hand_column: str = "hand") -> MotionDa
         names = ["STRN", f"{side}SJC", f"{side}EJC", f"{side}WJC", f"{side}FTP"]
         arm = m.select(names)
         motions.append(arm.replace(markers=list(ARM_MARKERS)))
-    return MotionDataset(motions, dataset.trials, dataset.subjects)
+    return MotionDataset(motions, dataset.trials, dataset.subjects,
+                         posthoc=dataset.posthoc_columns)
+
+
+# ------------------------------------------------------------------ static anthropometry
+#: The moving arm's links (side-neutral marker names), as ``"A-B"`` keys with the names
+#: sorted, the convention of the models' ``link_keys_``.
+ARM_LINKS: tuple[str, ...] = ("SJC-STRN", "EJC-SJC", "EJC-WJC", "FTP-WJC")
+
+
+def static_lengths(
+    path: str | os.PathLike[str],
+    *,
+    subjects: Sequence[str] | None = None,
+    shoulder_offset: float = 0.0,
+) -> pd.DataFrame:
+    """Each subject's arm segment lengths in their static trial, per limb (m).
+
+    The joint centres are those of :func:`load_ue_adl` placed where they are
+    in the static trial itself (the mean static positions of the landmarks,
+    before any cluster carries them): ``SJC`` at the greater tuberosity
+    (moved medially by ``shoulder_offset``), ``EJC`` and ``WJC`` at the
+    midpoints of the epicondyles and of the styloids, ``STRN`` and ``FTP``
+    as recorded. These are lengths a user can know before any reach (a
+    static calibration), for the personalised protocol: prediction with
+    the person's own segment lengths (``predict_positions(...,
+    lengths=...)``).
+
+    Parameters
+    ----------
+    path : path-like
+        The UE-ADL folder.
+    subjects : sequence of str, optional
+        Only these subjects (default: every subject folder).
+    shoulder_offset : float, default 0.0
+        As :func:`load_ue_adl`.
+
+    Returns
+    -------
+    DataFrame
+        One row per subject and limb: ``subject``, ``limb`` (``"L"``,
+        ``"R"``) and one column per link of :data:`ARM_LINKS` (m).
+
+    Raises
+    ------
+    DatasetError
+        No such folder, a subject without a static trial.
+
+    Examples
+    --------
+    Where the recordings are absent, the loader says so:
+
+    >>> import tempfile
+    >>> from motionreg.datasets.ue_adl import static_lengths
+    >>> empty = tempfile.TemporaryDirectory()
+    >>> static_lengths(empty.name)
+    Traceback (most recent call last):
+        ...
+    motionreg.errors.DatasetError: ...: no subject folders (e.g. ADL001/ADL001_static.csv) found
+    >>> empty.cleanup()
+
+    With the data:
+
+    >>> table = static_lengths("ue_adl", subjects=["ADL001"])  # doctest: +SKIP
+    >>> table.columns.tolist()  # doctest: +SKIP
+    ['subject', 'limb', 'SJC-STRN', 'EJC-SJC', 'EJC-WJC', 'FTP-WJC']
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise DatasetError("expected a UE-ADL folder (participants.csv + subject folders)",
+                           path=root)
+    folders = _subject_folders(root)
+    if subjects is not None:
+        wanted = [str(s) for s in subjects]
+        unknown = sorted(set(wanted) - {name for name, _ in folders})
+        if unknown:
+            raise DatasetError(f"no subject folders for {unknown}", path=root)
+        folders = [(n, d) for n, d in folders if n in wanted]
+    if not folders:
+        raise DatasetError("no subject folders (e.g. ADL001/ADL001_static.csv) found", path=root)
+    rows: list[dict[str, Any]] = []
+    for name, folder in folders:
+        file = folder / f"{name}_static.csv"
+        if not file.exists():
+            raise DatasetError(f"subject {name} has no static trial {file.name}", path=folder)
+        raw = vicon.read(file)
+        st = _Static(raw, shoulder_offset, "upper_arm", "shoulder")
+        strn = static_reference(raw, ["STRN"])[0]
+        for side in "LR":
+            sjc = st.refs[f"{side}SJC"][2][0]
+            ejc = st.refs[f"{side}EJC:upper_arm"][2].mean(axis=0)
+            wjc = st.refs[f"{side}WJC"][2].mean(axis=0)
+            ftp = static_reference(raw, [f"{side}FTP"])[0]
+            pts = {"STRN": strn, "SJC": sjc, "EJC": ejc, "WJC": wjc, "FTP": ftp}
+            row: dict[str, Any] = {"subject": name, "limb": side}
+            for key in ARM_LINKS:
+                a, b = key.split("-")
+                row[key] = float(np.linalg.norm(pts[a] - pts[b]))
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def lengths_by_motion(
+    dataset: MotionDataset, lengths: pd.DataFrame, *, limb_column: str | None = None
+) -> dict[str, np.ndarray]:
+    """Each motion's known segment lengths, from a per-subject (and per-limb) table.
+
+    Parameters
+    ----------
+    dataset : MotionDataset
+        The motions (e.g. :func:`moving_arm` of the reaches).
+    lengths : DataFrame
+        A ``subject`` column, optionally a ``limb`` column, and one column
+        per link key (m), e.g. :func:`static_lengths`.
+    limb_column : str, optional
+        The trial column saying which limb moves (default: ``"limb"`` if the
+        trials have it, else ``"hand"``). Ignored when ``lengths`` has no
+        ``limb`` column.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (n_motions,)
+        Link key to the length of every motion's subject (and limb); NaN
+        where the table has no row for it. What
+        :func:`motionreg.evaluate.cross_validate` takes as ``lengths``.
+
+    Raises
+    ------
+    DatasetError
+        No ``subject`` column, or no limb column in the trials when the
+        table is per limb.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.datasets.ue_adl import lengths_by_motion
+    >>> ds = MotionDataset([Motion(np.zeros((2, 1, 3)), ["FTP"], rate=100.0)] * 3,
+    ...                    pd.DataFrame({"trial": ["a", "b", "c"], "subject": ["s1", "s1", "s2"],
+    ...                                  "hand": ["L", "R", "R"]}))
+    >>> table = pd.DataFrame({"subject": ["s1", "s1"], "limb": ["L", "R"],
+    ...                       "EJC-WJC": [0.25, 0.26]})
+    >>> lengths_by_motion(ds, table)["EJC-WJC"].tolist()
+    [0.25, 0.26, nan]
+    """
+    if "subject" not in lengths.columns:
+        raise DatasetError(f"the lengths table needs a 'subject' column; it has "
+                           f"{list(lengths.columns)}")
+    keys = [c for c in lengths.columns if c not in ("subject", "limb")]
+    subj = dataset.trials["subject"].astype(str).to_numpy()
+    if "limb" in lengths.columns:
+        col = limb_column or ("limb" if "limb" in dataset.trials.columns else "hand")
+        if col not in dataset.trials.columns:
+            raise DatasetError(f"the lengths are per limb but the trials have no {col!r} "
+                               f"column; columns: {list(dataset.trials.columns)}")
+        limb = dataset.trials[col].astype(str).str.upper().to_numpy()
+        index = {(str(s), str(lb).upper()): i for i, (s, lb) in
+                 enumerate(zip(lengths["subject"], lengths["limb"], strict=True))}
+        rows = [index.get((s, lb), -1) for s, lb in zip(subj, limb, strict=True)]
+    else:
+        index1 = {str(s): i for i, s in enumerate(lengths["subject"])}
+        rows = [index1.get(s, -1) for s in subj]
+    pos = np.array(rows, dtype=np.int64)
+    out: dict[str, np.ndarray] = {}
+    for k in keys:
+        vals = lengths[k].to_numpy(dtype=np.float64)
+        out[str(k)] = np.where(pos >= 0, vals[np.maximum(pos, 0)], np.nan)
+    return out
+
+
+def calibrated_static_lengths(
+    static: pd.DataFrame, training: MotionDataset, held_out: MotionDataset
+) -> dict[str, np.ndarray]:
+    """Static-trial lengths of the held-out motions, calibrated on the training motions.
+
+    The joint centres of a reach are carried by marker clusters that slide
+    over the bones, so the distances the reaches show differ from the
+    static trial's by a consistent amount (on UE-ADL, shoulder-elbow about
+    2.4 cm longer in the reaches). The calibration adds to each link's
+    static length the median, over the **training** subjects and limbs, of
+    (observed nominal length in their reaches - their static length); the
+    observed nominal length of a subject's limb is the median over its
+    reaches of each reach's median distance. Nothing of the held-out
+    motions is used but their subject's static trial.
+
+    Parameters
+    ----------
+    static : DataFrame
+        :func:`static_lengths` (``subject``, ``limb``, one column per link).
+    training, held_out : MotionDataset
+        Moving-arm reaches (:func:`moving_arm`), with a ``limb`` or ``hand``
+        trial column.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (len(held_out),)
+        As :func:`lengths_by_motion`. With :func:`functools.partial` over
+        ``static``, the ``lengths`` callable of
+        :func:`motionreg.evaluate.cross_validate`.
+
+    Examples
+    --------
+    Training reaches 1 cm longer than their static trial: the held-out subject's
+    static length gains that centimetre:
+
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from motionreg import Motion, MotionDataset
+    >>> from motionreg.datasets.ue_adl import calibrated_static_lengths
+    >>> def reach(length):
+    ...     pos = np.zeros((3, 2, 3))
+    ...     pos[:, 1, 0] = length
+    ...     return Motion(pos, ["EJC", "WJC"], rate=100.0)
+    >>> def reaches(subjects, lengths):
+    ...     trials = pd.DataFrame({"trial": [f"t{s}" for s in subjects], "subject": subjects,
+    ...                            "hand": "R"})
+    ...     return MotionDataset([reach(x) for x in lengths], trials)
+    >>> static = pd.DataFrame({"subject": ["a", "b", "c"], "limb": "R",
+    ...                        "EJC-WJC": [0.24, 0.25, 0.26]})
+    >>> out = calibrated_static_lengths(static, reaches(["a", "b"], [0.25, 0.26]),
+    ...                                 reaches(["c"], [0.0]))
+    >>> out["EJC-WJC"].round(6).tolist()
+    [0.27]
+    """
+    keys = [c for c in static.columns if c not in ("subject", "limb")]
+    train_static = lengths_by_motion(training, static)
+    test_static = lengths_by_motion(held_out, static)
+    col = "limb" if "limb" in training.trials.columns else "hand"
+    unit = (training.trials["subject"].astype(str) + "|"
+            + (training.trials[col].astype(str) if col in training.trials.columns else "")
+            ).to_numpy()
+    out: dict[str, np.ndarray] = {}
+    for k in keys:
+        a, b = k.split("-")
+        obs = np.array([np.nanmedian(np.linalg.norm(m.marker(a) - m.marker(b), axis=-1))
+                        for m in training.motions])
+        diffs = []
+        for u in pd.unique(unit):
+            sel = unit == u
+            diffs.append(np.nanmedian(obs[sel]) - np.nanmedian(train_static[k][sel]))
+        d = np.asarray(diffs, dtype=np.float64)
+        offset = float(np.nanmedian(d)) if np.isfinite(d).any() else 0.0
+        out[k] = test_static[k] + offset
+    return out

@@ -320,7 +320,15 @@ class MotionModel:
             missing from the table.
         InsufficientDataError
             A group (or region) with too few motions for its predictors.
+        PredictorError
+            A formula naming a column the dataset declares post hoc
+            (``dataset.posthoc_columns``, e.g. ``duration_s``).
         """
+        from ..design import check_known_before
+
+        posthoc = getattr(dataset, "posthoc_columns", ())
+        check_known_before(self.formula or DEFAULT_FORMULA, posthoc)
+        check_known_before(self.length_formula, posthoc, what="length_formula")
         return self.fit_training(self.encode_training(dataset, progress=progress),
                                  progress=progress)
 
