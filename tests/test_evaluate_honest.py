@@ -254,3 +254,39 @@ def test_one_max_gap_default_for_the_library_and_the_cli() -> None:
     parser = cli._parser()  # the real parser, as main() builds it
     for cmd in (["fit", "data", "-o", "m.model"], ["evaluate", "data"]):
         assert parser.parse_args(cmd).max_gap == DEFAULT_MAX_GAP_S, cmd
+
+
+def test_link_check_uses_the_predicted_curves(reaches: MotionDataset) -> None:
+    """With link-length curves the lengths change over a motion, and the check is against
+    exactly those predicted curves (the decoded links have them to rounding)."""
+    res = fit_and_evaluate(lambda: MotionModel(BODY, links="curves"), reaches, progress=False)
+    assert res.extra["link_length_reference"] == "model"
+    assert res.link_length_error_max_m < 1e-9
+    assert res.extra["link_length_spread_max_m"] > 1e-4
+
+
+def test_known_lengths_reach_the_prediction(reaches: MotionDataset) -> None:
+    """The personalised protocol's lengths are the predicted lengths (rigid links); the
+    callable form gets each fold's training and held-out data."""
+    from motionreg.evaluate import predict_dataset
+
+    model = MotionModel(BODY).fit(reaches, progress=False)
+    known = {"EJC-WJC": np.full(len(reaches), 0.3)}
+    preds, _ = predict_dataset(model, reaches, lengths=known)
+    ie, iw = model.body_.markers.index("EJC"), model.body_.markers.index("WJC")
+    for p in preds:
+        np.testing.assert_allclose(np.linalg.norm(p[:, ie] - p[:, iw], axis=-1), 0.3,
+                                   rtol=1e-9)
+    seen: list[tuple[set[str], set[str]]] = []
+
+    def fold_lengths(training: MotionDataset, held_out: MotionDataset) -> dict[str, np.ndarray]:
+        seen.append((set(training.trials["subject"]), set(held_out.trials["subject"])))
+        return {"EJC-WJC": np.full(len(held_out), 0.3)}
+
+    res = cross_validate(lambda: MotionModel(BODY), reaches, n_jobs=1, progress=False,
+                         lengths=fold_lengths)
+    assert len(seen) == reaches.subjects.shape[0]
+    assert all(not (tr & te) and len(te) == 1 for tr, te in seen)
+    fixed = cross_validate(lambda: MotionModel(BODY), reaches, n_jobs=1, progress=False,
+                           lengths=known)
+    pd.testing.assert_frame_equal(res.errors, fixed.errors)

@@ -37,11 +37,11 @@ Constraint checks
 - *Link-length error* (``link_length_error_max_m``): the largest, over
   motions, frames and links of the body, ``|predicted link length -
   the method's own length|``: the per-frame lengths the model predicted when
-  it reports them (``predict_positions``'s ``info["link_lengths"]``, a
-  :class:`~motionreg.model.MotionModel` with link-length curves; reference
-  ``"model_curves"``), else the constant length of its length model
-  (``"model"``), else, for a method without one, the observed reference
-  below (``"subject_nominal"``). ``EvaluationResult.extra["link_length_reference"]``
+  it reports them (``predict_positions``'s ``info["link_lengths"]``: for a
+  :class:`~motionreg.model.MotionModel` with link-length curves, the
+  predicted curves; rigid, its constant lengths), else the constant length
+  of its length model (both reference ``"model"``), else, for a method
+  without one, the observed reference below (``"subject_nominal"``). ``EvaluationResult.extra["link_length_reference"]``
   says which. This checks that a method's links are what it says they are.
 - *Link length against the observation* (``motions["link_length_vs_observed_m"]``,
   ``extra["link_length_vs_observed_median_m"]`` and ``..._max_m``): the same
@@ -756,11 +756,11 @@ def _score(model: Any, dataset: MotionDataset, *, method: str = "",
         width = {x.shape[-1] for x in per_frame if x is not None}
         if width == {len(links)}:  # in body.links order
             own = list(per_frame)
-            ref_kind = "model_curves"
+            ref_kind = "model"
         elif width and all(k in keys for k in wanted) and width == {len(keys)}:
             cols = [keys.index(k) for k in wanted]
             own = [None if x is None else x[:, cols] for x in per_frame]
-            ref_kind = "model_curves"
+            ref_kind = "model"
         else:
             nominal = _model_link_lengths(model, table, links)
             if nominal is not None:
