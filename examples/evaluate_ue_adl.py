@@ -24,6 +24,7 @@ from motionreg import alternatives as alt
 from motionreg.datasets.ue_adl import moving_arm
 from motionreg.evaluate import (
     EvaluationResult,
+    comparison_table,
     cross_validate,
     fit_and_evaluate,
     oracle_ratios,
@@ -91,6 +92,13 @@ def main() -> None:
                      title=f"UE-ADL, {next(iter(res.values())).protocol}", command=cmd)
         print(f"\n## UE-ADL, {tag}\n")
         print(results_table(res))
+        print(f"\n## UE-ADL, {tag}, real time (each method's own predicted duration)\n")
+        print(results_table(res, metric="error_clock_m"))
+        if "mean path shape (formula 1)" in res:
+            print(f"\n## UE-ADL, {tag}: method - mean path shape, paired subject-level "
+                  "bootstrap 95 % intervals (cm; bold: the interval excludes 0)\n")
+            print(comparison_table({k: v for k, v in res.items() if k in methods},
+                                   "mean path shape (formula 1)"))
     if not args.skip_variants:
         variants: dict[str, Callable[[], Any]] = {
             "Huber, column weights (default)": lambda: MotionModel(BODY),

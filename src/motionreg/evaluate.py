@@ -41,8 +41,9 @@ Constraint checks
   :class:`~motionreg.model.MotionModel` with link-length curves, the
   predicted curves; rigid, its constant lengths), else the constant length
   of its length model (both reference ``"model"``), else, for a method
-  without one, the observed reference below (``"subject_nominal"``). ``EvaluationResult.extra["link_length_reference"]``
-  says which. This checks that a method's links are what it says they are.
+  without one, the observed reference below (``"subject_nominal"``).
+  ``EvaluationResult.extra["link_length_reference"]`` says which. This
+  checks that a method's links are what it says they are.
 - *Link length against the observation* (``motions["link_length_vs_observed_m"]``,
   ``extra["link_length_vs_observed_median_m"]`` and ``..._max_m``): the same
   maximum against **one reference for every method**, the held-out
@@ -1494,8 +1495,12 @@ def comparison_table(results: Mapping[str, EvaluationResult], reference: str,
     return "\n".join(lines)
 
 
-def results_table(results: Mapping[str, EvaluationResult]) -> str:
+def results_table(results: Mapping[str, EvaluationResult], *, metric: str = "error_m"
+                  ) -> str:
     """Markdown table: median error (cm) per marker, endpoint and link-length errors (m).
+
+    ``metric="error_clock_m"``: the real-time error (:func:`clock_errors`),
+    with a column for the median absolute error of the predicted duration (s).
 
     Examples
     --------
@@ -1519,10 +1524,17 @@ def results_table(results: Mapping[str, EvaluationResult]) -> str:
         for m in r.summary.index:
             if m not in markers and m != "all":
                 markers.append(str(m))
-    head = ["method", *markers, "all", "endpoint max (m)", "link max (m)", "n"]
+    clock = metric != "error_m"
+    head = ["method", *markers, "all",
+            *(["duration abs. error (s)"] if clock else []),
+            "endpoint max (m)", "link max (m)", "n"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, r in results.items():
-        cells = [name, *[_fmt_cm(r.median(m)) for m in markers], _fmt_cm(r.median("all")),
+        dur = r.extra.get("duration_abs_error_median_s", float("nan"))
+        dur = float("nan") if dur is None else float(dur)
+        cells = [name, *[_fmt_cm(r.median(m, metric)) for m in markers],
+                 _fmt_cm(r.median("all", metric)),
+                 *([("-" if not np.isfinite(dur) else f"{dur:.3f}")] if clock else []),
                  _fmt_m(r.endpoint_error_max_m), _fmt_m(r.link_length_error_max_m),
                  str(r.n_motions)]
         lines.append("| " + " | ".join(cells) + " |")
