@@ -24,6 +24,11 @@ comparisons carry a paired, subject-level bootstrap 95 % interval
 4. fit and evaluated on the same data: the paper's estimator
    (``shrinkage=0, hand_curves="polar"``, rigid links) over the oracle;
 5. the real-time error and the predicted duration of every method.
+
+``--diagnose`` runs only the experiments behind the missed targets instead:
+leave-one-subject-out with the held-out subject's *observed* nominal lengths
+per limb (an oracle of the lengths: the most that known lengths could give),
+and the model floor with the subject's own lengths at each eps.
 """
 
 from __future__ import annotations
@@ -128,7 +133,21 @@ def main() -> None:
     ap.add_argument("--out", default=str(root / "build" / "results" / "ue_adl_16"))
     ap.add_argument("--skip-cv-links", action="store_true")
     ap.add_argument("--n-jobs", type=int, default=1)
+    ap.add_argument("--diagnose", action="store_true")
+    ap.add_argument("--figure", metavar="PNG", help="only redraw the figure from "
+                    "--out/targets.json into PNG")
+    ap.add_argument("--same-data", action="store_true",
+                    help="only the same-data ratios with link curves and own lengths")
     args = ap.parse_args()
+    if args.figure:
+        figure_from_json(Path(args.out) / "targets.json", Path(args.figure))
+        return
+    if args.diagnose:
+        diagnose(args)
+        return
+    if args.same_data:
+        same_data_variants(args)
+        return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
@@ -262,30 +281,92 @@ def main() -> None:
     print(f"done in {time.time() - t0:.0f} s; {out}")
 
 
-def figure(loso: dict[str, EvaluationResult], floor: dict[str, EvaluationResult],
-           path: Path) -> None:
+def observed_lengths(ds: motionreg.MotionDataset) -> pd.DataFrame:
+    """Each subject's and limb's observed nominal arm lengths in the reaches (m): the
+    median over its reaches of each reach's median distance (a diagnostic, not an input
+    a user could know)."""
+    keys = ["SJC-STRN", "EJC-SJC", "EJC-WJC", "FTP-WJC"]
+    per = pd.DataFrame({"subject": ds.trials["subject"], "limb": ds.trials["hand"]})
+    for k in keys:
+        a, b = k.split("-")
+        per[k] = [float(np.nanmedian(np.linalg.norm(m.marker(a) - m.marker(b), axis=-1)))
+                  for m in ds.motions]
+    return per.groupby(["subject", "limb"], as_index=False)[keys].median()
+
+
+def diagnose(args: argparse.Namespace) -> None:
+    t0 = time.time()
+    ds = moving_arm(motionreg.load_ue_adl(args.data, progress=False))
+    obs = observed_lengths(ds)
+    for links in ("curves", "rigid"):
+        r = cross_validate(partial(MotionModel, BODY, links=links), ds, by="subject",
+                           n_jobs=args.n_jobs, progress=False,
+                           lengths=lengths_by_motion(ds, obs))
+        print(f"LOSO, {links} links, the held-out subject's OBSERVED nominal lengths: "
+              + ", ".join(f"{m} {_cm(r.median(m))}" for m in MARKERS)
+              + f" ({time.time() - t0:.0f} s)", flush=True)
+
+
+def same_data_variants(args: argparse.Namespace) -> None:
+    """The paper's estimator over the oracle, fit and evaluated on the same data, with
+    the same link model and length formula on both sides."""
+    ds = moving_arm(motionreg.load_ue_adl(args.data, progress=False))
+    for links, lf in (("curves", "stature_m"), ("curves", "C(subject):C(limb)"),
+                      ("rigid", "C(subject):C(limb)")):
+        opts = {"links": links, "length_formula": lf}
+        paper = fit_and_evaluate(partial(MotionModel, BODY, shrinkage=0.0, hand_curves="polar",
+                                         **opts), ds, progress=False)
+        oracles = [fit_and_evaluate(partial(alt.oracle_model, BODY, ds, hand_curves=h, **opts),
+                                    ds, progress=False) for h in ("polar", "plane")]
+        ratios = oracle_ratios(paper, oracles)
+        print(f"same data, {links} links, lengths {lf}: paper "
+              + ", ".join(f"{m} {_cm(paper.median(m))}" for m in MARKERS) + "; oracle "
+              + ", ".join(f"{m} {_cm(min(o.median(m) for o in oracles))}" for m in MARKERS)
+              + "; ratio " + ", ".join(f"{m} {v:.3f}" for m, v in ratios.items()), flush=True)
+
+
+def figure(loso: dict[str, Any], floor: dict[str, Any], path: Path) -> None:
+    """Bars of the medians (cm); values are EvaluationResults or their JSON documents."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2), gridspec_kw={"width_ratios": [3, 2]})
+    def med(r: Any, m: str) -> float:
+        if isinstance(r, EvaluationResult):
+            return r.median(m)
+        return float(r["markers"][m]["median_error_m"])
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2), gridspec_kw={"width_ratios": [3, 2]})
     for ax, res, title in ((axes[0], loso, "leave-one-subject-out"),
                            (axes[1], floor, "floor: the subject's other repetitions")):
         names = list(res)
         w = 0.8 / len(names)
         x = np.arange(len(MARKERS) - 1)
         for k, n in enumerate(names):
-            vals = [100 * res[n].median(m) for m in MARKERS[:-1]]
+            vals = [100 * med(res[n], m) for m in MARKERS[:-1]]
             ax.bar(x + (k - (len(names) - 1) / 2) * w, vals, w, label=n)
         ax.set_xticks(x, MARKERS[:-1])
         ax.set_ylabel("median time-averaged error (cm)")
         ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=6.5, loc="upper left", frameon=False)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2,
+                  frameon=False)
     axes[0].axhline(3.0, color="k", lw=0.6, ls="--")
     axes[0].axhline(2.6, color="k", lw=0.6, ls=":")
+    axes[0].text(-0.45, 3.03, "3.0 cm: LOSO joint target", fontsize=7)
+    axes[0].text(-0.45, 2.63, "2.6 cm: personalised target", fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+
+
+def figure_from_json(doc: Path, path: Path) -> None:
+    """Redraw the figure from ``targets.json``."""
+    d = json.loads(doc.read_text())
+    loso = {k: v for k, v in d.items() if isinstance(v, dict) and
+            v.get("protocol") == "leave-one-subject-out"}
+    floor = {k: v for k, v in d.items() if isinstance(v, dict) and
+             v.get("protocol") == "leave-one-repetition-out"}
+    figure(loso, floor, path)
 
 
 if __name__ == "__main__":
