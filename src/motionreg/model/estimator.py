@@ -156,7 +156,12 @@ class MotionModel:
     local : Partition, KernelLocal or None
         Local fits in target space (within each group).
     length_formula : str, default "stature_m"
-        Subject-level regression of every segment length.
+        Subject-level regression of every segment length, fitted on one
+        nominal length per subject (the median over its motions and frames),
+        or per subject and limb when the trials have a ``limb`` column (the
+        two arms of a person are measured apart: UE-ADL's loader adds it).
+        The subject table's columns and ``limb`` may be used, e.g.
+        ``"C(subject):C(limb)"`` for each arm's own lengths (the oracle floor).
     eps : float, default 1e-4
         Observed stretch values are clipped to ``[eps, 1 - eps]`` before the
         logit (a fit setting; the clips are counted in ``n_clipped_`` and
@@ -763,6 +768,8 @@ class MotionModel:
         shape = (n, n_frames, len(body.markers), 3)
         if out is None:
             per_row = n_frames * len(body.markers) * 3 * 8
+            if any(bool(r) for r in self.ratio_range_.values()):  # per-frame link lengths
+                per_row += n_frames * len(self.link_keys_) * 8
             check_memory(n * per_row * 1.25 + 64 * n * 8 * len(self.layout_.input_columns),
                          f"predicting {n} row(s) of {n_frames} frames",
                          "predict in smaller batches of rows, fewer frames, or into a reused "

@@ -45,14 +45,18 @@ from ..regression import FunctionalRegression, fit_least_squares, huber_irls, ri
 from ..stretchpivot import Chain, expit
 from .encoding import HAND_CURVES, PER_FRAME, GroupData, chain_ratio_links, ratio_name
 
-__all__ = ["SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection", "LinkSelection",
-           "ShrinkageSelection", "cv_alphas", "loso_ridge_alpha", "select_hand_curves",
-           "select_links", "select_shrinkage", "training_names"]
+__all__ = ["LINK_CV_MARGIN", "SHRINKAGE_CV", "SHRINKAGE_GRID", "HandCurveSelection",
+           "LinkSelection", "ShrinkageSelection", "cv_alphas", "loso_ridge_alpha",
+           "select_hand_curves", "select_links", "select_shrinkage", "training_names"]
 
 FloatArray = NDArray[np.float64]
 
 #: The ``shrinkage`` values that choose alphas by inner cross-validation.
 SHRINKAGE_CV = ("cv", "cv-each")
+#: ``links="cv"`` takes link curves only when their inner cross-validated chain error is
+#: at least this fraction below the rigid links' (parsimony: on true joint centres the two
+#: are level to 0.3 %, on UE-ADL's cluster-carried centres curves are 5-11 % better).
+LINK_CV_MARGIN = 0.02
 #: Ridge alphas tried by ``shrinkage="cv"`` (see :func:`motionreg.regression.ridge_penalty`).
 SHRINKAGE_GRID = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e4)
 
@@ -161,17 +165,25 @@ def loso_ridge_alpha(x: FloatArray, y: FloatArray, subjects: NDArray[Any],
     xtx = x.T @ x
     xty = x.T @ ys
     errs = np.zeros((len(SHRINKAGE_GRID), y.shape[1]))
+    diag = np.stack([np.diag(pen) for pen in pens])  # (n_alpha, p, p)
     for s in uniq:
         held = subjects == s
         xh, yh = x[held], ys[held]
         g = xtx - xh.T @ xh
         r = xty - xh.T @ yh
+        try:  # every alpha in one batched solve (the same LAPACK solve per matrix)
+            bs = np.linalg.solve(g[None] + diag, np.broadcast_to(r, (len(pens), *r.shape)))
+        except np.linalg.LinAlgError:
+            bs = None
         for k, pen in enumerate(pens):
-            try:
-                b = np.linalg.solve(g + np.diag(pen), r)
-            except np.linalg.LinAlgError:
-                errs[k] = np.inf
-                continue
+            if bs is not None:
+                b = bs[k]
+            else:
+                try:
+                    b = np.linalg.solve(g + np.diag(pen), r)
+                except np.linalg.LinAlgError:
+                    errs[k] = np.inf
+                    continue
             errs[k] += ((yh - xh @ b) ** 2).sum(axis=0)
     out = []
     for sl in blocks:
@@ -346,6 +358,7 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
     nf = np.array([t.size for t in ts])
     score: dict[str, float] = {}
     folds: dict[str, dict[str, list[float]]] = {}
+    designs: dict[str, Any] = {}
     for mode in ("polar", "plane"):
         hand_names, hand_drop = HAND_CURVES[mode]
         cs = [np.stack([c[f"{m}.{k}"] for k in hand_names]) for c in curves]
@@ -360,7 +373,7 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
         for sj in uniq:
             tr, te = subjects != sj, subjects == sj
             fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
-                            robust=robust, unit=unit)
+                            robust=robust, unit=unit, designs=designs, key=str(sj))
             if isinstance(fit, str):
                 return HandCurveSelection(where, "polar", reason=fit)
             x, coef, alphas = fit
@@ -390,7 +403,8 @@ def select_hand_curves(tab: pd.DataFrame, curves: Sequence[Mapping[str, FloatArr
 
 def _fold_fit(tab: pd.DataFrame, tr: NDArray[np.bool_], y: FloatArray, subjects: NDArray[Any],
               slices: Sequence[slice], *, formula: str, shrinkage: float | str,
-              robust: str | None, unit: str
+              robust: str | None, unit: str, designs: dict[str, Any] | None = None,
+              key: str = ""
               ) -> tuple[FloatArray, FloatArray, list[float]] | str:
     """One outer fold of an inner selection, nested: everything from the training rows ``tr``.
 
@@ -399,14 +413,19 @@ def _fold_fit(tab: pd.DataFrame, tr: NDArray[np.bool_], y: FloatArray, subjects:
     the fold's training subjects only (:func:`cv_alphas` on those rows: their
     standardisation too), and the regression is fitted on them. Returns the
     design matrix of every row (n, p), the coefficients (p, q) and the alphas,
-    or the reason why the fold cannot be fitted.
+    or the reason why the fold cannot be fitted. ``designs`` caches the fold's
+    design matrix by ``key`` (the held-out subject) across the candidates.
     """
     n_tr = int(tr.sum())
-    try:
-        design = Design.from_formula(formula, tab[tr])
-        x = design.transform(tab)
-    except (InsufficientDataError, PredictorError):
-        return "a held-out subject takes a predictor level with it: the paper's"
+    if designs is not None and key in designs:
+        x = designs[key]
+    else:
+        try:
+            x = Design.from_formula(formula, tab[tr]).transform(tab)
+        except (InsufficientDataError, PredictorError):
+            return "a held-out subject takes a predictor level with it: the paper's"
+        if designs is not None:
+            designs[key] = x
     if n_tr <= x.shape[1] + 1:
         return "too few motions without a subject: the paper's"
     if shrinkage in SHRINKAGE_CV:
@@ -499,8 +518,9 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
     their observed end markers with their own nominal lengths (times the
     predicted ratios, clipped to the fold's observed range) and scored by the
     time-averaged distance of the chains' inner markers to the observed ones.
-    The median over motions decides; ties (and fewer than 3 subjects) go to
-    "rigid", the paper's.
+    The median over motions decides: "curves" only when lower than the rigid
+    links' by more than :data:`LINK_CV_MARGIN` (2 %); otherwise (and with
+    fewer than 3 subjects) "rigid", the paper's.
 
     Parameters
     ----------
@@ -551,6 +571,7 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
     midx = {mk: j for j, mk in enumerate(body.markers)}
     score: dict[str, float] = {}
     folds: dict[str, dict[str, list[float]]] = {}
+    designs: dict[str, Any] = {}
     for mode in ("rigid", "curves"):
         names: list[str] = []
         for st in chain_steps:
@@ -570,7 +591,7 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
         for sj in uniq:
             tr, te = subjects != sj, subjects == sj
             fit = _fold_fit(tab, tr, y, subjects, slices, formula=formula, shrinkage=shrinkage,
-                            robust=robust, unit=unit)
+                            robust=robust, unit=unit, designs=designs, key=str(sj))
             if isinstance(fit, str):
                 return LinkSelection(where, "rigid", reason=fit)
             x, coef, alphas = fit
@@ -608,10 +629,10 @@ def select_links(tab: pd.DataFrame, gd: GroupData, steps: Sequence[Step], where:
                                                 axis=-1))
                 errs.append(float(np.nanmean(np.concatenate(d_all, axis=1))))
         score[mode] = float(np.nanmedian(errs))
-    chosen = "curves" if score["curves"] < score["rigid"] else "rigid"
-    return LinkSelection(where, chosen, score, "lower held-out chain error"
-                         if score["curves"] != score["rigid"] else "tie: the paper's",
-                         folds=folds)
+    chosen = "curves" if score["curves"] < (1.0 - LINK_CV_MARGIN) * score["rigid"] else "rigid"
+    reason = ("held-out chain error lower by more than the margin" if chosen == "curves" else
+              "curves not better by the margin: the paper's rigid links")
+    return LinkSelection(where, chosen, score, reason, folds=folds)
 
 
 def _all_links(body: BodySpec) -> list[tuple[str, str]]:
