@@ -290,3 +290,20 @@ def test_known_lengths_reach_the_prediction(reaches: MotionDataset) -> None:
     fixed = cross_validate(lambda: MotionModel(BODY), reaches, n_jobs=1, progress=False,
                            lengths=known)
     pd.testing.assert_frame_equal(res.errors, fixed.errors)
+
+
+def test_real_time_table_and_json(reaches: MotionDataset) -> None:
+    import json
+
+    from motionreg.evaluate import results_table
+
+    res = fit_and_evaluate(lambda: MotionModel(BODY), reaches, progress=False)
+    mj = fit_and_evaluate(lambda: alt.MinimumJerkModel(BODY), reaches, progress=False)
+    table = results_table({"model": res, "line": mj}, metric="error_clock_m")
+    head = table.splitlines()[0]
+    assert "duration abs. error (s)" in head
+    row = table.splitlines()[2].split(" | ")
+    assert row[head.split(" | ").index("FTP")] == f"{100 * res.median('FTP', 'error_clock_m'):.2f}"
+    doc = json.loads(mj.to_json())  # strict JSON: NaN extras become null
+    assert set(doc["markers_clock"]) == {"FTP", "all"}  # the line predicts only the hand
+    assert doc["extra"]["link_length_vs_observed_max_m"] is None
