@@ -136,6 +136,9 @@ def main() -> None:
     ap.add_argument("--diagnose", action="store_true")
     ap.add_argument("--figure", metavar="PNG", help="only redraw the figure from "
                     "--out/targets.json into PNG")
+    ap.add_argument("--noise", action="store_true",
+                    help="only the same-data ratio of the paper's estimator with 4 extra "
+                         "pure-noise subject predictors (as many coefficients as the oracle)")
     ap.add_argument("--same-data", action="store_true",
                     help="only the same-data ratios with link curves and own lengths")
     args = ap.parse_args()
@@ -147,6 +150,9 @@ def main() -> None:
         return
     if args.same_data:
         same_data_variants(args)
+        return
+    if args.noise:
+        same_data_noise(args)
         return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -323,6 +329,29 @@ def same_data_variants(args: argparse.Namespace) -> None:
               + ", ".join(f"{m} {_cm(paper.median(m))}" for m in MARKERS) + "; oracle "
               + ", ".join(f"{m} {_cm(min(o.median(m) for o in oracles))}" for m in MARKERS)
               + "; ratio " + ", ".join(f"{m} {v:.3f}" for m, v in ratios.items()), flush=True)
+
+
+def same_data_noise(args: argparse.Namespace) -> None:
+    """Is the oracle's same-data advantage its number of coefficients or the subject's
+    identity? The paper's estimator with 4 pure-noise subject-level predictors has one
+    coefficient per subject per curve, as the oracle has (12)."""
+    from motionreg.model import DEFAULT_FORMULA
+
+    ds = moving_arm(motionreg.load_ue_adl(args.data, progress=False))
+    rng = np.random.default_rng(0)
+    subj = ds.subjects.copy()
+    for k in range(4):
+        subj[f"noise{k}"] = rng.normal(size=len(subj))
+    noisy = motionreg.MotionDataset(ds.motions, ds.trials, subj, posthoc=ds.posthoc_columns)
+    formula = DEFAULT_FORMULA + " + noise0 + noise1 + noise2 + noise3"
+    paper = fit_and_evaluate(partial(MotionModel, BODY, shrinkage=0.0, hand_curves="polar",
+                                     formula=formula), noisy, progress=False)
+    oracles = [fit_and_evaluate(partial(alt.oracle_model, BODY, ds, hand_curves=h), ds,
+                                progress=False) for h in ("polar", "plane")]
+    ratios = oracle_ratios(paper, oracles)
+    print(f"same data, rigid, paper's estimator + 4 noise predictors ({formula}): "
+          + ", ".join(f"{m} {_cm(paper.median(m))}" for m in MARKERS) + "; ratio "
+          + ", ".join(f"{m} {v:.3f}" for m, v in ratios.items()), flush=True)
 
 
 def figure(loso: dict[str, Any], floor: dict[str, Any], path: Path) -> None:
