@@ -80,8 +80,11 @@ def test_real_onset_offset_at_three_percent(
         assert v[on] < level <= v[on + 1]
         assert v[off] < level <= v[off - 1]
         assert np.all(v[on + 1 : off] >= level)
-        np.testing.assert_array_equal(m[f"{row['hand']}FTP"], raw[f"{row['hand']}FTP"][on:off + 1])
-        np.testing.assert_array_equal(m["STRN"], raw["STRN"][on:off + 1])
+        # the recorded markers, turned about lab z by the subject's heading
+        turn = Rotation.from_euler("z", -m.metadata["heading_deg"], degrees=True).as_matrix()
+        np.testing.assert_allclose(m[f"{row['hand']}FTP"],
+                                   raw[f"{row['hand']}FTP"][on:off + 1] @ turn.T, atol=1e-12)
+        np.testing.assert_allclose(m["STRN"], raw["STRN"][on:off + 1] @ turn.T, atol=1e-12)
 
 
 def test_real_link_lengths_plausible(
@@ -226,3 +229,53 @@ def test_errors_on_bad_folders(tmp_path: Path) -> None:
     (tmp_path / "SYN01" / "SYN01_static.csv").unlink()
     with pytest.raises(DatasetError, match="static"):
         load_ue_adl(tmp_path, progress=False)
+
+
+def _turned_copy(src: Path, dst: Path, degrees: float) -> None:
+    """Every file of ``src`` with every marker turned about lab z by ``degrees``."""
+    rot = Rotation.from_euler("z", degrees, degrees=True).as_matrix()
+    for sub in src.iterdir():
+        if sub.is_dir():
+            (dst / sub.name).mkdir(parents=True)
+            for f in sub.glob("*.csv"):
+                m = vicon.read(f)
+                vicon.write(Motion(m.positions @ rot.T, m.markers, rate=m.rate,
+                                   metadata={"subject": sub.name}), dst / sub.name / f.name)
+    shutil.copy(src / "participants.csv", dst / "participants.csv")
+
+
+def test_heading_turns_a_subject_seated_the_other_way(tmp_path: Path) -> None:
+    """A subject recorded facing another way in the lab loads, by default, exactly as if
+    facing +y (the static shoulder line onto +x); heading="lab" keeps the lab frame."""
+    _write_synthetic(tmp_path / "a")
+    _turned_copy(tmp_path / "a", tmp_path / "b", 150.0)
+    straight = load_ue_adl(tmp_path / "a", progress=False)
+    turned = load_ue_adl(tmp_path / "b", progress=False)
+    lab = load_ue_adl(tmp_path / "b", progress=False, heading="lab")
+    rot = Rotation.from_euler("z", 150.0, degrees=True).as_matrix()
+    assert len(straight) == len(turned) == len(lab) == 2
+    for m0, m1, m2 in zip(straight.motions, turned.motions, lab.motions, strict=True):
+        assert m0.metadata["heading_deg"] == pytest.approx(0.0, abs=1e-6)
+        assert m1.metadata["heading_deg"] == pytest.approx(150.0, abs=1e-6)
+        np.testing.assert_allclose(m1.positions, m0.positions, atol=1e-8)
+        np.testing.assert_allclose(m2.positions, m0.positions @ rot.T, atol=1e-8)
+    cols = [f"{p}_{a}" for p in ("start", "target", "anchor") for a in "xyz"]
+    np.testing.assert_allclose(turned.trials[cols].to_numpy(float),
+                               straight.trials[cols].to_numpy(float), atol=1e-8)
+    with pytest.raises(Exception, match="heading must be 'static' or 'lab'"):
+        load_ue_adl(tmp_path / "a", progress=False, heading="north")  # type: ignore[call-overload]
+
+
+def test_real_subjects_all_face_forward(
+        real: tuple[MotionDataset, list[tuple[str, str]], Path]) -> None:
+    """ADL009 sat facing lab -y (heading 176 degrees); turned, every subject's right shoulder
+    is to the +x side of the left and every forward reach moves the fingertip +y."""
+    ds, _, _ = real
+    heading = {m.metadata["subject"]: m.metadata["heading_deg"] for m in ds.motions}
+    assert abs(heading["ADL009"]) > 170 and all(
+        abs(h) < 10 for s, h in heading.items() if s != "ADL009")
+    for row, m in ds.items():
+        right_of_left = m["RSJC"][0] - m["LSJC"][0]
+        assert right_of_left[0] > 0.25 and abs(right_of_left[1]) < 0.1, row["trial"]
+        if row["task"] == "forward":
+            assert row["target_y"] - row["start_y"] > 0.05, row["trial"]

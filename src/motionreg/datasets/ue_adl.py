@@ -70,7 +70,20 @@ Processing of each reach
    (3 %) of its peak (:func:`motionreg.preprocess.motion_bounds`); frames
    outside are dropped and the times restart at 0 at onset (100 Hz kept).
 3. Joint centres as above.
-4. Gaps up to ``max_gap`` seconds are filled by cubic splines; a reach with
+4. Heading (``heading="static"``, the default): every position of a subject
+   is turned about the vertical (lab ``z``, through the lab origin) so that
+   the static trial's line from the left to the right greater-tuberosity
+   marker points along ``+x``: the subject faces ``+y``, the ``forward`` of
+   the ``upper-limb`` body, whatever way they sat in the lab. On the real
+   data eleven subjects sat within 5.2 degrees of that heading and ADL009
+   at 176.2 degrees (facing lab ``-y``); in the lab frame their reaches,
+   starts and targets are those of a person turned round, which the
+   regression on start and target coordinates and the body's forward axis
+   cannot know. ``heading="lab"`` keeps the lab frame. The angle is in each
+   motion's ``metadata["heading_deg"]`` (the static line's angle from lab
+   ``+x``, before turning). Turning changes no distance, speed or angle
+   between segments.
+5. Gaps up to ``max_gap`` seconds are filled by cubic splines; a reach with
    a longer gap (or no rest before/after its movement) is dropped, with its
    reason logged on the ``"motionreg.datasets.ue_adl"`` logger and returned
    when ``return_dropped=True``.
@@ -243,6 +256,18 @@ class _Static:
         self.source = static.metadata.get("source")
         self.refs: dict[str, tuple[list[str], np.ndarray, np.ndarray]] = {}
         self.shoulder_centre: dict[str, str] = {}
+        # heading: the static left-to-right GTH line's angle from lab +x, about lab z
+        line = np.diff(static_reference(static, ["LGTH", "RGTH"]), axis=0)[0]
+        if not np.all(np.isfinite(line)) or np.hypot(line[0], line[1]) < 0.1:
+            raise DatasetError("expected the left and right greater-tuberosity markers (LGTH, "
+                               "RGTH) at least 10 cm apart in the static trial, to find the "
+                               f"subject's heading; found {line.round(3).tolist()} m",
+                               path=self.source)
+        angle = float(np.arctan2(line[1], line[0]))
+        self.heading_deg = float(np.degrees(angle))
+        c, s_ = np.cos(-angle), np.sin(-angle)
+        #: rotation about lab z turning the shoulder line onto +x (subject faces +y)
+        self.turn = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
         for side in "RL":
             other = "L" if side == "R" else "R"
             sho, uar, lar = (_cluster(side, s) for s in ("SHO", "UAR", "LAR"))
@@ -319,6 +344,7 @@ def load_ue_adl(
     shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
     shoulder_offset: float = ...,
     shoulder_centre: Literal["marker", "functional"] = ...,
+    heading: Literal["static", "lab"] = ...,
     progress: bool = ...,
     return_dropped: Literal[False] = ...,
 ) -> MotionDataset: ...
@@ -336,6 +362,7 @@ def load_ue_adl(
     shoulder_cluster: Literal["shoulder", "upper_arm"] = ...,
     shoulder_offset: float = ...,
     shoulder_centre: Literal["marker", "functional"] = ...,
+    heading: Literal["static", "lab"] = ...,
     progress: bool = ...,
     return_dropped: Literal[True],
 ) -> tuple[MotionDataset, list[tuple[str, str]]]: ...
@@ -352,6 +379,7 @@ def load_ue_adl(
     shoulder_cluster: Literal["shoulder", "upper_arm"] = "shoulder",
     shoulder_offset: float = 0.0,
     shoulder_centre: Literal["marker", "functional"] = "marker",
+    heading: Literal["static", "lab"] = "static",
     progress: bool = True,
     return_dropped: bool = False,
 ) -> MotionDataset | tuple[MotionDataset, list[tuple[str, str]]]:
@@ -379,6 +407,10 @@ def load_ue_adl(
     shoulder_centre : {"marker", "functional"}, default "marker"
         The shoulder point: the xGTH marker, or the functional glenohumeral
         centre fitted on the subject's reaches (see the module docstring).
+    heading : {"static", "lab"}, default "static"
+        ``"static"``: each subject turned about the vertical to face ``+y``
+        by the static trial's shoulder line (see the module docstring);
+        ``"lab"``: positions as recorded.
     progress : bool, default True
         Show a progress bar (on a terminal).
     return_dropped : bool, default False
@@ -429,6 +461,8 @@ def load_ue_adl(
         raise SpecError(
             f"shoulder_centre must be 'marker' or 'functional', got {shoulder_centre!r}"
         )
+    if heading not in ("static", "lab"):
+        raise SpecError(f"heading must be 'static' or 'lab', got {heading!r}")
     if elbow_cluster not in ("upper_arm", "forearm", "mean"):
         raise SpecError(
             f"elbow_cluster must be 'upper_arm', 'forearm' or 'mean', got {elbow_cluster!r}"
@@ -484,8 +518,9 @@ def load_ue_adl(
         try:
             start, stop = motion_bounds(raw, f"{hand}FTP", threshold=threshold, smooth=smooth)
             cut = raw.slice_frames(start, stop)
+            turn = statics[name].turn if heading == "static" else np.eye(3)
             centres = Motion(
-                _joint_centres(cut, statics[name], elbow_cluster),
+                _joint_centres(cut, statics[name], elbow_cluster) @ turn.T,
                 JOINT_CENTRES,
                 rate=raw.rate,
                 times=None if raw.rate else cut.times - cut.times[0],
@@ -497,6 +532,8 @@ def load_ue_adl(
                     "onset_frame": start,
                     "offset_frame": stop - 1,
                     "threshold": threshold,
+                    "heading_deg": statics[name].heading_deg,
+                    "heading": heading,
                 },
             )
             motion = fill_gaps(centres, max_gap=max_gap)
