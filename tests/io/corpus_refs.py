@@ -387,6 +387,14 @@ def _worker(root: Path, limit_bytes: int, seconds: int) -> None:
     """Fork a child per manifest row (JSON on stdin), print one JSON result line each."""
     import ezc3d  # noqa: F401  (imported once, before the forks)
 
+    try:  # pandas imports pyarrow lazily when it is installed (the study extra); its
+        # allocator reserves address space on first use, so start it before the limit
+        import pyarrow as pa
+
+        pa.array([0.0, 1.0]).sum()
+    except ImportError:
+        pass
+
     import motionreg.io.bvh
     import motionreg.io.c3d
     import motionreg.io.trc
