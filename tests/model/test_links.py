@@ -304,14 +304,16 @@ def test_length_calibration_maps_measurements() -> None:
 def test_issue_case_held_out_durations_are_bounded(ue_adl_dir: Path) -> None:
     """Issue 16's case on the real reaches: held-out ADL009's forward-left reaches, whose
     unbounded log-duration regression predicts about 0.3 ms (observed about 0.7 s), are
-    predicted within the training range of their group, and counted."""
+    predicted within the training range of their group, and counted. The case is in the
+    lab frame (``heading="lab"``), where ADL009 sits facing the other way: turned to face
+    forward (the loader's default) its inputs no longer extrapolate."""
     import motionreg
     from motionreg.datasets.ue_adl import moving_arm
     from motionreg.model.inputs import prepare
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ds = moving_arm(motionreg.load_ue_adl(ue_adl_dir, progress=False))
+        ds = moving_arm(motionreg.load_ue_adl(ue_adl_dir, progress=False, heading="lab"))
         held = (ds.trials["subject"] == "ADL009").to_numpy()
         model = MotionModel("upper-limb").fit(ds.subset(~held), progress=False)
         test = ds.subset(held & (ds.trials["task"] == "forward").to_numpy()
