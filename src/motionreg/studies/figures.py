@@ -20,7 +20,7 @@ __all__ = ["heatmap", "share_over"]
 
 
 def _label(v: object) -> str:
-    return f"{v:g}" if isinstance(v, float | np.floating) else str(v)
+    return f"{v:.4g}" if isinstance(v, float | np.floating) else str(v)
 
 
 def _check(table: pd.DataFrame, cols: Sequence[str]) -> None:
@@ -76,7 +76,8 @@ def heatmap(table: pd.DataFrame, value: str, x: str, y: str, path: str | os.Path
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * grid.shape[1], 1.0 + 0.6 * grid.shape[0]))
+    fig, ax = plt.subplots(figsize=(max(4.5, 2.2 + 0.9 * grid.shape[1]),
+                                    max(3.0, 1.2 + 0.6 * grid.shape[0])))
     im = ax.imshow(grid.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(grid.shape[1]), [_label(v) for v in grid.columns])
     ax.set_yticks(range(grid.shape[0]), [_label(v) for v in grid.index])
@@ -90,7 +91,7 @@ def heatmap(table: pd.DataFrame, value: str, x: str, y: str, path: str | os.Path
                 ax.text(j, i, f"{vals[i, j]:.3g}\n(n={int(cnt[i, j])})", ha="center",
                         va="center", fontsize=7, color="w")
     fig.colorbar(im, ax=ax, label=f"{stat} {value}")
-    ax.set_title(title or f"{stat} of {value}")
+    ax.set_title(title or f"{stat} of {value}", fontsize=10, wrap=True)
     fig.tight_layout()
     target = Path(path)
     with atomic_path(target) as tmp:

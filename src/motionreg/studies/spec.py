@@ -147,8 +147,11 @@ def _levels(v: Any, key: str, lo: float, hi: float) -> list[float]:
     for x in vals:
         if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) \
                 or not lo <= x <= hi:
-            raise SpecError(f"task.{key}: every level must be a number from {lo} to {hi}, "
-                            f"got {x!r}")
+            unit = "kg" if key.endswith("_kg") else "m"
+            raise SpecError(f"task.{key}: every level must be a number from {lo} to {hi} "
+                            f"({unit}), got {x!r}" + (" (centimetres? give metres)"
+                                                      if unit == "m" and isinstance(x, int | float)
+                                                      and 10 < abs(x) < 1000 else ""))
         out.append(float(x))
     if not out or len(set(out)) != len(out):
         raise SpecError(f"task.{key} must list distinct levels (at least one), got {vals!r}")
