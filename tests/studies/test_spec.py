@@ -132,3 +132,32 @@ def test_spec_rejections(top: dict[str, Any], message: str) -> None:
 def test_spec_needs_a_model() -> None:
     with pytest.raises(SpecError, match="needs model ="):
         parse_spec({"task": {}})
+
+
+def test_builtin_stature_table_reproduces_the_published_percentiles() -> None:
+    """Fryar et al. (2025), Vital Health Stat 3(50), Table 7: the normal model of each row
+    (published mean, SD from the published 5th and 95th) gives back the published 5th,
+    50th and 95th percentiles within 1.3 cm, and the mean exactly."""
+    from motionreg.studies.population import (
+        BUILTIN_STATURE,
+        NHANES_2021_2023_HEIGHT_CM,
+        NHANES_PERCENTILES,
+    )
+
+    assert len(BUILTIN_STATURE) == len(NHANES_2021_2023_HEIGHT_CM) == 14
+    worst = 0.0
+    for (sex, group, age, mean, sd), pub in zip(BUILTIN_STATURE, NHANES_2021_2023_HEIGHT_CM,
+                                                strict=True):
+        assert (sex, group) == pub[:2] and 20 < age < 90
+        assert mean * 100 == pytest.approx(pub[3], abs=1e-9)
+        published = dict(zip(NHANES_PERCENTILES, pub[5], strict=True))
+        assert all(np.diff([v for v in pub[5] if np.isfinite(v)]) > 0)  # transcribed in order
+        for p in (5.0, 50.0, 95.0):
+            if np.isfinite(published[p]):
+                worst = max(worst, abs(100 * (mean + sd * stats.norm.ppf(p / 100))
+                                       - published[p]))
+    assert worst < 1.3
+    # men are taller than women in every age group, and stature falls with age
+    by = {(r[0], r[1]): r[3] for r in BUILTIN_STATURE}
+    assert all(by[("M", g)] > by[("F", g)] for _, g, *_ in BUILTIN_STATURE)
+    assert by[("M", "20-29")] > by[("M", "80+")] and by[("F", "20-29")] > by[("F", "80+")]

@@ -40,7 +40,7 @@ def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _raw(model_path: Path, **extra: object) -> dict[str, object]:
     raw: dict[str, object] = {
         "model": str(model_path), "n_frames": 20, "partition_rows": 16,
-        "population": {"sexes": ["F", "M"], "age_groups": ["20-39"], "percentiles": [10, 90]},
+        "population": {"sexes": ["F", "M"], "age_groups": ["20-29"], "percentiles": [10, 90]},
         "task": {"shelf_x": [0.3], "shelf_y": [0.45], "shelf_z": [0.6, 1.2],
                  "box_mass_kg": [4.0, 12.0]},
     }
@@ -182,7 +182,7 @@ def test_resume_after_interruption_and_never_read_a_partial_partition(model_path
 
 def test_samples_are_reproducible_and_vary(model_path):
     spec = parse_spec(_raw(model_path, samples=4, task={"shelf_z": [1.2]},
-                           population={"sexes": ["M"], "age_groups": ["20-39"],
+                           population={"sexes": ["M"], "age_groups": ["20-29"],
                                        "percentiles": [50]}))
     a = run_study(spec, progress=False).table
     b = run_study(spec, progress=False).table
@@ -236,7 +236,7 @@ def test_cli_study(model_path, tmp_path, capsys):
 
     spec = tmp_path / "s.toml"
     spec.write_text(f'model = "{model_path}"\noutput = "out"\nn_frames = 20\n'
-                    '[population]\nsexes = ["F"]\nage_groups = ["20-39"]\n'
+                    '[population]\nsexes = ["F"]\nage_groups = ["20-29"]\n'
                     '[task]\nshelf_z = [0.6, 1.0, 1.4]\n', encoding="utf-8")
     assert main(["-q", "study", str(spec), "--check"]) == 0
     assert "36 phases" in capsys.readouterr().out

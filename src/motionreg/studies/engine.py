@@ -205,7 +205,7 @@ def plan_study(spec: StudySpec, model: MotionModel | None = None) -> Plan:
     ...                    hand_curves="polar").fit(data, progress=False).save(
     ...                    Path(folder.name) / "m.model")
     >>> spec = parse_spec({"model": str(path), "task": {"shelf_z": [0.8, 1.2]},
-    ...                    "population": {"sexes": ["F"], "age_groups": ["20-39"]}})
+    ...                    "population": {"sexes": ["F"], "age_groups": ["20-29"]}})
     >>> plan = plan_study(spec)
     >>> plan.shape, plan.n_rows  # 3 people x 2 shelves x 4 phases
     ((3, 1, 1, 2, 1, 1, 4, 1), 24)
@@ -672,7 +672,7 @@ def run_study(spec: StudySpec | str | os.PathLike[str], *, client: Any = None,
     ...                    Path(folder.name) / "m.model")
     >>> spec = parse_spec({"model": str(path), "task": {"shelf_z": [0.8, 1.2]},
     ...                    "n_frames": 20, "output": str(Path(folder.name) / "out"),
-    ...                    "population": {"sexes": ["F"], "age_groups": ["20-39"]}})
+    ...                    "population": {"sexes": ["F"], "age_groups": ["20-29"]}})
     >>> res = run_study(spec, progress=False)
     >>> res.n_rows, int(load_results(res.output)["lifting_index"].notna().sum())  # carrying
     (24, 12)

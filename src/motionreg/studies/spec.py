@@ -13,7 +13,7 @@
     [population]                   # stature percentiles by sex and age group ...
     table = "builtin"              # or a CSV: sex, age_group, age, stature_mean_m, stature_sd_m
     sexes = ["F", "M"]
-    age_groups = ["20-39"]
+    age_groups = ["20-29"]
     percentiles = [5, 50, 95]
     # rows = "people.csv"          # ... or given people (stature_m, sex; age, body_mass_kg)
 
@@ -104,7 +104,7 @@ class StudySpec:
     --------
     >>> spec = parse_spec({"model": "m.model", "task": {"shelf_z": [0.8, 1.2]}})
     >>> spec.factors["shelf_z"], spec.samples, len(spec.population)
-    ([0.8, 1.2], 0, 18)
+    ([0.8, 1.2], 0, 42)
     """
 
     model: Path
