@@ -174,3 +174,27 @@ def test_sample_viewer_of_real_samples(fitted, tmp_path):
     assert text.count('"label":"sample ') == 5 and '"label":"mean"' in text
     with pytest.raises(Exception, match="row 3 is out of range"):
         write_sample_viewer(s, tmp_path / "c.html", row=3)
+
+
+def test_samples_with_known_lengths_keep_them(fitted):
+    """lengths= (a scalar for every row, or one value per row): every frame of every sample
+    has exactly the given length for those links, and the others as predicted."""
+    model, rows = fitted
+    mk = model.body_.markers
+    links = [(a, b) for chain in model.body_.chains for a, b in chain.links]
+    a, b = links[0]
+    c, d = links[1]
+    key_ab, key_cd = "-".join(sorted((a, b))), "-".join(sorted((c, d)))
+    mean = model.predict_positions(rows, n_frames=15, backend="numpy")[0]
+    base = np.linalg.norm(mean[..., mk.index(a), :] - mean[..., mk.index(b), :], axis=-1)
+    per_row = 1.05 * np.nanmedian(base, axis=1)
+    s = model.sample(rows, 6, seed=1, n_frames=15, backend="numpy",
+                     lengths={key_ab: per_row, key_cd: 0.3})
+    got = np.linalg.norm(s.positions[..., mk.index(a), :] - s.positions[..., mk.index(b), :],
+                         axis=-1)
+    assert np.abs(got - per_row[:, None, None]).max() < 1e-9
+    got_cd = np.linalg.norm(s.positions[..., mk.index(c), :] - s.positions[..., mk.index(d), :],
+                            axis=-1)
+    assert np.abs(got_cd - 0.3).max() < 1e-9
+    with pytest.raises(PredictorError, match="one value per row"):
+        model.sample(rows, 2, seed=1, n_frames=5, backend="numpy", lengths={key_ab: [0.3, 0.3]})

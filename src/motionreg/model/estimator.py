@@ -799,7 +799,8 @@ class MotionModel:
                                known=known)
 
     def sample(self, rows: Any, n: int, *, seed: int | None = None, n_frames: int = 50,
-               scale: float = 1.0, backend: Backend | None = None) -> Samples:
+               scale: float = 1.0, backend: Backend | None = None,
+               lengths: Mapping[str, Any] | None = None) -> Samples:
         """Draw ``n`` plausible motions per row (:func:`.sampling.sample_positions`).
 
         Examples
@@ -814,7 +815,7 @@ class MotionModel:
         (2, 4, 10, 23, 3)
         """
         return sample_positions(self, rows, n, seed=seed, n_frames=n_frames, scale=scale,
-                                backend=backend)
+                                backend=backend, lengths=lengths)
 
     # ------------------------------------------------------------ save/load
     def save(self, path: str | os.PathLike[str]) -> Path:

@@ -228,7 +228,8 @@ def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedS
 def sample_positions(model: MotionModel, rows: Any, n: int, *,
                      seed: int | np.random.SeedSequence | None = None, n_frames: int = 50,
                      scale: float = 1.0, parameter: bool = True,
-                     backend: Backend | None = None) -> Samples:
+                     backend: Backend | None = None,
+                     lengths: Mapping[str, Any] | None = None) -> Samples:
     """Draw ``n`` plausible motions for every row of ``rows`` (see the module docstring).
 
     Parameters
@@ -248,6 +249,10 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
         Include the uncertainty of the fitted mean (``coef_cov_root_``).
     backend : {"auto", "numpy", "numba"}, optional
         The decoder (the compiled one decodes chunks of :data:`BLOCK` rows).
+    lengths : mapping of str to float or array of shape (n_rows,), optional
+        Known segment lengths (m) per row, as for
+        :meth:`~motionreg.model.MotionModel.predict_positions`: every sample
+        of a row has them.
 
     Returns
     -------
@@ -296,6 +301,20 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
     if n_rows == 0:
         raise PredictorError("no rows to sample")
     expanded = table.iloc[np.repeat(np.arange(n_rows), n)].reset_index(drop=True)
+    known: dict[str, NDArray[np.float64]] | None = None
+    if lengths is not None:
+        if not isinstance(lengths, Mapping):
+            raise PredictorError("lengths must be a mapping of link names to metres, got "
+                                 f"{type(lengths).__name__}")
+        known = {}
+        for k, v in lengths.items():
+            arr = np.asarray(v, dtype=float)
+            if arr.ndim == 0:
+                arr = np.full(n_rows, float(arr))
+            if arr.shape != (n_rows,):
+                raise PredictorError(f"lengths[{k!r}] must be a number or one value per row "
+                                     f"({n_rows}), got shape {arr.shape}")
+            known[str(k)] = np.repeat(arr, n)
     checked = prepare(expanded, body=model.body_, layout=model.layout_,
                       bounds={b.column: b for b in model.body_.predictors},
                       ranges=model.ranges_)
@@ -322,7 +341,9 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
         src = _DrawSource(model, rows_of, z, float(scale), parameter)
         _, d, info = model.predict_positions(expanded.iloc[sl], n_frames=n_frames,
                                              chunk_size=BLOCK, out=pos[sl], backend=backend,
-                                             coefficients=src)
+                                             coefficients=src,
+                                             lengths=None if known is None else
+                                             {k: v[sl] for k, v in known.items()})
         dur[sl] = d
         clamped[sl] = info["n_clamped"]
     return Samples(pos.reshape(n_rows, n, n_frames, n_m, 3), dur.reshape(n_rows, n),
