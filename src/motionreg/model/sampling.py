@@ -307,14 +307,14 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
             raise PredictorError("lengths must be a mapping of link names to metres, got "
                                  f"{type(lengths).__name__}")
         known = {}
-        for k, v in lengths.items():
-            arr = np.asarray(v, dtype=float)
+        for link, value in lengths.items():
+            arr = np.asarray(value, dtype=float)
             if arr.ndim == 0:
                 arr = np.full(n_rows, float(arr))
             if arr.shape != (n_rows,):
-                raise PredictorError(f"lengths[{k!r}] must be a number or one value per row "
+                raise PredictorError(f"lengths[{link!r}] must be a number or one value per row "
                                      f"({n_rows}), got shape {arr.shape}")
-            known[str(k)] = np.repeat(arr, n)
+            known[str(link)] = np.repeat(arr, n)
     checked = prepare(expanded, body=model.body_, layout=model.layout_,
                       bounds={b.column: b for b in model.body_.predictors},
                       ranges=model.ranges_)
@@ -343,7 +343,7 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
                                              chunk_size=BLOCK, out=pos[sl], backend=backend,
                                              coefficients=src,
                                              lengths=None if known is None else
-                                             {k: v[sl] for k, v in known.items()})
+                                             {lk: lv[sl] for lk, lv in known.items()})
         dur[sl] = d
         clamped[sl] = info["n_clamped"]
     return Samples(pos.reshape(n_rows, n, n_frames, n_m, 3), dur.reshape(n_rows, n),
