@@ -206,6 +206,21 @@ def _subject_folders(path: Path) -> list[tuple[str, Path]]:
     return out
 
 
+def _chosen_folders(root: Path, subjects: Sequence[str] | None,
+                    example: str) -> list[tuple[str, Path]]:
+    """The subject folders of ``root``, only ``subjects`` when given (each must exist)."""
+    folders = _subject_folders(root)
+    if subjects is not None:
+        wanted = [str(s) for s in subjects]
+        unknown = sorted(set(wanted) - {name for name, _ in folders})
+        if unknown:
+            raise DatasetError(f"no subject folders for {unknown}", path=root)
+        folders = [(n, d) for n, d in folders if n in wanted]
+    if not folders:
+        raise DatasetError(f"no subject folders (e.g. {example}) found", path=root)
+    return folders
+
+
 def _reach_files(subject: str, folder: Path) -> list[tuple[Path, str, str, int]]:
     pattern = re.compile(rf"^{re.escape(subject)}(?P<task>[FA])(?P<hand>[LR])(?P<rep>[1-9][0-9]*)"
                          r"\.csv$")
@@ -472,15 +487,7 @@ def load_ue_adl(
         raise DatasetError("expected a UE-ADL folder (participants.csv + subject folders)",
                            path=root)
     participants = _read_participants(root)
-    folders = _subject_folders(root)
-    if subjects is not None:
-        wanted = [str(s) for s in subjects]
-        unknown = sorted(set(wanted) - {name for name, _ in folders})
-        if unknown:
-            raise DatasetError(f"no subject folders for {unknown}", path=root)
-        folders = [(n, d) for n, d in folders if n in wanted]
-    if not folders:
-        raise DatasetError("no subject folders (e.g. ADL001/ADL001FR1.csv) found", path=root)
+    folders = _chosen_folders(root, subjects, "ADL001/ADL001FR1.csv")
     listed = set(participants["subject"])
     unlisted = [n for n, _ in folders if n not in listed]
     if unlisted:
@@ -691,15 +698,7 @@ def static_lengths(
     if not root.is_dir():
         raise DatasetError("expected a UE-ADL folder (participants.csv + subject folders)",
                            path=root)
-    folders = _subject_folders(root)
-    if subjects is not None:
-        wanted = [str(s) for s in subjects]
-        unknown = sorted(set(wanted) - {name for name, _ in folders})
-        if unknown:
-            raise DatasetError(f"no subject folders for {unknown}", path=root)
-        folders = [(n, d) for n, d in folders if n in wanted]
-    if not folders:
-        raise DatasetError("no subject folders (e.g. ADL001/ADL001_static.csv) found", path=root)
+    folders = _chosen_folders(root, subjects, "ADL001/ADL001_static.csv")
     rows: list[dict[str, Any]] = []
     for name, folder in folders:
         file = folder / f"{name}_static.csv"
