@@ -261,19 +261,19 @@ def predict_fused(model: MotionModel, inp: Rows, t: FloatArray, n_jobs: int,
         if rows.size == 0:
             continue
         gp = prog.group_pos[gk]
-        s_g = z[rows] @ tables.scoef[gp]
+        z_g = z[rows]
+        s_g = z_g @ tables.scoef[gp]
         n_sclip[rows] = ((s_g < tables.slo[gp]) | (s_g > tables.shi[gp])).sum(axis=1)
         ratios = model.ratio_range_.get(gk, {})
         if ratios and link_len is not None:
             stacked = np.vstack([sm.reg.coef_ for sm in model.submodels_[gk]])
+            z_g = z_g[:, :stacked.shape[0]]
             sm0 = model.submodels_[gk][0]
             psis = model.prediction_cache_.basis(n_t)
             for k, name in enumerate(sm0.curve_names):
                 if name in ratios:
                     j = model.link_keys_.index(name[:-len(".ratio")])
-                    sl_k = sm0.reg.coef_slices_[k]
-                    r = (z[rows][:, :stacked.shape[0]] @ stacked[:, sl_k]) @ psis[
-                        sm0.reg.bases_[k]]
+                    r = (z_g @ stacked[:, sm0.reg.coef_slices_[k]]) @ psis[sm0.reg.bases_[k]]
                     link_len[rows, :, j] *= np.clip(r, *ratios[name])
     pos = np.empty((n, n_t, len(model.body_.markers), 3)) if out is None else out
     odd0 = (pos.ctypes.data // 8) % 2  # the kernel streams 16-byte aligned pairs

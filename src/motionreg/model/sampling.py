@@ -143,7 +143,8 @@ def covariance_roots(reg: FunctionalRegression) -> tuple[FloatArray, FloatArray]
 
 
 def draw_coefficients(reg: FunctionalRegression, x: FloatArray, z: FloatArray,
-                      scale: float = 1.0, parameter: bool = True) -> FloatArray:
+                      scale: float = 1.0, parameter: bool = True,
+                      roots: tuple[FloatArray, FloatArray] | None = None) -> FloatArray:
     """Deviations of whole coefficient vectors from their mean, one per row of ``x``.
 
     ``scale * (z[:, :r] A + sqrt(x' (X'WX)^-1 x) z[:, r:r + r'] C)`` with ``A``
@@ -159,6 +160,8 @@ def draw_coefficients(reg: FunctionalRegression, x: FloatArray, z: FloatArray,
         Standard normal draws (only the first ``r`` are used without ``parameter``).
     scale : float, default 1.0
     parameter : bool, default True
+    roots : (ndarray, ndarray), optional
+        ``covariance_roots(reg)``, when the caller has them already.
 
     Returns
     -------
@@ -179,7 +182,7 @@ def draw_coefficients(reg: FunctionalRegression, x: FloatArray, z: FloatArray,
     >>> d.shape == (1, reg.coef_.shape[1]), float(abs(d).max())
     (True, 0.0)
     """
-    a, c = covariance_roots(reg)
+    a, c = covariance_roots(reg) if roots is None else roots
     noise = z[:, :a.shape[0]] @ a
     if parameter:
         h = np.einsum("ni,ij,nj->n", x, reg.xtx_inv_, x)
@@ -192,8 +195,10 @@ class _DrawSource:
     """A CoefficientSource for one block: the mean coefficients plus this block's draws."""
 
     def __init__(self, model: MotionModel, rows_of: Mapping[str, NDArray[np.intp]],
-                 z: FloatArray, scale: float, parameter: bool) -> None:
+                 z: FloatArray, scale: float, parameter: bool,
+                 roots: Mapping[str, tuple[FloatArray, FloatArray]]) -> None:
         self.model = model
+        self.roots = roots
         self.rows_of = rows_of
         self.z = z
         self.scale = scale
@@ -212,7 +217,7 @@ class _DrawSource:
         coefs, scal = group_coefficients(subs, m.local, x, inputs, m.centres_.get(group),
                                          m.bandwidth_.get(group, 0.0))
         return coefs + draw_coefficients(subs[0].reg, x, self.z[rows], self.scale,
-                                         self.parameter), scal
+                                         self.parameter, self.roots[group]), scal
 
 
 def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
@@ -318,8 +323,9 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
     checked = prepare(expanded, body=model.body_, layout=model.layout_,
                       bounds={b.column: b for b in model.body_.predictors},
                       ranges=model.ranges_)
-    width = 2 * max(max(r.shape[0] for r in covariance_roots(subs[0].reg))
-                    for subs in model.submodels_.values())
+    # the roots once per group (older model files derive them by eigendecomposition)
+    roots = {gk: covariance_roots(subs[0].reg) for gk, subs in model.submodels_.items()}
+    width = 2 * max(max(r.shape[0] for r in rc) for rc in roots.values())
     ss = _seed_sequence(seed)
     total = n_rows * n
     n_blocks = -(-total // BLOCK)
@@ -338,7 +344,7 @@ def sample_positions(model: MotionModel, rows: Any, n: int, *,
         gidx = checked.gidx[sl]
         rows_of = {checked.groups[int(g)]: np.flatnonzero(gidx == g) for g in np.unique(gidx)}
         z = np.random.default_rng(streams[k]).standard_normal((sl.stop - sl.start, width))
-        src = _DrawSource(model, rows_of, z, float(scale), parameter)
+        src = _DrawSource(model, rows_of, z, float(scale), parameter, roots)
         _, d, info = model.predict_positions(expanded.iloc[sl], n_frames=n_frames,
                                              chunk_size=BLOCK, out=pos[sl], backend=backend,
                                              coefficients=src,
